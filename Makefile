@@ -1,0 +1,49 @@
+# vfapipe — every target bootstraps its own virtual environment (.venv) when it is missing or
+# when pyproject.toml changed.  `make paper` runs the whole pipeline, `make test` the suite.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-stamp
+CONFIG ?= configs/flying_wing.yaml
+OUT    ?= results/flying_wing
+# one BLAS thread per process: dense eig/schur at n~2000 are ~10x slower with 2 threads on 2 cores
+export OPENBLAS_NUM_THREADS ?= 1
+export OMP_NUM_THREADS ?= 1
+export MPLBACKEND ?= Agg
+
+.PHONY: all venv test test-fast paper bench lint docs clean
+
+all: test
+
+$(STAMP): pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "vfapipe needs Python >= 3.11 (set PYTHON=python3.11)")'
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+
+venv: $(STAMP)
+
+test: $(STAMP)
+	@$(BIN)/python -m pytest -q --durations=15; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "ERROR: pytest collected no tests" >&2; exit 1; fi; exit $$rc
+
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not slow"
+
+paper: $(STAMP)
+	$(BIN)/vfa build-model --config $(CONFIG) --out $(OUT)
+	$(BIN)/vfa assemble --config $(CONFIG) --out $(OUT)
+	$(BIN)/vfa report --config $(CONFIG) --out $(OUT)
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/run_benchmarks.py --out results/benchmarks.json
+
+lint: $(STAMP)
+	$(BIN)/ruff check vfapipe tests benchmarks
+
+docs: $(STAMP)
+	$(BIN)/python -m vfapipe.config.docs
+
+clean:
+	rm -rf results/*/ .pytest_cache

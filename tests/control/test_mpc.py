@@ -1,0 +1,243 @@
+"""Tests of the condensed MPC of eq. (21) (THEORY §9.2–§9.3).
+
+References: the literal forward-simulated cost (21a), the discrete algebraic Riccati equation (scipy's
+``solve_discrete_are``), and closed-loop eigenvalues of the linear-MPC feedback law.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.linalg import expm, solve_discrete_are
+
+from vfapipe.control.mpc import (
+    MPCWeights,
+    RelinearisingMPC,
+    condensed_qp,
+    mpc_cost,
+    prediction_matrices,
+)
+
+DT = 0.2  # control step of the seed, Section IV.C.2 [s]
+N_INPUTS = 6  # Table 2
+N_OUTPUTS = 10  # Table 3
+
+
+def _unstable_plant(seed: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ZOH-discretised 6-state plant: unstable 'phugoid' pair 0.06 ± 0.56i, an integrator, a stable oscillator
+    −0.3 ± 1.2i and a stable real pole −0.45 s⁻¹ (values of THEORY §7.3), mixed by a random similarity;
+    6 inputs and 10 outputs as in Tables 2–3. Returns (A_bar, B_bar, C)."""
+    rng = np.random.default_rng(seed)
+    modal = np.zeros((6, 6))
+    modal[0:2, 0:2] = [[0.06, 0.56], [-0.56, 0.06]]
+    modal[3:5, 3:5] = [[-0.3, 1.2], [-1.2, -0.3]]
+    modal[5, 5] = -0.45
+    similarity = rng.standard_normal((6, 6)) + 3.0 * np.eye(6)
+    A_cont = similarity @ modal @ np.linalg.inv(similarity)
+    B_cont = rng.standard_normal((6, N_INPUTS))
+    C = rng.standard_normal((N_OUTPUTS, 6))
+    augmented = np.zeros((6 + N_INPUTS, 6 + N_INPUTS))
+    augmented[:6, :6] = A_cont
+    augmented[:6, 6:] = B_cont
+    exponential = expm(DT * augmented)
+    return exponential[:6, :6], exponential[:6, 6:], C
+
+
+def _random_spd(rng: np.random.Generator, n: int) -> np.ndarray:
+    factor = rng.standard_normal((n, n))
+    return factor @ factor.T + n * np.eye(n)
+
+
+def test_paper_weights_match_seed_section_iv_c2() -> None:
+    weights = MPCWeights.paper()
+    np.testing.assert_allclose(np.diag(weights.W1), 20 * np.array([1, 1, 1, 1, 10, 1, 1, 1, 1, 10]), rtol=1e-15)
+    np.testing.assert_allclose(np.diag(weights.W2), np.array([1, 1, 0.1, 0.1, 1, 0.1]) / 3, rtol=1e-15)
+    np.testing.assert_allclose(np.diag(weights.W3), 3 * np.array([20, 20, 0.05, 0.05, 20, 0.05]), rtol=1e-15)
+    np.testing.assert_allclose(weights.W4, 300 * weights.W1, rtol=1e-15)
+    assert weights.n_outputs == N_OUTPUTS and weights.n_inputs == N_INPUTS
+
+
+def test_prediction_matrices_reproduce_forward_simulation() -> None:
+    """calA s + calB U must equal the recursion ξ_{i+1} = A ξ_i + B ν_i of (21b) for i = T..T+H-1."""
+    rng = np.random.default_rng(0)
+    A, B, _ = _unstable_plant()
+    H = 9
+    s_T = rng.standard_normal(6)
+    U = rng.standard_normal((H, N_INPUTS))
+    calA, calB = prediction_matrices(A, B, H)
+    assert calA.shape == (H * 6, 6) and calB.shape == (H * 6, H * N_INPUTS)
+    states = []
+    state = s_T
+    for nu in U:
+        state = A @ state + B @ nu
+        states.append(state)
+    np.testing.assert_allclose(calA @ s_T + calB @ U.ravel(), np.concatenate(states), rtol=1e-12, atol=1e-12)
+    # block (k, l) above the diagonal is zero (causality) and block (1, 1) is B
+    assert np.all(calB[:6, N_INPUTS:] == 0.0)
+    np.testing.assert_array_equal(calB[:6, :N_INPUTS], B)
+
+
+@pytest.fixture(scope="module")
+def random_problem() -> dict:
+    rng = np.random.default_rng(1)
+    A, B, C = _unstable_plant()
+    H = 15
+    weights = MPCWeights(
+        W1=_random_spd(rng, N_OUTPUTS),
+        W2=_random_spd(rng, N_INPUTS),
+        W3=_random_spd(rng, N_INPUTS),
+        W4=50.0 * _random_spd(rng, N_OUTPUTS),
+    )
+    return {
+        "qp": condensed_qp(A, B, C, weights, H),
+        "s_T": rng.standard_normal(6),
+        "Y_ref": rng.standard_normal((H, N_OUTPUTS)),
+        "U_ref": rng.standard_normal((H, N_INPUTS)),
+        "u_prev": rng.standard_normal(N_INPUTS),
+        "rng": rng,
+    }
+
+
+def _finite_difference_gradient(problem: dict, U: np.ndarray, step: float = 1e-3) -> np.ndarray:
+    """Central differences of the literal cost (21a); exact for a quadratic up to round-off."""
+    qp = problem["qp"]
+    args = (problem["s_T"], problem["Y_ref"], problem["U_ref"], problem["u_prev"])
+    gradient = np.empty(U.size)
+    for index in range(U.size):
+        offset = np.zeros(U.size)
+        offset[index] = step
+        plus = qp.cost((U.ravel() + offset).reshape(U.shape), *args)
+        minus = qp.cost((U.ravel() - offset).reshape(U.shape), *args)
+        gradient[index] = (plus - minus) / (2 * step)
+    return gradient
+
+
+def test_condensed_gradient_matches_literal_cost(random_problem: dict) -> None:
+    """∇J(U) = 2(𝓗U + g) of the condensed form equals finite differences of the literal cost (21a), 1e-6 rel."""
+    qp = random_problem["qp"]
+    U = random_problem["rng"].standard_normal((qp.horizon, N_INPUTS))
+    g = qp.gradient(random_problem["s_T"], random_problem["Y_ref"], random_problem["U_ref"], random_problem["u_prev"])
+    analytic = 2.0 * (qp.hessian @ U.ravel() + g)
+    numeric = _finite_difference_gradient(random_problem, U)
+    assert np.linalg.norm(numeric - analytic) <= 1e-6 * np.linalg.norm(analytic)
+
+
+def test_optimum_has_vanishing_gradient_and_is_a_minimum(random_problem: dict) -> None:
+    qp = random_problem["qp"]
+    args = (random_problem["s_T"], random_problem["Y_ref"], random_problem["U_ref"], random_problem["u_prev"])
+    U_star = qp.solve(*args)
+    assert U_star.shape == (qp.horizon, N_INPUTS)
+    gradient_at_optimum = _finite_difference_gradient(random_problem, U_star)
+    gradient_at_zero = _finite_difference_gradient(random_problem, np.zeros_like(U_star))
+    assert np.linalg.norm(gradient_at_optimum) <= 1e-6 * np.linalg.norm(gradient_at_zero)
+    # J(U* + δ) − J(U*) = δᵀ𝓗δ > 0 for every δ (quadratic with an SPD Hessian)
+    optimal_cost = qp.cost(U_star, *args)
+    rng = random_problem["rng"]
+    for scale in (1e-2, 1.0):
+        for _ in range(50):
+            delta = scale * rng.standard_normal(U_star.shape)
+            increase = qp.cost(U_star + delta, *args) - optimal_cost
+            expected = delta.ravel() @ qp.hessian @ delta.ravel()
+            assert increase > 0.0
+            assert increase == pytest.approx(expected, rel=1e-6)
+
+
+def test_constant_references_broadcast_and_default_to_zero(random_problem: dict) -> None:
+    qp = random_problem["qp"]
+    y_ref = random_problem["Y_ref"][0]
+    u_ref = random_problem["U_ref"][0]
+    held = qp.solve(random_problem["s_T"], y_ref, u_ref, None)
+    tiled = qp.solve(random_problem["s_T"], np.tile(y_ref, (qp.horizon, 1)), np.tile(u_ref, (qp.horizon, 1)),
+                     np.zeros(N_INPUTS))
+    np.testing.assert_allclose(held, tiled, rtol=1e-14, atol=1e-14)
+    with pytest.raises(ValueError):
+        qp.solve(random_problem["s_T"], np.zeros((qp.horizon - 1, N_OUTPUTS)))
+
+
+@pytest.mark.parametrize("H", [1, 4, 200])
+def test_first_step_gain_equals_discrete_lqr_with_riccati_terminal_weight(H: int) -> None:
+    """With C = I, W3 = 0, no reference and W4 = P (the DARE solution for Q = W1, R = W2), the cost-to-go at
+    every stage is exactly xᵀPx, so ν_T* = −(R + BᵀPB)⁻¹BᵀPA s_T for any H."""
+    rng = np.random.default_rng(2)
+    A, B, _ = _unstable_plant()
+    Q = _random_spd(rng, 6)
+    R = _random_spd(rng, N_INPUTS)
+    P = solve_discrete_are(A, B, Q, R)
+    K_lqr = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    weights = MPCWeights(W1=Q, W2=R, W3=np.zeros((N_INPUTS, N_INPUTS)), W4=P)
+    qp = condensed_qp(A, B, np.eye(6), weights, H)
+    state_gain, previous_input_gain = qp.first_step_gains()
+    assert np.linalg.norm(state_gain + K_lqr) <= 1e-8 * np.linalg.norm(K_lqr)
+    assert np.all(previous_input_gain == 0.0)
+    s_T = rng.standard_normal(6)
+    np.testing.assert_allclose(qp.solve(s_T)[0], -K_lqr @ s_T, rtol=1e-8, atol=1e-8 * np.abs(K_lqr @ s_T).max())
+
+
+def test_linear_mpc_with_paper_weights_stabilises_unstable_plant() -> None:
+    """Closed loop of the linear MPC (H = 15, Δt = 0.2 s, paper weights) on the open-loop-unstable plant.
+
+    The MPC law is linear, ν_T = K_s s_T + K_u u_{T-1}, so the closed loop on (s, u_prev) has the transition matrix
+    [[A + B K_s, B K_u], [K_s, K_u]]; its spectral radius must be < 1 and the controller object must reproduce it.
+    """
+    A, B, C = _unstable_plant()
+    assert np.max(np.abs(np.linalg.eigvals(A))) > 1.01  # open loop unstable: exp(0.06 Δt) = 1.012
+    calls: list[np.ndarray] = []
+
+    def model_at(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        calls.append(np.array(s))
+        return A, B
+
+    controller = RelinearisingMPC(model_at, C, MPCWeights.paper(), H=15, update=False)
+    state_gain, previous_input_gain = controller.qp.first_step_gains()
+    closed_loop = np.block([[A + B @ state_gain, B @ previous_input_gain], [state_gain, previous_input_gain]])
+    spectral_radius = np.max(np.abs(np.linalg.eigvals(closed_loop)))
+    assert spectral_radius < 0.99
+
+    state = np.ones(6)
+    augmented = np.concatenate([state, np.zeros(N_INPUTS)])
+    for _ in range(200):  # 40 s
+        u = controller.step(state)
+        state = A @ state + B @ u
+        augmented = closed_loop @ augmented
+    np.testing.assert_allclose(np.concatenate([state, controller.u_prev]), augmented, rtol=1e-9, atol=1e-12)
+    assert np.linalg.norm(state) < 1e-10 * np.linalg.norm(np.ones(6))  # ρ = 0.76 for this plant: 0.76^200 ≈ 1e-23
+    assert len(calls) == 1 and np.all(calls[0] == 0.0)  # linear MPC: model built once, at trim
+
+
+def test_model_updating_mpc_relinearises_every_step() -> None:
+    """update=True calls model_at(s_T) once per step and solves the QP of that model with u_{T-1} = last input."""
+    A, B, C = _unstable_plant()
+    weights = MPCWeights.paper()
+    calls: list[np.ndarray] = []
+
+    def model_at(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # a state-dependent internal model
+        calls.append(np.array(s))
+        return A + 0.01 * np.outer(s, s), B
+
+    controller = RelinearisingMPC(model_at, C, weights, H=15, update=True)
+    assert not calls
+    rng = np.random.default_rng(4)
+    y_ref = rng.standard_normal(N_OUTPUTS)
+    u_prev = np.zeros(N_INPUTS)
+    state = 0.3 * rng.standard_normal(6)
+    for step in range(5):
+        u = controller.step(state, y_ref)
+        assert len(calls) == step + 1
+        np.testing.assert_array_equal(calls[-1], state)
+        expected = condensed_qp(A + 0.01 * np.outer(state, state), B, C, weights, 15).solve(state, y_ref, None,
+                                                                                             u_prev)[0]
+        np.testing.assert_allclose(u, expected, rtol=1e-12, atol=1e-12)
+        u_prev = u
+        state = A @ state + B @ u
+    controller.reset()
+    assert np.all(controller.u_prev == 0.0)
+
+
+def test_mpc_cost_counts_terminal_and_rate_terms() -> None:
+    """Hand-checkable scalar case: A = B = C = 1, H = 2, s_T = 0, U = (1, 2), u_prev = 0.5.
+
+    ξ = (1, 3); J = W1·1² + W4·3² + W2(1² + 2²) + W3(0.5² + 1²) = 2 + 45 + 15 + 8.75 = 70.75 for W = (2, 3, 7, 5).
+    """
+    weights = MPCWeights(W1=[[2.0]], W2=[[3.0]], W3=[[7.0]], W4=[[5.0]])
+    J = mpc_cost([[1.0]], [[1.0]], [[1.0]], weights, [[1.0], [2.0]], [0.0], None, None, [0.5])
+    assert J == pytest.approx(70.75, rel=1e-15)

@@ -1,0 +1,3 @@
+"""vfapipe: nonlinear aeroelastic modelling and MPC of very flexible aircraft."""
+
+__version__ = "0.1.0"

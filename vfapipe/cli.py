@@ -1,0 +1,198 @@
+"""The ``vfa`` command line.
+
+Every stage command takes ``--config PATH`` (YAML), repeatable ``--set dotted.path=VALUE``
+overrides, ``--out DIR`` (default ``results/<case name>/``), ``--force`` and ``--json``
+(the last line printed is then one JSON object with the key figures).
+Exit codes: 0 ok, 2 bad input (config/usage), 1 numerical failure.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from vfapipe.config.errors import ConfigError
+from vfapipe.errors import NumericalFailure
+from vfapipe.structure.modes import ModalAnalysisError
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="vfapipe: nonlinear aeroelastic modelling and MPC of very flexible aircraft.",
+    pretty_exceptions_enable=False,
+)
+console = Console()
+err_console = Console(stderr=True)
+
+ConfigOpt = Annotated[Path, typer.Option("--config", "-c", help="Model/case YAML file.")]
+SetOpt = Annotated[
+    list[str] | None, typer.Option("--set", help="Override a config value: dotted.path=VALUE (repeatable).")
+]
+OutOpt = Annotated[Path | None, typer.Option("--out", help="Output directory (default results/<case name>/).")]
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print one final JSON line with the key figures.")]
+ForceOpt = Annotated[bool, typer.Option("--force", help="Recompute even if cached artefacts are up to date.")]
+
+
+def _table(title: str, rows: list[tuple[str, str]]) -> Table:
+    """A two-column summary table (labels may contain [units]: markup is escaped)."""
+    table = Table(title=escape(title))
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    for label, value in rows:
+        table.add_row(escape(label), escape(value))
+    return table
+
+
+def _log(message: str) -> None:
+    err_console.print(f"[dim]{message}[/dim]")
+
+
+def _limit_blas_threads() -> None:
+    """One BLAS thread per process: dense eig/schur at n~2000 are ~10x slower with 2 on 2 cores."""
+    try:
+        from threadpoolctl import threadpool_limits
+
+        global _BLAS_LIMIT
+        _BLAS_LIMIT = threadpool_limits(limits=1, user_api="blas")
+    except Exception:  # pragma: no cover - threadpoolctl is a declared dependency
+        pass
+
+
+_BLAS_LIMIT: Any = None
+
+
+def command(func: Callable) -> Callable:
+    """Turn user errors into one readable line and an exit code, never a traceback."""
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        try:
+            return func(*args, **kwargs)
+        except ConfigError as error:
+            sys.stderr.write(f"error: {error}\n")
+            raise typer.Exit(2) from None
+        except (NumericalFailure, ModalAnalysisError) as error:
+            sys.stderr.write(f"numerical failure: {error}\n")
+            raise typer.Exit(1) from None
+
+    return wrapper
+
+
+def _load(config: Path, overrides: list[str] | None):
+    from vfapipe.config.loader import load_config
+
+    return load_config(config, overrides or [])
+
+
+def _emit_json(payload: dict, enabled: bool) -> None:
+    if enabled:
+        sys.stdout.write(json.dumps(payload, default=_json_default) + "\n")
+        sys.stdout.flush()
+
+
+def _json_default(obj: Any) -> Any:
+    import numpy as np
+
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj)}")
+
+
+@app.command("build-model")
+@command
+def build_model(
+    config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_: JsonOpt = False, force: ForceOpt = False
+) -> None:
+    """Linear FE model -> normal modes -> intrinsic modes (modes.h5)."""
+    from vfapipe.pipeline import case_directory, stage_modes
+    from vfapipe.structure.model import summary
+
+    cfg = _load(config, set_)
+    out_dir = case_directory(cfg, out)
+    start = time.perf_counter()
+    model, result = stage_modes(cfg, out_dir, force=force, log=_log)
+    elapsed = time.perf_counter() - start
+    info = summary(model)
+    inertia = model.mass_properties.inertia_cg
+    rows = [
+        ("nodes / elements", f"{info['n_nodes']} / {info['n_elements']}"),
+        ("modes kept (rigid)", f"{info['n_modes']} ({info['n_rigid']})"),
+        ("mass [kg]", f"{info['mass_kg']:.3f}"),
+        ("centre of mass [m]", "[" + ", ".join(f"{c:.4f}" for c in info["center_of_mass_m"]) + "]"),
+        ("Ixx, Iyy, Izz about CG [kg m^2]", f"{inertia[0, 0]:.4g}, {inertia[1, 1]:.4g}, {inertia[2, 2]:.4g}"),
+    ]
+    r = model.modes.n_rigid
+    for k, w in enumerate(model.modes.omega[r : r + 8], start=r + 1):
+        rows.append((f"mode {k}", f"{w:.4f} rad/s  ({w / (2 * np.pi):.4f} Hz)"))
+    rows.append(("artefact", str(result.artefact.path)))
+    rows.append(("wall time [s]", f"{elapsed:.2f}" + ("" if result.recomputed else " (cached)")))
+    table = _table(f"{cfg.name}: structural model", rows)
+    console.print(table)
+    _emit_json(
+        {
+            **info,
+            "artefact": str(result.artefact.path),
+            "recomputed": result.recomputed,
+            "wall_time_s": elapsed,
+        },
+        json_,
+    )
+
+
+@app.command("assemble")
+@command
+def assemble_cmd(
+    config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_: JsonOpt = False, force: ForceOpt = False
+) -> None:
+    """Dense coupling tensors Gamma1, Gamma2 of eq. (2) (intrinsic.h5)."""
+    from vfapipe.pipeline import case_directory, stage_intrinsic
+
+    cfg = _load(config, set_)
+    out_dir = case_directory(cfg, out)
+    start = time.perf_counter()
+    model, tensors, result = stage_intrinsic(cfg, out_dir, force=force, log=_log)
+    elapsed = time.perf_counter() - start
+    rows = [
+        ("modes", str(model.modes.n_modes)),
+        ("|Gamma1| max", f"{abs(tensors['gamma1']).max():.4g}"),
+        ("|Gamma2| max", f"{abs(tensors['gamma2']).max():.4g}"),
+        ("artefact", str(result.artefact.path)),
+        ("wall time [s]", f"{elapsed:.2f}" + ("" if result.recomputed else " (cached)")),
+    ]
+    table = _table(f"{cfg.name}: intrinsic coupling tensors", rows)
+    console.print(table)
+    _emit_json(
+        {
+            "n_modes": int(model.modes.n_modes),
+            "artefact": str(result.artefact.path),
+            "recomputed": result.recomputed,
+            "wall_time_s": elapsed,
+        },
+        json_,
+    )
+
+
+def main() -> None:
+    """Console-script entry point."""
+    _limit_blas_threads()
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,320 @@
+"""Typed model configuration (the schema).
+
+Every option is a dataclass field declared with :func:`option`, which records its
+description, unit and bounds.  The generic loader in :mod:`vfapipe.config.loader`
+validates raw YAML into these objects (naming the YAML path of any bad value) and
+:mod:`vfapipe.config.docs` renders ``docs/config.md`` from the same metadata, so the
+documentation cannot drift from the code.
+
+Axes and signs (used by every stage):
+  * config / body axes: x = starboard (right wing), y = forward (flight direction),
+    z = up.  Gravity acts along -z.
+  * sectional quantities are in the local element frame: e1 along the beam (from the
+    start node to the end node of a segment), e2 = normalised (z_up x e1) -- i.e. the
+    chordwise direction -- and e3 = e1 x e2 (for a vertical member e2 = y x e1).
+  * flap deflection > 0 is trailing edge down; thrust > 0 pushes along the local
+    forward (chordwise, leading-edge) direction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import MISSING, dataclass, field
+from typing import Any, Literal
+
+
+def option(
+    doc: str,
+    default: Any = MISSING,
+    *,
+    unit: str = "",
+    min: float | None = None,
+    max: float | None = None,
+    exclusive_min: bool = False,
+    length: int | None = None,
+    default_factory: Any = MISSING,
+) -> Any:
+    """Declare a config option with its documentation and bounds."""
+    meta = {
+        "doc": doc,
+        "unit": unit,
+        "min": min,
+        "max": max,
+        "exclusive_min": exclusive_min,
+        "length": length,
+    }
+    if default_factory is not MISSING:
+        return field(default_factory=default_factory, metadata=meta)
+    if default is MISSING:
+        return field(metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+# --------------------------------------------------------------------------------------
+# Structure
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SectionConfig:
+    """Cross-sectional properties of a beam segment (local element frame).
+
+    Give either the six engineering constants (EA ... EI3) or a full symmetric 6x6
+    ``stiffness_matrix`` or ``compliance_matrix`` ordered (gamma1, gamma2, gamma3,
+    kappa1, kappa2, kappa3) <-> (f1, f2, f3, m1, m2, m3).
+    """
+
+    mass_per_length: float = option("Mass per unit length of the section.", unit="kg/m", min=0.0)
+    inertia_per_length: list[float] = option(
+        "Sectional mass moments of inertia per unit length about the reference axis, "
+        "(I11 torsional, I22 about e2, I33 about e3).",
+        unit="kg m",
+        length=3,
+        min=0.0,
+        default_factory=lambda: [0.0, 0.0, 0.0],
+    )
+    cg_offset: list[float] = option(
+        "Offset of the sectional centre of mass from the reference axis, local frame (0, d2, d3).",
+        unit="m",
+        length=3,
+        default_factory=lambda: [0.0, 0.0, 0.0],
+    )
+    EA: float | None = option("Axial stiffness.", None, unit="N", min=0.0, exclusive_min=True)
+    GA2: float | None = option("Shear stiffness along e2.", None, unit="N", min=0.0, exclusive_min=True)
+    GA3: float | None = option("Shear stiffness along e3.", None, unit="N", min=0.0, exclusive_min=True)
+    GJ: float | None = option("Torsional stiffness.", None, unit="N m^2", min=0.0, exclusive_min=True)
+    EI2: float | None = option(
+        "Bending stiffness about e2 (out-of-plane / flap bending for a wing).",
+        None,
+        unit="N m^2",
+        min=0.0,
+        exclusive_min=True,
+    )
+    EI3: float | None = option(
+        "Bending stiffness about e3 (in-plane / chordwise bending for a wing).",
+        None,
+        unit="N m^2",
+        min=0.0,
+        exclusive_min=True,
+    )
+    stiffness_matrix: list[list[float]] | None = option(
+        "Full symmetric positive-definite 6x6 sectional stiffness (alternative to EA..EI3).",
+        None,
+        unit="N, N m, N m^2",
+        length=6,
+    )
+    compliance_matrix: list[list[float]] | None = option(
+        "Full symmetric positive-definite 6x6 sectional compliance (alternative to EA..EI3).",
+        None,
+        unit="1/N, 1/(N m), 1/(N m^2)",
+        length=6,
+    )
+
+
+@dataclass(frozen=True)
+class ArcConfig:
+    """A circular arc discretised into straight chords.
+
+    The arc starts tangent to the segment direction and turns about ``axis``
+    (right-hand rule) by ``angle_deg``; its length is ``radius * angle``.
+    """
+
+    radius: float = option("Arc radius.", unit="m", min=0.0, exclusive_min=True)
+    angle_deg: float = option("Swept angle of the arc.", unit="deg", min=0.0, exclusive_min=True, max=360.0)
+    axis: list[float] = option("Rotation axis of the arc (body axes).", length=3)
+
+
+@dataclass(frozen=True)
+class FlapConfig:
+    """A trailing-edge control surface on a lifting segment (quasi-steady, THEORY §4.4)."""
+
+    name: str = option("Control-surface name (referenced by the input channels).")
+    cl_delta: float = option("Lift-coefficient slope with deflection.", 1.0, unit="1/rad")
+    cm_delta: float = option(
+        "Pitching-moment-coefficient slope with deflection (nose up > 0).", -0.25, unit="1/rad"
+    )
+
+
+@dataclass(frozen=True)
+class AeroSurfaceConfig:
+    """Strip-theory lifting-surface data on a segment (one strip per element)."""
+
+    chord: float = option("Chord length.", unit="m", min=0.0, exclusive_min=True)
+    elastic_axis: float = option(
+        "Reference (elastic) axis position as a fraction of the chord from the leading edge.",
+        0.25,
+        min=0.0,
+        max=1.0,
+    )
+    aerodynamic_centre: float = option(
+        "Aerodynamic-centre position as a fraction of the chord from the leading edge.",
+        0.25,
+        min=0.0,
+        max=1.0,
+    )
+    cl_alpha: float = option("Lift-curve slope.", 6.283185307179586, unit="1/rad", min=0.0)
+    cl0: float = option("Lift coefficient at zero incidence.", 0.0)
+    cd0: float = option("Profile-drag coefficient.", 0.0, min=0.0)
+    cm0: float = option("Pitching-moment coefficient about the aerodynamic centre (nose up > 0).", 0.0)
+    normal: Literal["up", "side"] = option(
+        "Which body axis the lift normal follows: 'up' (z, wings) or 'side' (x, vertical fins).",
+        "up",
+    )
+    flap: FlapConfig | None = option("Trailing-edge flap on this segment.", None)
+
+
+@dataclass(frozen=True)
+class SegmentConfig:
+    """A straight (or arc) run of beam elements starting at an existing node.
+
+    Exactly one of ``direction``, ``end`` or ``dihedral_deg``/``sweep_deg`` (with
+    ``side``) fixes the direction.  Nodes are created along the segment; the end node is
+    named ``end_name`` (default ``<segment>_end``) and intermediate nodes may be named
+    through ``node_names`` ({index along the segment, 1..n_elements: name}).
+    """
+
+    name: str = option("Segment name (unique).")
+    start: str = option("Name of the node the segment starts from (branches may start at any node).")
+    n_elements: int = option("Number of straight beam elements.", min=1)
+    section: str | SectionConfig = option("Name of an entry of `structure.sections` or an inline section.")
+    length: float | None = option("Length along the reference line.", None, unit="m", min=0.0, exclusive_min=True)
+    direction: list[float] | None = option("Direction vector (body axes); normalised.", None, length=3)
+    end: list[float] | None = option("End point (body axes); gives direction and length.", None, unit="m", length=3)
+    side: Literal["right", "left"] | None = option(
+        "With dihedral_deg/sweep_deg: which wing the angles refer to.", None
+    )
+    dihedral_deg: float | None = option("Dihedral angle (tip up > 0).", None, unit="deg", min=-90.0, max=90.0)
+    sweep_deg: float | None = option("Sweep angle (aft > 0).", None, unit="deg", min=-90.0, max=90.0)
+    twist_deg: float = option(
+        "Rotation of the local frame about the beam axis (nose up > 0 on a right wing).", 0.0, unit="deg"
+    )
+    arc: ArcConfig | None = option("Make the segment a circular arc instead of a straight line.", None)
+    rigid: bool = option(
+        "Rigid segment: its nodes are slaved to the start node by an exact rigid-link "
+        "transformation (no penalty stiffness, THEORY §2.1).",
+        False,
+    )
+    end_name: str | None = option("Name of the end node.", None)
+    node_names: dict[int, str] = option(
+        "Names of intermediate nodes by index along the segment (1..n_elements).", default_factory=dict
+    )
+    aero: AeroSurfaceConfig | None = option("Aerodynamic surface carried by this segment.", None)
+
+
+@dataclass(frozen=True)
+class BoundaryConfig:
+    """Boundary condition of the airframe."""
+
+    kind: Literal["free", "clamped"] = option("'free' (free-flying aircraft) or 'clamped' (cantilever).")
+    node: str | None = option(
+        "Reference node (free: origin of s and of the body axes; clamped: the clamped node). "
+        "Defaults to the root node.",
+        None,
+    )
+
+
+@dataclass(frozen=True)
+class RootConfig:
+    """The first node of the structure (reference node for a free airframe)."""
+
+    name: str = option("Name of the root node.", "root")
+    position: list[float] = option("Position in body axes.", unit="m", length=3, default_factory=lambda: [0.0, 0.0, 0.0])
+
+
+@dataclass(frozen=True)
+class StructureConfig:
+    """Beam tree definition."""
+
+    boundary: BoundaryConfig = option("Boundary condition.")
+    segments: list[SegmentConfig] = option("Beam segments, each starting at an already defined node.")
+    sections: dict[str, SectionConfig] = option("Named sections referenced by segments.", default_factory=dict)
+    root: RootConfig = option("Root node.", default_factory=RootConfig)
+
+
+@dataclass(frozen=True)
+class LumpedMassConfig:
+    """A rigid lumped mass attached to a node (pods, payload, engines)."""
+
+    node: str = option("Node the mass is attached to.")
+    mass_kg: float = option("Mass.", unit="kg", min=0.0)
+    offset_m: list[float] = option(
+        "Offset of its centre of mass from the node (body axes).", unit="m", length=3, default_factory=lambda: [0.0, 0.0, 0.0]
+    )
+    inertia_kgm2: list[list[float]] | list[float] = option(
+        "Inertia about its own centre of mass, body axes: 3 principal values or a 3x3 tensor.",
+        unit="kg m^2",
+        length=3,
+        default_factory=lambda: [0.0, 0.0, 0.0],
+    )
+
+
+@dataclass(frozen=True)
+class PointLoadConfig:
+    """A static point force/moment at a node."""
+
+    node: str = option("Node where the load acts.")
+    kind: Literal["dead", "follower"] = option(
+        "'dead': fixed in inertial (body-at-rest) axes; 'follower': fixed in the deformed local node frame.",
+        "dead",
+    )
+    force_N: list[float] = option(
+        "Force; dead loads in body axes, follower loads in the local node frame (e1 along the beam).",
+        unit="N",
+        length=3,
+        default_factory=lambda: [0.0, 0.0, 0.0],
+    )
+    moment_Nm: list[float] = option(
+        "Moment, in the same axes as the force.", unit="N m", length=3, default_factory=lambda: [0.0, 0.0, 0.0]
+    )
+
+
+@dataclass(frozen=True)
+class EngineConfig:
+    """A propeller/engine: a follower point force along the local forward direction (eq. 10)."""
+
+    node: str = option("Node carrying the engine.")
+    offset_m: list[float] = option(
+        "Thrust-line offset from the node, local node frame.", unit="m", length=3, default_factory=lambda: [0.0, 0.0, 0.0]
+    )
+    direction: list[float] | None = option(
+        "Thrust direction, body axes at rest (default: forward, +y).", None, length=3
+    )
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    """Flight condition and environment."""
+
+    speed: float = option("Flight speed V_inf.", 0.0, unit="m/s", min=0.0)
+    air_density: float = option("Air density.", 1.225, unit="kg/m^3", min=0.0)
+    gravity: float = option("Gravitational acceleration (acts along -z).", 0.0, unit="m/s^2", min=0.0)
+
+
+@dataclass(frozen=True)
+class ChannelConfig:
+    """An input channel (seed Table 2) as a linear mixture of flaps and engines."""
+
+    unit: Literal["rad", "N"] = option("'rad' for flap channels, 'N' for thrust channels.")
+    flaps: dict[str, float] = option("Flap name -> gain (rad of flap per rad of channel).", default_factory=dict)
+    engines: dict[str, float] = option("Engine name -> gain (N per N of channel).", default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ModesConfig:
+    """Normal-mode analysis settings."""
+
+    n_modes: int = option("Number of modes kept (rigid ones included); capped at the FE DOF count.", 60, min=1)
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """A complete model/case configuration."""
+
+    name: str = option("Case name; results go to results/<name>/ by default.")
+    structure: StructureConfig = option("Beam structure.")
+    description: str = option("Free text.", "")
+    masses: dict[str, LumpedMassConfig] = option("Lumped masses by name.", default_factory=dict)
+    loads: list[PointLoadConfig] = option("Static point loads.", default_factory=list)
+    engines: dict[str, EngineConfig] = option("Engines by name.", default_factory=dict)
+    flight: FlightConfig = option("Flight condition.", default_factory=FlightConfig)
+    inputs: dict[str, ChannelConfig] = option("Control input channels by name (Table 2).", default_factory=dict)
+    modes: ModesConfig = option("Normal-mode settings.", default_factory=ModesConfig)

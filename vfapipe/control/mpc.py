@@ -1,0 +1,307 @@
+"""Condensed unconstrained MPC of eq. (21) with optional model re-linearisation (THEORY §9.2–§9.3).
+
+The module is model-independent: it receives the discrete matrices (A, B) of the internal model (eq. 20) and the
+output matrix C = S_rC. At control step T the decision variable is U = (ν_T; …; ν_{T+H-1}) and the cost (21a) is
+
+    J(U) = Σ_{i=T+1}^{T+H-1} ||C ξ_i − y_ref(i)||²_{W1} + ||C ξ_{T+H} − y_ref(T+H)||²_{W4}
+         + Σ_{i=T}^{T+H-1} ||ν_i − u_ref(i)||²_{W2} + ||ν_i − ν_{i-1}||²_{W3},
+
+subject to ξ_{i+1} = A ξ_i + B ν_i (21b), ξ_T = s_T (21c) and ν_{T-1} = u_{T-1} (21d). The i = T output term of (21a)
+does not depend on U and is dropped. Without constraints the minimiser is U* = −𝓗⁻¹ g (THEORY §9.2), where
+J(U) = Uᵀ𝓗U + 2gᵀU + const.
+
+Array conventions: n_x states, n_u inputs, n_y outputs, H horizon steps; horizon sequences are (H, n) arrays with
+row k holding step T+1+k for outputs and T+k for inputs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import block_diag, cho_factor, cho_solve
+
+FloatArray = NDArray[np.float64]
+DiscreteModel = tuple[FloatArray, FloatArray]
+
+
+def _square_matrix(value: ArrayLike, name: str) -> FloatArray:
+    """Return ``value`` as a float (n, n) array or raise ValueError."""
+    matrix = np.array(value, dtype=float)
+    if matrix.ndim != 2 or matrix.shape[0] != matrix.shape[1]:
+        raise ValueError(f"{name} must be a square matrix, got shape {matrix.shape}")
+    return matrix
+
+
+@dataclass(frozen=True, eq=False)
+class MPCWeights:
+    """Weights of eq. (21a): W1 (n_y, n_y) outputs, W2 (n_u, n_u) inputs, W3 (n_u, n_u) input rates,
+    W4 (n_y, n_y) terminal output."""
+
+    W1: FloatArray
+    W2: FloatArray
+    W3: FloatArray
+    W4: FloatArray
+
+    def __post_init__(self) -> None:
+        for name in ("W1", "W2", "W3", "W4"):
+            object.__setattr__(self, name, _square_matrix(getattr(self, name), name))
+        if self.W1.shape != self.W4.shape or self.W2.shape != self.W3.shape:
+            raise ValueError("W1/W4 must share the output size and W2/W3 the input size")
+
+    @property
+    def n_outputs(self) -> int:
+        return self.W1.shape[0]
+
+    @property
+    def n_inputs(self) -> int:
+        return self.W2.shape[0]
+
+    @classmethod
+    def paper(cls) -> MPCWeights:
+        """Seed Section IV.C.2 weights for the outputs of Table 3 and the inputs of Table 2."""
+        W1 = 20.0 * np.diag([1.0, 1.0, 1.0, 1.0, 10.0, 1.0, 1.0, 1.0, 1.0, 10.0])
+        W2 = np.diag([1.0, 1.0, 0.1, 0.1, 1.0, 0.1]) / 3.0
+        W3 = 3.0 * np.diag([20.0, 20.0, 0.05, 0.05, 20.0, 0.05])
+        return cls(W1=W1, W2=W2, W3=W3, W4=300.0 * W1)
+
+
+def prediction_matrices(A: ArrayLike, B: ArrayLike, H: int) -> tuple[FloatArray, FloatArray]:
+    """Stacked predictions X = calA s_T + calB U of (21b) (THEORY §9.2).
+
+    A (n_x, n_x), B (n_x, n_u) -> calA (H n_x, n_x) with blocks A^k, k = 1..H, and calB (H n_x, H n_u), block lower
+    triangular with block (k, l) = A^{k-l} B for l <= k (k, l = 1..H), so that block row k is ξ_{T+k}.
+    """
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    if H < 1:
+        raise ValueError("the horizon H must be >= 1")
+    n_x, n_u = B.shape
+    powers = np.empty((H + 1, n_x, n_x))
+    powers[0] = np.eye(n_x)
+    for k in range(1, H + 1):
+        powers[k] = A @ powers[k - 1]
+    calA = powers[1:].reshape(H * n_x, n_x)
+    impulse_response = powers[:H] @ B  # (H, n_x, n_u): A^j B, j = 0..H-1
+    lag = np.arange(H)[:, None] - np.arange(H)[None, :]  # k - l
+    blocks = np.where((lag >= 0)[:, :, None, None], impulse_response[np.clip(lag, 0, None)], 0.0)
+    calB = blocks.transpose(0, 2, 1, 3).reshape(H * n_x, H * n_u)
+    return calA, calB
+
+
+def _horizon_sequence(value: ArrayLike | None, H: int, size: int, name: str) -> FloatArray:
+    """Reference sequence as an (H, size) array; None means zeros and a (size,) vector is held constant."""
+    if value is None:
+        return np.zeros((H, size))
+    sequence = np.asarray(value, dtype=float)
+    if sequence.shape not in ((size,), (H, size)):
+        raise ValueError(f"{name} must have shape ({size},) or ({H}, {size}), got {sequence.shape}")
+    return np.broadcast_to(sequence, (H, size))
+
+
+def _quadratic_form(vector: FloatArray, weight: FloatArray) -> float:
+    return float(vector @ weight @ vector)
+
+
+def mpc_cost(
+    A: ArrayLike,
+    B: ArrayLike,
+    C: ArrayLike,
+    weights: MPCWeights,
+    U: ArrayLike,
+    s_T: ArrayLike,
+    Y_ref: ArrayLike | None = None,
+    U_ref: ArrayLike | None = None,
+    u_prev: ArrayLike | None = None,
+) -> float:
+    """Cost (21a) evaluated literally by forward simulation of (21b)–(21d) (reference implementation for tests).
+
+    U (H, n_u), s_T (n_x,), Y_ref (H, n_y) for outputs T+1..T+H, U_ref (H, n_u), u_prev (n_u,); the constant i = T
+    output term is excluded, as in the condensed problem.
+    """
+    A, B, C = (np.asarray(M, dtype=float) for M in (A, B, C))
+    U = np.asarray(U, dtype=float)
+    H, n_u = U.shape
+    Y_ref = _horizon_sequence(Y_ref, H, C.shape[0], "Y_ref")
+    U_ref = _horizon_sequence(U_ref, H, n_u, "U_ref")
+    state = np.asarray(s_T, dtype=float)
+    previous_input = np.zeros(n_u) if u_prev is None else np.asarray(u_prev, dtype=float)
+    total = 0.0
+    for i in range(H):
+        total += _quadratic_form(U[i] - U_ref[i], weights.W2) + _quadratic_form(U[i] - previous_input, weights.W3)
+        state = A @ state + B @ U[i]
+        output_weight = weights.W4 if i == H - 1 else weights.W1
+        total += _quadratic_form(C @ state - Y_ref[i], output_weight)
+        previous_input = U[i]
+    return total
+
+
+@dataclass(frozen=True, eq=False)
+class CondensedMPC:
+    """Condensed QP of eq. (21) for one internal model (THEORY §9.2).
+
+    hessian (H n_u, H n_u) = calBᵀ calCᵀ W̄ calC calB + W̄2 + Dᵀ W̄3 D and its lower Cholesky factor; the linear term is
+    g = state_to_gradient s_T + output_ref_to_gradient vec(Y_ref) + input_ref_to_gradient vec(U_ref)
+        + previous_input_to_gradient u_prev,
+    so a solve costs four matrix-vector products and one triangular solve pair.
+    """
+
+    A: FloatArray
+    B: FloatArray
+    C: FloatArray
+    weights: MPCWeights
+    horizon: int
+    hessian: FloatArray
+    hessian_cholesky: tuple[FloatArray, bool]
+    state_to_gradient: FloatArray  # (H n_u, n_x)
+    output_ref_to_gradient: FloatArray  # (H n_u, H n_y)
+    input_ref_to_gradient: FloatArray  # (H n_u, H n_u)
+    previous_input_to_gradient: FloatArray  # (H n_u, n_u)
+
+    @property
+    def n_inputs(self) -> int:
+        return self.B.shape[1]
+
+    @property
+    def n_outputs(self) -> int:
+        return self.C.shape[0]
+
+    def gradient(
+        self,
+        s_T: ArrayLike,
+        Y_ref: ArrayLike | None = None,
+        U_ref: ArrayLike | None = None,
+        u_prev: ArrayLike | None = None,
+    ) -> FloatArray:
+        """Linear term g (H n_u,) of J(U) = Uᵀ𝓗U + 2gᵀU + const. Shapes as in :meth:`solve`."""
+        H, n_u = self.horizon, self.n_inputs
+        Y_ref = _horizon_sequence(Y_ref, H, self.n_outputs, "Y_ref")
+        U_ref = _horizon_sequence(U_ref, H, n_u, "U_ref")
+        u_prev = np.zeros(n_u) if u_prev is None else np.asarray(u_prev, dtype=float)
+        return (
+            self.state_to_gradient @ np.asarray(s_T, dtype=float)
+            + self.output_ref_to_gradient @ Y_ref.ravel()
+            + self.input_ref_to_gradient @ U_ref.ravel()
+            + self.previous_input_to_gradient @ u_prev
+        )
+
+    def solve(
+        self,
+        s_T: ArrayLike,
+        Y_ref: ArrayLike | None = None,
+        U_ref: ArrayLike | None = None,
+        u_prev: ArrayLike | None = None,
+    ) -> FloatArray:
+        """Optimal input sequence U* (H, n_u) of eq. (21).
+
+        s_T (n_x,); Y_ref (H, n_y) = y_ref(T+1..T+H | T) or (n_y,) held constant; U_ref (H, n_u) = u_ref(T..T+H-1 | T)
+        or (n_u,); u_prev (n_u,) = u_{T-1} of (21d). None means zero (trim).
+        """
+        gradient = self.gradient(s_T, Y_ref, U_ref, u_prev)
+        return -cho_solve(self.hessian_cholesky, gradient).reshape(self.horizon, self.n_inputs)
+
+    def cost(
+        self,
+        U: ArrayLike,
+        s_T: ArrayLike,
+        Y_ref: ArrayLike | None = None,
+        U_ref: ArrayLike | None = None,
+        u_prev: ArrayLike | None = None,
+    ) -> float:
+        """Cost (21a) of the input sequence U (H, n_u) by literal forward simulation (see :func:`mpc_cost`)."""
+        return mpc_cost(self.A, self.B, self.C, self.weights, U, s_T, Y_ref, U_ref, u_prev)
+
+    def first_step_gains(self) -> tuple[FloatArray, FloatArray]:
+        """Gains (K_s (n_u, n_x), K_u (n_u, n_u)) of the applied input ν_T* = K_s s_T + K_u u_{T-1} at zero references."""
+        n_u = self.n_inputs
+        first_rows = -cho_solve(self.hessian_cholesky, np.hstack([self.state_to_gradient,
+                                                                  self.previous_input_to_gradient]))[:n_u]
+        n_x = self.A.shape[0]
+        return first_rows[:, :n_x], first_rows[:, n_x:]
+
+
+def condensed_qp(A: ArrayLike, B: ArrayLike, C: ArrayLike, weights: MPCWeights, H: int) -> CondensedMPC:
+    """Build the condensed QP of eq. (21) for A (n_x, n_x), B (n_x, n_u), C (n_y, n_x) and horizon H (THEORY §9.2).
+
+    Output weights W̄ = blockdiag(W1, …, W1, W4) on outputs T+1..T+H, W̄2 = I_H ⊗ W2, W̄3 = I_H ⊗ W3, rate operator D
+    block lower-bidiagonal (I, −I) and E1 = (I; 0; …; 0) so that DU − E1 u_{T-1} stacks the input increments.
+    𝓗 must be positive definite (guaranteed for W2 ≻ 0).
+    """
+    A, B, C = (np.asarray(M, dtype=float) for M in (A, B, C))
+    n_u = B.shape[1]
+    if C.shape[0] != weights.n_outputs or n_u != weights.n_inputs:
+        raise ValueError("weights do not match the sizes of B and C")
+    calA, calB = prediction_matrices(A, B, H)
+    calC = np.kron(np.eye(H), C)
+    output_weight = block_diag(*([weights.W1] * (H - 1)), weights.W4)
+    input_weight = np.kron(np.eye(H), weights.W2)
+    rate_weight = np.kron(np.eye(H), weights.W3)
+    rate_operator = np.eye(H * n_u) - np.eye(H * n_u, k=-n_u)
+    first_block = np.eye(H * n_u, n_u)
+    output_map = calC @ calB  # (H n_y, H n_u): outputs T+1..T+H per unit input
+    free_output = calC @ calA  # (H n_y, n_x)
+    weighted_output_map_t = output_map.T @ output_weight
+    rate_weight_operator = rate_operator.T @ rate_weight
+    hessian = weighted_output_map_t @ output_map + input_weight + rate_weight_operator @ rate_operator
+    hessian = 0.5 * (hessian + hessian.T)
+    return CondensedMPC(
+        A=A,
+        B=B,
+        C=C,
+        weights=weights,
+        horizon=H,
+        hessian=hessian,
+        hessian_cholesky=cho_factor(hessian, lower=True),
+        state_to_gradient=weighted_output_map_t @ free_output,
+        output_ref_to_gradient=-weighted_output_map_t,
+        input_ref_to_gradient=-input_weight,
+        previous_input_to_gradient=-rate_weight_operator @ first_block,
+    )
+
+
+class RelinearisingMPC:
+    """Receding-horizon controller u_T = ν_T* of eq. (21) (THEORY §9.3).
+
+    ``model_at(s) -> (A_bar, B_bar)`` returns the discrete model of eq. (20) linearised at the reduced state s (n_x,).
+    With ``update=True`` (nonlinear, model-updating MPC) the QP is rebuilt from ``model_at(s_T)`` at every step; with
+    ``update=False`` (linear MPC) it is built once from ``model_at(0)`` (trim) at construction and reused.
+    The previous applied input u_{T-1} of (21d) starts at zero (trim) and is updated by :meth:`step`.
+    """
+
+    def __init__(
+        self,
+        model_at: Callable[[FloatArray], DiscreteModel],
+        C: ArrayLike,
+        weights: MPCWeights,
+        H: int,
+        update: bool,
+    ) -> None:
+        self.model_at = model_at
+        self.C = np.asarray(C, dtype=float)
+        self.weights = weights
+        self.horizon = H
+        self.update = update
+        self.n_states = self.C.shape[1]
+        self.u_prev = np.zeros(weights.n_inputs)
+        self.qp: CondensedMPC | None = None if update else self._build(np.zeros(self.n_states))
+        self.last_plan: FloatArray | None = None
+
+    def _build(self, s: FloatArray) -> CondensedMPC:
+        A_bar, B_bar = self.model_at(s)
+        return condensed_qp(A_bar, B_bar, self.C, self.weights, self.horizon)
+
+    def step(self, s_T: ArrayLike, Y_ref: ArrayLike | None = None, U_ref: ArrayLike | None = None) -> FloatArray:
+        """Applied input u_T (n_u,) for the state s_T (n_x,) and references as in :meth:`CondensedMPC.solve`."""
+        s_T = np.asarray(s_T, dtype=float)
+        if self.update or self.qp is None:
+            self.qp = self._build(s_T)
+        self.last_plan = self.qp.solve(s_T, Y_ref, U_ref, self.u_prev)
+        self.u_prev = self.last_plan[0].copy()
+        return self.u_prev.copy()
+
+    def reset(self) -> None:
+        """Forget the previous input (u_{T-1} = 0, trim) and the last plan; a linear MPC keeps its QP."""
+        self.u_prev = np.zeros(self.weights.n_inputs)
+        self.last_plan = None

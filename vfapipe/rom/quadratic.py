@@ -1,0 +1,164 @@
+"""Quadratic state-space form (eq. (13)) and its projection on the balanced states (eqs. (17)-(18)).
+
+The full right-hand side ``f(q)`` (trim at ``q = 0``, ``f(0) = 0``) is only ever *evaluated*: the linear part by
+central differences and the quadratic tensor through bilinear evaluations ``Q(x, y) = Q_ijk x_j y_k`` obtained by
+polarisation (THEORY §7.2), so the ``N_q^3`` tensor is never formed. Only the reduced tensor
+``Q_r,ijk = R_im Q_m(R†_:j, R†_:k)`` (``N_s^3``) is stored.
+
+Convention (THEORY §0): ``[Q(x)]_ik = Q_ijk x_j``, so ``Q(x) y = Q_ijk x_j y_k``; ``Q`` is symmetric in ``j, k``.
+
+``f`` maps a state (n,) to (p,); with ``vectorised=True`` it must also map a batch (n, m) to (p, m) column by
+column, which lets all perturbed states of a batch be evaluated in one call.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from vfapipe.rom.balanced import BalancedROM
+
+FloatArray = NDArray[np.float64]
+StateFunction = Callable[[FloatArray], FloatArray]
+
+
+def evaluate_columns(f: StateFunction, states: FloatArray, vectorised: bool) -> FloatArray:
+    """``f`` applied to every column of ``states`` (n, m) -> (p, m), in one call if ``vectorised``."""
+    if vectorised:
+        return np.asarray(f(states), dtype=float).reshape(-1, states.shape[1])
+    return np.stack([np.asarray(f(state), dtype=float) for state in states.T], axis=1)
+
+
+def polarised_bilinear(
+    f: StateFunction, x: FloatArray, y: FloatArray, h: float, vectorised: bool = False
+) -> FloatArray:
+    """Symmetric bilinear part ``Q(x, y)`` of ``f`` by polarisation (THEORY §7.2).
+
+    ``Q(x, y) = [f(hx+hy) - f(hx-hy) - f(-hx+hy) + f(-hx-hy)] / (8 h^2)``: constant, linear and cubic terms of
+    ``f`` cancel exactly, quartic terms leave an ``O(h^2)`` error. ``x``, ``y``: (n,) or (n, m) (m pairs of
+    columns); returns (p,) or (p, m).
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    single = x.ndim == 1
+    x_columns = x.reshape(x.shape[0], -1)
+    y_columns = y.reshape(y.shape[0], -1)
+    n_pairs = x_columns.shape[1]
+    plus, minus = h * (x_columns + y_columns), h * (x_columns - y_columns)
+    values = evaluate_columns(f, np.hstack([plus, minus, -minus, -plus]), vectorised)
+    f_pp, f_pm, f_mp, f_mm = (values[:, i * n_pairs : (i + 1) * n_pairs] for i in range(4))
+    bilinear = (f_pp - f_pm - f_mp + f_mm) / (8.0 * h * h)
+    return bilinear[:, 0] if single else bilinear
+
+
+def reduced_quadratic_tensor(
+    f: StateFunction,
+    R: FloatArray,
+    R_pinv: FloatArray,
+    h: float = 1e-3,
+    scale: FloatArray | None = None,
+    vectorised: bool = False,
+    batch_pairs: int = 256,
+) -> FloatArray:
+    """Reduced quadratic tensor of eq. (18), ``Q_r[i, j, k] = R[i, :] @ Q(R_pinv[:, j], R_pinv[:, k])``; (Ns, Ns, Ns).
+
+    ``R`` (Ns, n), ``R_pinv`` (n, Ns). Only ``j <= k`` is polarised (``4 Ns (Ns + 1) / 2`` calls of ``f``) and the
+    result is symmetrised. Each column of ``R_pinv`` is normalised to unit norm in the scaled coordinates
+    ``q / scale`` (``scale`` (n,) typical state magnitudes, default ones) before polarisation and the result
+    rescaled, so ``h`` is a relative perturbation size. ``batch_pairs`` pairs are evaluated per batch.
+    """
+    n_states = R.shape[0]
+    scale_vector = np.ones(R_pinv.shape[0]) if scale is None else np.asarray(scale, dtype=float)
+    column_norms = np.linalg.norm(R_pinv / scale_vector[:, None], axis=0)
+    directions = R_pinv / column_norms
+    j_index, k_index = np.triu_indices(n_states)
+    reduced_pairs = np.concatenate(
+        [
+            R
+            @ polarised_bilinear(
+                f,
+                directions[:, j_index[start : start + batch_pairs]],
+                directions[:, k_index[start : start + batch_pairs]],
+                h,
+                vectorised,
+            )
+            for start in range(0, j_index.size, batch_pairs)
+        ],
+        axis=1,
+    )
+    reduced_pairs *= column_norms[j_index] * column_norms[k_index]
+    tensor = np.empty((n_states, n_states, n_states))
+    tensor[:, j_index, k_index] = reduced_pairs
+    tensor[:, k_index, j_index] = reduced_pairs
+    return tensor
+
+
+def linear_part(
+    f: StateFunction,
+    n: int,
+    h: float = 1e-5,
+    scale: FloatArray | None = None,
+    vectorised: bool = False,
+    batch_size: int = 512,
+) -> FloatArray:
+    """Jacobian ``df/dq(0)`` (p, n) by central differences, column ``j`` with step ``h * scale[j]`` (THEORY §7.2).
+
+    Quadratic terms cancel exactly, cubic terms leave ``O(h^2)``. For ``S_A`` pass ``q -> f(q, 0)`` with
+    ``n = N_q``; for ``S_B`` pass ``u -> f(0, u)`` with ``n = N_u``.
+    """
+    steps = h * (np.ones(n) if scale is None else np.asarray(scale, dtype=float))
+    columns = []
+    for start in range(0, n, batch_size):
+        indices = np.arange(start, min(start + batch_size, n))
+        perturbations = np.zeros((n, indices.size))
+        perturbations[indices, np.arange(indices.size)] = steps[indices]
+        values = evaluate_columns(f, np.hstack([perturbations, -perturbations]), vectorised)
+        columns.append((values[:, : indices.size] - values[:, indices.size :]) / (2.0 * steps[indices]))
+    return np.hstack(columns)
+
+
+@dataclass(frozen=True, eq=False)
+class QuadraticROM:
+    """Reduced quadratic model of eq. (17): ``ds/dt = (A_r + Q_r(s)) s + B_r u``, ``y = C_r s``.
+
+    ``A_r`` (Ns, Ns) = S_rA, ``B_r`` (Ns, m) = S_rB, ``C_r`` (p, Ns) = S_rC, ``Q_r`` (Ns, Ns, Ns) symmetric in its
+    last two indices, ``R`` (Ns, Nq), ``R_pinv`` (Nq, Ns).
+    """
+
+    A_r: FloatArray
+    B_r: FloatArray
+    C_r: FloatArray
+    Q_r: FloatArray
+    R: FloatArray
+    R_pinv: FloatArray
+
+    @classmethod
+    def from_balanced(cls, rom: BalancedROM, Q_r: FloatArray) -> QuadraticROM:
+        """Combine a balanced linear ROM with its reduced quadratic tensor."""
+        return cls(A_r=rom.A_r, B_r=rom.B_r, C_r=rom.C_r, Q_r=Q_r, R=rom.R, R_pinv=rom.R_pinv)
+
+    @property
+    def n_states(self) -> int:
+        """Number of reduced states N_s."""
+        return self.A_r.shape[0]
+
+    def quadratic_matrix(self, s: FloatArray) -> FloatArray:
+        """``Q_r(s)`` (Ns, Ns) with ``[Q_r(s)]_ik = Q_r,ijk s_j`` (eq. (17))."""
+        return np.einsum("ijk,j->ik", self.Q_r, s)
+
+    def rhs(self, s: FloatArray, u: FloatArray) -> FloatArray:
+        """``ds/dt`` (Ns,) of eq. (17) for state ``s`` (Ns,) and input ``u`` (m,)."""
+        return self.A_r @ s + np.einsum("ijk,j,k->i", self.Q_r, s, s) + self.B_r @ u
+
+    def jacobian(self, s: FloatArray) -> FloatArray:
+        """``A~(s) = A_r + (Q_r[:, j, :] + Q_r[:, :, j]) s_j`` (Ns, Ns), the Jacobian of eq. (17) used in eq. (19)."""
+        return self.A_r + np.einsum("ijk,j->ik", self.Q_r, s) + np.einsum("ikj,j->ik", self.Q_r, s)
+
+    def outputs(self, s: FloatArray) -> FloatArray:
+        """``y = C_r s`` (p,) (eq. (17))."""
+        return self.C_r @ s
