@@ -1,7 +1,8 @@
 """Tests of the guidance law of seed Section IV.C.3 / Fig. 12 (THEORY §9.4).
 
-References: plane geometry (tangent-chord angle, circle–circle intersection, Pythagoras at the square corners) and a
-kinematic unicycle flying the commanded turn rate, integrated exactly over each 0.2 s zero-order-hold step.
+References: plane geometry (tangent-chord angle, circle–circle intersection, Pythagoras at the square corners)
+and a kinematic unicycle flying the commanded turn rate, integrated exactly over each 0.2 s zero-order-hold
+step.
 """
 
 from __future__ import annotations
@@ -35,7 +36,10 @@ def _unicycle_step(position: np.ndarray, course: float, omega: float, dt: float)
 
 
 def _fly(path, position: np.ndarray, course: float, duration: float):
-    """Fly the ideal 'turn at ω_T' law; returns positions (n, 3), ω_T (n,), target arc lengths (n,), targets (n, 3)."""
+    """Fly the ideal 'turn at ω_T' law.
+
+    Returns positions (n, 3), ω_T (n,), target arc lengths (n,) and targets (n, 3).
+    """
     follower = PathFollower(path, guidance_radius=R_G, V_inf=V_INF, omega_limit=0.1)
     positions, omegas, target_params, targets = [], [], [], []
     for _ in range(int(round(duration / DT))):
@@ -90,8 +94,10 @@ def test_commanded_arc_is_tangent_to_course_and_passes_through_target() -> None:
 
 
 def test_turn_rate_limit_and_minimum_turn_radius() -> None:
-    """θ_T = 90° at d_T = R_g gives the tightest arc: radius R_g/2 = 100 m (ω = 2V/R_g = 0.122 rad/s unclipped);
-    the default limit clips it to 0.1 rad/s, and |ω_T| <= 0.1 for any geometry."""
+    """θ_T = 90° at d_T = R_g gives the tightest arc, radius R_g/2 = 100 m (ω = 2V/R_g = 0.122 rad/s).
+
+    The default limit clips it to 0.1 rad/s, and |ω_T| <= 0.1 for any geometry.
+    """
     position = np.zeros(3)
     abeam_left = np.array([-R_G, 0.0, 0.0])
     omega_free, _ = guidance_commands(position, 0.0, abeam_left, V_INF, omega_limit=np.inf)
@@ -124,12 +130,15 @@ def test_circle_target_is_ahead_on_path_at_guidance_radius(clockwise: bool) -> N
     for _ in range(20):
         polar = rng.uniform(-np.pi, np.pi)
         radial_error = rng.uniform(-80.0, 80.0)
-        position = np.array([*(centre + (1000.0 + radial_error) * np.array([np.cos(polar), np.sin(polar)])), 40.0])
+        position = np.array(
+            [*(centre + (1000.0 + radial_error) * np.array([np.cos(polar), np.sin(polar)])), 40.0]
+        )
         target = path.target_point(position, R_G)
         assert np.linalg.norm(target[:2] - centre) == pytest.approx(1000.0, rel=1e-12)
         assert np.linalg.norm(target[:2] - position[:2]) == pytest.approx(R_G, rel=1e-12)
         assert target[2] == 50.0
-        along = np.cross(position[:2] - centre, target[:2] - centre)  # > 0: counter-clockwise from the aircraft
+        radial, chord = position[:2] - centre, target[:2] - centre
+        along = radial[0] * chord[1] - radial[1] * chord[0]  # > 0: counter-clockwise from the aircraft
         assert np.sign(along) == (-1.0 if clockwise else 1.0)
 
 
@@ -138,17 +147,23 @@ def test_circle_fallback_when_farther_than_guidance_radius() -> None:
     i.e. polar angle 0.2 rad."""
     path = CirclePath(center_xy=(0.0, 0.0), radius=1000.0)
     target = path.target_point([1500.0, 0.0, 0.0], R_G)
-    np.testing.assert_allclose(target, [1000.0 * np.cos(0.2), 1000.0 * np.sin(0.2), 0.0], rtol=1e-14, atol=1e-10)
+    np.testing.assert_allclose(
+        target, [1000.0 * np.cos(0.2), 1000.0 * np.sin(0.2), 0.0], rtol=1e-14, atol=1e-10
+    )
 
 
 def test_square_target_turns_the_corner() -> None:
-    """1500 m square starting at the origin heading +y. 300 m before the first corner the target is 200 m ahead on
-    the same side; 100 m before it the target is on the next side √(200² − 100²) = 173.205 m past the corner."""
+    """1500 m square starting at the origin heading +y. 300 m before the first corner the target is 200 m
+    ahead on the same side; 100 m before it the target is on the next side √(200² − 100²) = 173.205 m past the
+    corner."""
     for clockwise, lateral in ((False, -1.0), (True, 1.0)):
         path = PolylinePath.square(1500.0, clockwise=clockwise)
         np.testing.assert_allclose(path.target_point([0.0, 1200.0, 0.0], R_G), [0.0, 1400.0, 0.0], atol=1e-9)
-        np.testing.assert_allclose(path.target_point([0.0, 1400.0, 0.0], R_G),
-                                   [lateral * np.sqrt(R_G**2 - 100.0**2), 1500.0, 0.0], atol=1e-9)
+        np.testing.assert_allclose(
+            path.target_point([0.0, 1400.0, 0.0], R_G),
+            [lateral * np.sqrt(R_G**2 - 100.0**2), 1500.0, 0.0],
+            atol=1e-9,
+        )
     path = PolylinePath.square(1500.0)
     assert path.length == pytest.approx(6000.0, rel=1e-15)
     # fallback: 300 m abeam of the first side -> closest point (0, 700) pushed 200 m along -> (0, 900)
@@ -178,7 +193,7 @@ def test_progress_is_monotone_when_the_aircraft_moves_back() -> None:
 
 
 def test_pure_pursuit_on_a_circle_flies_the_circle_exactly() -> None:
-    """From a point on the path, tangent to it, the commanded arc IS the path circle: ω_T = V/R = 0.0122 rad/s."""
+    """From a point on the path, tangent to it, the commanded arc IS the path circle: ω_T = V/R."""
     path = CirclePath(center_xy=(-1000.0, 0.0), radius=1000.0)
     positions, omegas, target_params, _ = _fly(path, np.zeros(3), 0.0, duration=100.0)
     np.testing.assert_allclose(omegas, V_INF / 1000.0, rtol=1e-9)
@@ -188,39 +203,40 @@ def test_pure_pursuit_on_a_circle_flies_the_circle_exactly() -> None:
 
 
 def test_unicycle_converges_to_a_1000_m_circle_from_a_heading_error() -> None:
-    """Start on the 1000 m circle with the course 30° off the tangent; after one lap (515 s) the horizontal
-    distance to the path stays below 5 m and the target arc length has grown monotonically past one lap."""
+    """Start on the 1000 m circle flying radially outward (course 90° off the tangent): the turn rate
+    saturates at 0.1 rad/s, and after one lap (515 s) the horizontal distance to the path stays below 5 m (the
+    circle is an attracting invariant set of the law, so the error keeps shrinking to round-off)."""
     path = CirclePath(center_xy=(-1000.0, 0.0), radius=1000.0)
-    positions, omegas, target_params, _ = _fly(path, np.zeros(3), np.deg2rad(-30.0), duration=800.0)
+    positions, omegas, target_params, _ = _fly(path, np.zeros(3), np.deg2rad(-90.0), duration=800.0)
     radial_error = np.abs(np.linalg.norm(positions[:, :2] - np.array([-1000.0, 0.0]), axis=1) - 1000.0)
-    assert radial_error.max() > 20.0  # the initial transient is real
+    assert radial_error.max() > 50.0  # the initial transient is real
     lap_steps = int(2 * np.pi * 1000.0 / V_INF / DT)
     assert radial_error[lap_steps:].max() < 5.0
+    assert radial_error[-1] < 1e-6
     assert np.all(np.abs(omegas) <= 0.1)
+    assert np.sum(np.abs(omegas) == 0.1) > 10  # the limit was active
     assert np.all(np.diff(target_params) >= 0.0) and target_params[-1] > path.length
 
 
 def test_unicycle_flies_the_1500_m_square_through_all_corners() -> None:
-    """One lap of the square (6000 m at 12.2 m/s ≈ 492 s): targets advance monotonically through every corner, the
-    turn rate saturates at 0.1 rad/s in the corners, and the aircraft re-acquires each side within 1 m."""
+    """One lap of the square (6000 m at 12.2 m/s ≈ 492 s): targets advance monotonically through every corner,
+    the aircraft cuts each corner moderately and is back on the next side (< 0.5 m) by the time the target
+    reaches the following corner."""
     path = PolylinePath.square(1500.0)
-    positions, omegas, target_params, targets = _fly(path, np.zeros(3), 0.0, duration=520.0)
+    positions, omegas, target_params, _ = _fly(path, np.zeros(3), 0.0, duration=520.0)
     assert np.all(np.abs(omegas) <= 0.1)
-    assert np.max(np.abs(omegas)) == pytest.approx(0.1, rel=1e-12)
-    assert np.all(np.diff(target_params) >= 0.0)
     steps = np.diff(target_params)
-    assert steps.max() < 3 * V_INF * DT  # no jumps: the target slides through the corners
+    assert np.all(steps >= 0.0)
+    # Largest target step: just after the target turns a corner, 200 m ahead of an aircraft that advances by
+    # V dt, it moves √(R_g² − (R_g − V dt)²) ≈ √(2 R_g V dt) = 31.2 m along the next side.
+    assert steps.max() < np.sqrt(2 * R_G * V_INF * DT) + V_INF * DT
     corners = path.vertex_arc_lengths[1:]
     assert target_params[-1] > corners[-1]  # passed all four corners (and the start) within one lap
-    side_x = np.array([0.0, -1500.0, -1500.0, 0.0])  # side k midpoints: x for sides 0, 2, y for sides 1, 3
-    midpoints = np.array([[0.0, 750.0], [-750.0, 1500.0], [-1500.0, 750.0], [-750.0, 0.0]])
-    for side, midpoint in enumerate(midpoints):
-        # the moment the target passes the side's midpoint the aircraft is 200 m behind it, on the side
-        index = int(np.argmin(np.linalg.norm(targets[:, :2] - midpoint, axis=1)))
-        if side % 2 == 0:
-            lateral_error = abs(positions[index, 0] - side_x[side])
-        else:
-            lateral_error = abs(positions[index, 1] - midpoint[1])
-        assert lateral_error < 1.0
-    cut = np.min(np.linalg.norm(positions[:, :2] - np.array([0.0, 1500.0]), axis=1))
-    assert 20.0 < cut < 120.0  # the first corner is cut (turn radius V/0.1 = 122 m), but not by much
+    path_distance = np.array([path.locate(position, R_G).closest_distance for position in positions])
+    for corner in corners:
+        index = int(np.argmin(np.abs(target_params - corner)))
+        assert abs(target_params[index] - corner) < V_INF * DT
+        assert path_distance[index] < 0.5
+    assert (
+        20.0 < path_distance.max() < 100.0
+    )  # corners are cut (turn radius >= V/0.1 = 122 m), but not by much

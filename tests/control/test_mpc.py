@@ -50,7 +50,9 @@ def _random_spd(rng: np.random.Generator, n: int) -> np.ndarray:
 
 def test_paper_weights_match_seed_section_iv_c2() -> None:
     weights = MPCWeights.paper()
-    np.testing.assert_allclose(np.diag(weights.W1), 20 * np.array([1, 1, 1, 1, 10, 1, 1, 1, 1, 10]), rtol=1e-15)
+    np.testing.assert_allclose(
+        np.diag(weights.W1), 20 * np.array([1, 1, 1, 1, 10, 1, 1, 1, 1, 10]), rtol=1e-15
+    )
     np.testing.assert_allclose(np.diag(weights.W2), np.array([1, 1, 0.1, 0.1, 1, 0.1]) / 3, rtol=1e-15)
     np.testing.assert_allclose(np.diag(weights.W3), 3 * np.array([20, 20, 0.05, 0.05, 20, 0.05]), rtol=1e-15)
     np.testing.assert_allclose(weights.W4, 300 * weights.W1, rtol=1e-15)
@@ -113,10 +115,15 @@ def _finite_difference_gradient(problem: dict, U: np.ndarray, step: float = 1e-3
 
 
 def test_condensed_gradient_matches_literal_cost(random_problem: dict) -> None:
-    """∇J(U) = 2(𝓗U + g) of the condensed form equals finite differences of the literal cost (21a), 1e-6 rel."""
+    """∇J(U) = 2(𝓗U + g) of the condensed form equals central differences of the literal cost (21a).
+
+    Tolerance 1e-6 relative (central differences are exact for a quadratic up to round-off).
+    """
     qp = random_problem["qp"]
     U = random_problem["rng"].standard_normal((qp.horizon, N_INPUTS))
-    g = qp.gradient(random_problem["s_T"], random_problem["Y_ref"], random_problem["U_ref"], random_problem["u_prev"])
+    g = qp.gradient(
+        random_problem["s_T"], random_problem["Y_ref"], random_problem["U_ref"], random_problem["u_prev"]
+    )
     analytic = 2.0 * (qp.hessian @ U.ravel() + g)
     numeric = _finite_difference_gradient(random_problem, U)
     assert np.linalg.norm(numeric - analytic) <= 1e-6 * np.linalg.norm(analytic)
@@ -147,8 +154,12 @@ def test_constant_references_broadcast_and_default_to_zero(random_problem: dict)
     y_ref = random_problem["Y_ref"][0]
     u_ref = random_problem["U_ref"][0]
     held = qp.solve(random_problem["s_T"], y_ref, u_ref, None)
-    tiled = qp.solve(random_problem["s_T"], np.tile(y_ref, (qp.horizon, 1)), np.tile(u_ref, (qp.horizon, 1)),
-                     np.zeros(N_INPUTS))
+    tiled = qp.solve(
+        random_problem["s_T"],
+        np.tile(y_ref, (qp.horizon, 1)),
+        np.tile(u_ref, (qp.horizon, 1)),
+        np.zeros(N_INPUTS),
+    )
     np.testing.assert_allclose(held, tiled, rtol=1e-14, atol=1e-14)
     with pytest.raises(ValueError):
         qp.solve(random_problem["s_T"], np.zeros((qp.horizon - 1, N_OUTPUTS)))
@@ -170,14 +181,17 @@ def test_first_step_gain_equals_discrete_lqr_with_riccati_terminal_weight(H: int
     assert np.linalg.norm(state_gain + K_lqr) <= 1e-8 * np.linalg.norm(K_lqr)
     assert np.all(previous_input_gain == 0.0)
     s_T = rng.standard_normal(6)
-    np.testing.assert_allclose(qp.solve(s_T)[0], -K_lqr @ s_T, rtol=1e-8, atol=1e-8 * np.abs(K_lqr @ s_T).max())
+    np.testing.assert_allclose(
+        qp.solve(s_T)[0], -K_lqr @ s_T, rtol=1e-8, atol=1e-8 * np.abs(K_lqr @ s_T).max()
+    )
 
 
 def test_linear_mpc_with_paper_weights_stabilises_unstable_plant() -> None:
     """Closed loop of the linear MPC (H = 15, Δt = 0.2 s, paper weights) on the open-loop-unstable plant.
 
-    The MPC law is linear, ν_T = K_s s_T + K_u u_{T-1}, so the closed loop on (s, u_prev) has the transition matrix
-    [[A + B K_s, B K_u], [K_s, K_u]]; its spectral radius must be < 1 and the controller object must reproduce it.
+    The MPC law is linear, ν_T = K_s s_T + K_u u_{T-1}, so the closed loop on (s, u_prev) has the transition
+    matrix [[A + B K_s, B K_u], [K_s, K_u]]; its spectral radius must be < 1 and the controller object must
+    reproduce it.
     """
     A, B, C = _unstable_plant()
     assert np.max(np.abs(np.linalg.eigvals(A))) > 1.01  # open loop unstable: exp(0.06 Δt) = 1.012
@@ -200,12 +214,14 @@ def test_linear_mpc_with_paper_weights_stabilises_unstable_plant() -> None:
         state = A @ state + B @ u
         augmented = closed_loop @ augmented
     np.testing.assert_allclose(np.concatenate([state, controller.u_prev]), augmented, rtol=1e-9, atol=1e-12)
-    assert np.linalg.norm(state) < 1e-10 * np.linalg.norm(np.ones(6))  # ρ = 0.76 for this plant: 0.76^200 ≈ 1e-23
+    assert np.linalg.norm(state) < 1e-10 * np.linalg.norm(
+        np.ones(6)
+    )  # ρ = 0.76 for this plant: 0.76^200 ≈ 1e-23
     assert len(calls) == 1 and np.all(calls[0] == 0.0)  # linear MPC: model built once, at trim
 
 
 def test_model_updating_mpc_relinearises_every_step() -> None:
-    """update=True calls model_at(s_T) once per step and solves the QP of that model with u_{T-1} = last input."""
+    """update=True calls model_at(s_T) once per step and solves that model's QP with u_{T-1} = last input."""
     A, B, C = _unstable_plant()
     weights = MPCWeights.paper()
     calls: list[np.ndarray] = []
@@ -224,8 +240,9 @@ def test_model_updating_mpc_relinearises_every_step() -> None:
         u = controller.step(state, y_ref)
         assert len(calls) == step + 1
         np.testing.assert_array_equal(calls[-1], state)
-        expected = condensed_qp(A + 0.01 * np.outer(state, state), B, C, weights, 15).solve(state, y_ref, None,
-                                                                                             u_prev)[0]
+        expected = condensed_qp(A + 0.01 * np.outer(state, state), B, C, weights, 15).solve(
+            state, y_ref, None, u_prev
+        )[0]
         np.testing.assert_allclose(u, expected, rtol=1e-12, atol=1e-12)
         u_prev = u
         state = A @ state + B @ u
@@ -236,7 +253,8 @@ def test_model_updating_mpc_relinearises_every_step() -> None:
 def test_mpc_cost_counts_terminal_and_rate_terms() -> None:
     """Hand-checkable scalar case: A = B = C = 1, H = 2, s_T = 0, U = (1, 2), u_prev = 0.5.
 
-    ξ = (1, 3); J = W1·1² + W4·3² + W2(1² + 2²) + W3(0.5² + 1²) = 2 + 45 + 15 + 8.75 = 70.75 for W = (2, 3, 7, 5).
+    With (W1, W2, W3, W4) = (2, 3, 7, 5): ξ = (1, 3) and
+    J = W1·1² + W4·3² + W2(1² + 2²) + W3(0.5² + 1²) = 2 + 45 + 15 + 8.75 = 70.75.
     """
     weights = MPCWeights(W1=[[2.0]], W2=[[3.0]], W3=[[7.0]], W4=[[5.0]])
     J = mpc_cost([[1.0]], [[1.0]], [[1.0]], weights, [[1.0], [2.0]], [0.0], None, None, [0.5])

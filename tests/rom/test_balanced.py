@@ -27,7 +27,7 @@ def rotation_block(real: float, imag: float) -> np.ndarray:
 def random_system(
     seed: int, n: int = 40, unstable: bool = True, n_inputs: int = 3, n_outputs: int = 4
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Random (A, B, C) with prescribed eigenvalues in a random (non-orthogonal) basis; returns A, B, C, eigenvalues."""
+    """Random (A, B, C) with prescribed eigenvalues in a random non-orthogonal basis."""
     rng = np.random.default_rng(seed)
     blocks = []
     if unstable:
@@ -90,7 +90,7 @@ def test_projection_is_right_inverse_and_keeps_unstable_poles(unstable_system, n
     np.testing.assert_allclose(rom.R @ rom.R_pinv, np.eye(n_states), atol=1e-10)
     assert rom.n_unstable == 5
     assert max_distance_to_set(rom.poles, UNSTABLE_EIGENVALUES) < 1e-8
-    # The balanced block is decoupled from the unstable one and stays stable (truncated balanced stable system).
+    # The balanced block is decoupled from the unstable one and stays stable (truncated balanced system).
     assert (
         np.abs(rom.A_r[:5, 5:]).max(initial=0.0) < 1e-10 and np.abs(rom.A_r[5:, :5]).max(initial=0.0) < 1e-10
     )

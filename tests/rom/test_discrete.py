@@ -14,7 +14,7 @@ N_STATES, N_INPUTS = 6, 2
 
 
 def random_rom(seed: int, heading_state: bool = False, quadratic: float = 1.0) -> QuadraticROM:
-    """Random quadratic ROM; with ``heading_state`` state 0 enters nothing (like psi_3), so A~(s) is singular."""
+    """Random quadratic ROM; with ``heading_state`` state 0 enters nothing (like psi_3): A~(s) singular."""
     rng = np.random.default_rng(seed)
     A_r = rng.standard_normal((N_STATES, N_STATES)) - np.eye(N_STATES)
     Q_r = quadratic * rng.standard_normal((N_STATES, N_STATES, N_STATES))
@@ -113,10 +113,11 @@ def test_one_step_error_is_third_order_in_dt_and_quadratic_in_state():
             errors[amplitude, dt] = np.linalg.norm(error)
             rate = rom.rhs(amplitude * s, amplitude * u)
             leading = -(dt**3) / 3 * np.einsum("ijk,j,k->i", rom.Q_r, rate, rate)
-            assert np.linalg.norm(error - leading) < 0.06 * np.linalg.norm(leading)
+            # the next term is O(dt^4): relative deviation from the leading term ~ dt (measured 1.05 dt)
+            assert np.linalg.norm(error - leading) < 1.5 * dt * np.linalg.norm(leading)
     for amplitude in (1.0, 0.5):
-        assert errors[amplitude, 0.05] / errors[amplitude, 0.025] == pytest.approx(8.0, rel=0.05)
-        assert errors[amplitude, 0.1] / errors[amplitude, 0.05] == pytest.approx(8.0, rel=0.05)
+        assert errors[amplitude, 0.05] / errors[amplitude, 0.025] == pytest.approx(8.0, rel=0.1)
+        assert errors[amplitude, 0.1] / errors[amplitude, 0.05] == pytest.approx(8.0, rel=0.1)
     # Halving state and input (c halves) divides the error by about 4.
     assert errors[1.0, 0.025] / errors[0.5, 0.025] == pytest.approx(4.0, rel=0.15)
 

@@ -115,7 +115,7 @@ def test_reduced_tensor_equals_brute_force_projection(vectorised):
 
 
 def test_column_normalisation_makes_h_relative():
-    """Columns of norm 1e3 with h = 1e-3: normalisation keeps the quartic error O(h^2); naive polarisation does not."""
+    """Columns of norm 1e3, h=1e-3: normalisation keeps the quartic error O(h^2), naive polarisation not."""
     model = PolynomialModel(seed=7, quartic=1.0)
     R, R_pinv = random_projection(seed=8, column_scales=np.full(N_REDUCED, 1e3))
     expected = brute_force_reduced_tensor(model.Q, R, R_pinv)
@@ -136,7 +136,7 @@ def test_column_normalisation_makes_h_relative():
 
 
 def test_state_scaling_of_reduced_tensor():
-    """With scale s the steps are h * s in physical units; for a polynomial with cubic terms the result is exact."""
+    """With scale s the steps are h * s in physical units; with only cubic extra terms the result is exact."""
     model = PolynomialModel(seed=9)
     R, R_pinv = random_projection(seed=10, column_scales=np.ones(N_REDUCED))
     scale = np.geomspace(1e-2, 1e2, N_FULL)

@@ -91,7 +91,9 @@ def test_h_matrix_identities() -> None:
     np.testing.assert_array_equal(h_matrix(np.zeros(3)), np.eye(3))
 
 
-@pytest.mark.parametrize("angle", [0.0, 1e-10, 1e-7, 1e-3, 0.5, 2.0, 3.1, np.pi - 1e-6, np.pi - 1e-9, np.pi - 1e-12])
+@pytest.mark.parametrize(
+    "angle", [0.0, 1e-10, 1e-7, 1e-3, 0.5, 2.0, 3.1, np.pi - 1e-6, np.pi - 1e-9, np.pi - 1e-12]
+)
 def test_log_exp_round_trip(angle: float) -> None:
     rng = np.random.default_rng(RNG_SEED + 3)
     theta = angle * _random_unit_vectors(rng, 6)
@@ -173,14 +175,20 @@ def test_elementary_rotations_are_right_handed() -> None:
     np.testing.assert_allclose(elementary_rotation("z", quarter) @ e1, e2, atol=1e-16)
     angles = np.array([-2.0, 0.3, 1.7])
     for axis, unit in zip((0, 1, 2), np.eye(3), strict=True):
-        np.testing.assert_allclose(elementary_rotation(axis, angles), exp_so3(angles[:, None] * unit), atol=1e-15)
+        np.testing.assert_allclose(
+            elementary_rotation(axis, angles), exp_so3(angles[:, None] * unit), atol=1e-15
+        )
     with pytest.raises(ValueError):
         elementary_rotation("w", 0.1)  # type: ignore[arg-type]
 
 
 def _random_euler(rng: np.random.Generator, n: int) -> np.ndarray:
     return np.stack(
-        [rng.uniform(-np.pi, np.pi, n), rng.uniform(-np.pi / 2 + 1e-3, np.pi / 2 - 1e-3, n), rng.uniform(-np.pi, np.pi, n)],
+        [
+            rng.uniform(-np.pi, np.pi, n),
+            rng.uniform(-np.pi / 2 + 1e-3, np.pi / 2 - 1e-3, n),
+            rng.uniform(-np.pi, np.pi, n),
+        ],
         axis=1,
     )
 
@@ -189,8 +197,10 @@ def test_euler_zyx_round_trip_and_definition() -> None:
     rng = np.random.default_rng(RNG_SEED + 8)
     psi = _random_euler(rng, 500)
     T_r = matrix_from_euler_zyx(psi)
-    product = elementary_rotation("z", psi[:, 2]) @ elementary_rotation("y", psi[:, 1]) @ elementary_rotation(
-        "x", psi[:, 0]
+    product = (
+        elementary_rotation("z", psi[:, 2])
+        @ elementary_rotation("y", psi[:, 1])
+        @ elementary_rotation("x", psi[:, 0])
     )
     np.testing.assert_allclose(T_r, product, atol=1e-15)
     np.testing.assert_allclose(euler_zyx_from_matrix(T_r), psi, atol=1e-12)
@@ -200,10 +210,14 @@ def test_euler_zyx_round_trip_and_definition() -> None:
     g = 9.80665
     s1, c1, s2, c2 = np.sin(psi[:, 0]), np.cos(psi[:, 0]), np.sin(psi[:, 1]), np.cos(psi[:, 1])
     np.testing.assert_allclose(
-        np.einsum("nji,j->ni", T_r, np.array([0.0, 0.0, -g])), -g * np.stack([-s2, s1 * c2, c1 * c2], 1), atol=1e-14
+        np.einsum("nji,j->ni", T_r, np.array([0.0, 0.0, -g])),
+        -g * np.stack([-s2, s1 * c2, c1 * c2], 1),
+        atol=1e-14,
     )
     # a pure pitch psi1 about x tilts the forward axis e2 up: R1(psi1) e2 = (0, c1, s1)
-    np.testing.assert_allclose(matrix_from_euler_zyx([0.2, 0.0, 0.0]) @ np.eye(3)[1], [0, np.cos(0.2), np.sin(0.2)])
+    np.testing.assert_allclose(
+        matrix_from_euler_zyx([0.2, 0.0, 0.0]) @ np.eye(3)[1], [0, np.cos(0.2), np.sin(0.2)]
+    )
 
 
 def test_euler_rate_matrix_against_finite_differences() -> None:
@@ -213,12 +227,20 @@ def test_euler_rate_matrix_against_finite_differences() -> None:
     psi = _random_euler(rng, 50) * np.array([1.0, 0.9, 1.0])
     psi_dot = rng.normal(size=(50, 3))
     step = 1e-5
-    T_dot = (matrix_from_euler_zyx(psi + step * psi_dot) - matrix_from_euler_zyx(psi - step * psi_dot)) / (2 * step)
+    T_dot = (matrix_from_euler_zyx(psi + step * psi_dot) - matrix_from_euler_zyx(psi - step * psi_dot)) / (
+        2 * step
+    )
     body_rate = unskew(np.swapaxes(matrix_from_euler_zyx(psi), 1, 2) @ T_dot)
-    np.testing.assert_allclose(np.einsum("nij,nj->ni", euler_rate_matrix(psi), body_rate), psi_dot, rtol=0, atol=1e-8)
-    np.testing.assert_allclose(np.einsum("nij,nj->ni", euler_body_rate_matrix(psi), psi_dot), body_rate, atol=1e-8)
     np.testing.assert_allclose(
-        euler_rate_matrix(psi) @ euler_body_rate_matrix(psi), np.broadcast_to(np.eye(3), (50, 3, 3)), atol=1e-12
+        np.einsum("nij,nj->ni", euler_rate_matrix(psi), body_rate), psi_dot, rtol=0, atol=1e-8
+    )
+    np.testing.assert_allclose(
+        np.einsum("nij,nj->ni", euler_body_rate_matrix(psi), psi_dot), body_rate, atol=1e-8
+    )
+    np.testing.assert_allclose(
+        euler_rate_matrix(psi) @ euler_body_rate_matrix(psi),
+        np.broadcast_to(np.eye(3), (50, 3, 3)),
+        atol=1e-12,
     )
 
 

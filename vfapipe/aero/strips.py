@@ -145,6 +145,8 @@ def strip_directions(
     tangent = _normalised(forward, "the flight direction is (nearly) along the beam axis")
     normal_raw = normal_source - np.sum(normal_source * tangent, axis=1, keepdims=True) * tangent
     normal = _normalised(normal_raw, "the lift-normal source axis is (nearly) along the beam axis or t")
+    # second Gram-Schmidt pass: removes the round-off left by cancellation when the source is close to t
+    normal = _normalised(normal - np.sum(normal * tangent, axis=1, keepdims=True) * tangent, "round-off")
     return tangent, normal, np.cross(tangent, normal)
 
 

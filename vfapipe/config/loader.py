@@ -503,11 +503,11 @@ def _to_list(item_type: Any, value: Any, path: str, meta: Mapping[str, Any]) -> 
     if length is not None and len(value) != length:
         if is_matrix:
             message = f"expected a {length}x{length} matrix ({length} rows), got {len(value)} rows"
+            hint = f"give {length} rows of {length} numbers"
         else:
             message = f"expected {length} numbers, got {len(value)}"
-        raise ConfigError(
-            path, message, f"write [{', '.join(['...'] * min(length, 3))}{', ...' * (length > 3)}]"
-        )
+            hint = "write [" + ", ".join(["..."] * length) + "]"
+        raise ConfigError(path, message, hint)
     return [_convert(item_type, item, _join_index(path, i), meta) for i, item in enumerate(value)]
 
 
@@ -567,12 +567,15 @@ def node_names_of(cfg: ModelConfig) -> list[str]:
     return names
 
 
-def _did_you_mean(name: str, known: Sequence[str]) -> str:
+def _did_you_mean(name: str, known: Sequence[str], kind: str) -> str:
+    """Hint for an unknown reference: the closest known name, else the known names of that kind."""
     close = difflib.get_close_matches(name, list(known), n=1)
     if close:
         return f"did you mean '{close[0]}'?"
+    if not known:
+        return f"no {kind}s are defined"
     shown = ", ".join(f"'{k}'" for k in list(known)[:12])
-    return f"known names: {shown}" if known else "none are defined"
+    return f"use one of {shown}" + (", ..." if len(known) > 12 else "")
 
 
 def _check_square_matrix(matrix: np.ndarray, path: str, *, definite: bool) -> None:
@@ -747,7 +750,7 @@ def validate_model(cfg: ModelConfig) -> None:
             raise ConfigError(
                 f"{path}.start",
                 f"node '{seg.start}' is not defined before this segment",
-                _did_you_mean(seg.start, list(node_owner))
+                _did_you_mean(seg.start, list(node_owner), "node")
                 + " (start at the root or a node of an earlier segment)",
             )
         _check_geometry(seg, path)
@@ -757,7 +760,7 @@ def validate_model(cfg: ModelConfig) -> None:
                 raise ConfigError(
                     f"{path}.section",
                     f"unknown section '{seg.section}'",
-                    _did_you_mean(seg.section, list(structure.sections))
+                    _did_you_mean(seg.section, list(structure.sections), "section")
                     + " (define it under structure.sections)",
                 )
         else:
@@ -792,7 +795,9 @@ def validate_model(cfg: ModelConfig) -> None:
     boundary = structure.boundary
     if boundary.node is not None and boundary.node not in node_owner:
         raise ConfigError(
-            "structure.boundary.node", f"unknown node '{boundary.node}'", _did_you_mean(boundary.node, nodes)
+            "structure.boundary.node",
+            f"unknown node '{boundary.node}'",
+            _did_you_mean(boundary.node, nodes, "node"),
         )
     if boundary.kind == "free" and all(seg.rigid for seg in structure.segments):
         raise ConfigError(
@@ -803,7 +808,7 @@ def validate_model(cfg: ModelConfig) -> None:
     for name, mass in cfg.masses.items():
         if mass.node not in node_owner:
             raise ConfigError(
-                f"masses.{name}.node", f"unknown node '{mass.node}'", _did_you_mean(mass.node, nodes)
+                f"masses.{name}.node", f"unknown node '{mass.node}'", _did_you_mean(mass.node, nodes, "node")
             )
         inertia = np.asarray(mass.inertia_kgm2, dtype=float)
         if inertia.ndim == 1 and np.any(inertia < 0.0):
@@ -815,12 +820,14 @@ def validate_model(cfg: ModelConfig) -> None:
     for i, load in enumerate(cfg.loads):
         if load.node not in node_owner:
             raise ConfigError(
-                f"loads[{i}].node", f"unknown node '{load.node}'", _did_you_mean(load.node, nodes)
+                f"loads[{i}].node", f"unknown node '{load.node}'", _did_you_mean(load.node, nodes, "node")
             )
     for name, engine in cfg.engines.items():
         if engine.node not in node_owner:
             raise ConfigError(
-                f"engines.{name}.node", f"unknown node '{engine.node}'", _did_you_mean(engine.node, nodes)
+                f"engines.{name}.node",
+                f"unknown node '{engine.node}'",
+                _did_you_mean(engine.node, nodes, "node"),
             )
         if engine.direction is not None and float(np.linalg.norm(engine.direction)) == 0.0:
             raise ConfigError(
@@ -831,14 +838,16 @@ def validate_model(cfg: ModelConfig) -> None:
         for flap in channel.flaps:
             if flap not in flap_owner:
                 raise ConfigError(
-                    f"{path}.flaps.{flap}", f"unknown flap '{flap}'", _did_you_mean(flap, list(flap_owner))
+                    f"{path}.flaps.{flap}",
+                    f"unknown flap '{flap}'",
+                    _did_you_mean(flap, list(flap_owner), "flap"),
                 )
         for engine_name in channel.engines:
             if engine_name not in cfg.engines:
                 raise ConfigError(
                     f"{path}.engines.{engine_name}",
                     f"unknown engine '{engine_name}'",
-                    _did_you_mean(engine_name, list(cfg.engines)),
+                    _did_you_mean(engine_name, list(cfg.engines), "engine"),
                 )
         if not channel.flaps and not channel.engines:
             raise ConfigError(

@@ -176,9 +176,13 @@ class SegmentConfig:
     start: str = option("Name of the node the segment starts from (branches may start at any node).")
     n_elements: int = option("Number of straight beam elements.", min=1)
     section: str | SectionConfig = option("Name of an entry of `structure.sections` or an inline section.")
-    length: float | None = option("Length along the reference line.", None, unit="m", min=0.0, exclusive_min=True)
+    length: float | None = option(
+        "Length along the reference line.", None, unit="m", min=0.0, exclusive_min=True
+    )
     direction: list[float] | None = option("Direction vector (body axes); normalised.", None, length=3)
-    end: list[float] | None = option("End point (body axes); gives direction and length.", None, unit="m", length=3)
+    end: list[float] | None = option(
+        "End point (body axes); gives direction and length.", None, unit="m", length=3
+    )
     side: Literal["right", "left"] | None = option(
         "With dihedral_deg/sweep_deg: which wing the angles refer to.", None
     )
@@ -226,7 +230,9 @@ class StructureConfig:
 
     boundary: BoundaryConfig = option("Boundary condition.")
     segments: list[SegmentConfig] = option("Beam segments, each starting at an already defined node.")
-    sections: dict[str, SectionConfig] = option("Named sections referenced by segments.", default_factory=dict)
+    sections: dict[str, SectionConfig] = option(
+        "Named sections referenced by segments.", default_factory=dict
+    )
     root: RootConfig = option("Root node.", default_factory=RootConfig)
 
 
@@ -263,7 +269,10 @@ class PointLoadConfig:
         default_factory=lambda: [0.0, 0.0, 0.0],
     )
     moment_Nm: list[float] = option(
-        "Moment, in the same axes as the force.", unit="N m", length=3, default_factory=lambda: [0.0, 0.0, 0.0]
+        "Moment, in the same axes as the force.",
+        unit="N m",
+        length=3,
+        default_factory=lambda: [0.0, 0.0, 0.0],
     )
 
 
@@ -294,7 +303,9 @@ class ChannelConfig:
     """An input channel (seed Table 2) as a linear mixture of flaps and engines."""
 
     unit: Literal["rad", "N"] = option("'rad' for flap channels, 'N' for thrust channels.")
-    flaps: dict[str, float] = option("Flap name -> gain (rad of flap per rad of channel).", default_factory=dict)
+    flaps: dict[str, float] = option(
+        "Flap name -> gain (rad of flap per rad of channel).", default_factory=dict
+    )
     engines: dict[str, float] = option("Engine name -> gain (N per N of channel).", default_factory=dict)
 
 
@@ -302,7 +313,9 @@ class ChannelConfig:
 class ModesConfig:
     """Normal-mode analysis settings."""
 
-    n_modes: int = option("Number of modes kept (rigid ones included); capped at the FE DOF count.", 60, min=1)
+    n_modes: int = option(
+        "Number of modes kept (rigid ones included); capped at the FE DOF count.", 60, min=1
+    )
 
 
 @dataclass(frozen=True)
@@ -316,5 +329,7 @@ class ModelConfig:
     loads: list[PointLoadConfig] = option("Static point loads.", default_factory=list)
     engines: dict[str, EngineConfig] = option("Engines by name.", default_factory=dict)
     flight: FlightConfig = option("Flight condition.", default_factory=FlightConfig)
-    inputs: dict[str, ChannelConfig] = option("Control input channels by name (Table 2).", default_factory=dict)
+    inputs: dict[str, ChannelConfig] = option(
+        "Control input channels by name (Table 2).", default_factory=dict
+    )
     modes: ModesConfig = option("Normal-mode settings.", default_factory=ModesConfig)

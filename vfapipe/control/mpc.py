@@ -1,17 +1,18 @@
 """Condensed unconstrained MPC of eq. (21) with optional model re-linearisation (THEORY §9.2–§9.3).
 
-The module is model-independent: it receives the discrete matrices (A, B) of the internal model (eq. 20) and the
-output matrix C = S_rC. At control step T the decision variable is U = (ν_T; …; ν_{T+H-1}) and the cost (21a) is
+The module is model-independent: it receives the discrete matrices (A, B) of the internal model (eq. 20) and
+the output matrix C = S_rC. At control step T the decision variable is U = (ν_T; …; ν_{T+H-1}) and the cost
+(21a) is
 
     J(U) = Σ_{i=T+1}^{T+H-1} ||C ξ_i − y_ref(i)||²_{W1} + ||C ξ_{T+H} − y_ref(T+H)||²_{W4}
          + Σ_{i=T}^{T+H-1} ||ν_i − u_ref(i)||²_{W2} + ||ν_i − ν_{i-1}||²_{W3},
 
-subject to ξ_{i+1} = A ξ_i + B ν_i (21b), ξ_T = s_T (21c) and ν_{T-1} = u_{T-1} (21d). The i = T output term of (21a)
-does not depend on U and is dropped. Without constraints the minimiser is U* = −𝓗⁻¹ g (THEORY §9.2), where
-J(U) = Uᵀ𝓗U + 2gᵀU + const.
+subject to ξ_{i+1} = A ξ_i + B ν_i (21b), ξ_T = s_T (21c) and ν_{T-1} = u_{T-1} (21d). The i = T output term
+of (21a) does not depend on U and is dropped. Without constraints the minimiser is U* = −𝓗⁻¹ g (THEORY §9.2),
+where J(U) = Uᵀ𝓗U + 2gᵀU + const.
 
-Array conventions: n_x states, n_u inputs, n_y outputs, H horizon steps; horizon sequences are (H, n) arrays with
-row k holding step T+1+k for outputs and T+k for inputs.
+Array conventions: n_x states, n_u inputs, n_y outputs, H horizon steps; horizon sequences are (H, n) arrays
+with row k holding step T+1+k for outputs and T+k for inputs.
 """
 
 from __future__ import annotations
@@ -71,8 +72,8 @@ class MPCWeights:
 def prediction_matrices(A: ArrayLike, B: ArrayLike, H: int) -> tuple[FloatArray, FloatArray]:
     """Stacked predictions X = calA s_T + calB U of (21b) (THEORY §9.2).
 
-    A (n_x, n_x), B (n_x, n_u) -> calA (H n_x, n_x) with blocks A^k, k = 1..H, and calB (H n_x, H n_u), block lower
-    triangular with block (k, l) = A^{k-l} B for l <= k (k, l = 1..H), so that block row k is ξ_{T+k}.
+    A (n_x, n_x), B (n_x, n_u) -> calA (H n_x, n_x) with blocks A^k, k = 1..H, and calB (H n_x, H n_u), block
+    lower triangular with block (k, l) = A^{k-l} B for l <= k (k, l = 1..H), so that block row k is ξ_{T+k}.
     """
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
@@ -116,10 +117,10 @@ def mpc_cost(
     U_ref: ArrayLike | None = None,
     u_prev: ArrayLike | None = None,
 ) -> float:
-    """Cost (21a) evaluated literally by forward simulation of (21b)–(21d) (reference implementation for tests).
+    """Cost (21a) evaluated literally by forward simulation of (21b)–(21d) (reference for tests).
 
-    U (H, n_u), s_T (n_x,), Y_ref (H, n_y) for outputs T+1..T+H, U_ref (H, n_u), u_prev (n_u,); the constant i = T
-    output term is excluded, as in the condensed problem.
+    U (H, n_u), s_T (n_x,), Y_ref (H, n_y) for outputs T+1..T+H, U_ref (H, n_u), u_prev (n_u,); the constant
+    i = T output term is excluded, as in the condensed problem.
     """
     A, B, C = (np.asarray(M, dtype=float) for M in (A, B, C))
     U = np.asarray(U, dtype=float)
@@ -130,7 +131,9 @@ def mpc_cost(
     previous_input = np.zeros(n_u) if u_prev is None else np.asarray(u_prev, dtype=float)
     total = 0.0
     for i in range(H):
-        total += _quadratic_form(U[i] - U_ref[i], weights.W2) + _quadratic_form(U[i] - previous_input, weights.W3)
+        total += _quadratic_form(U[i] - U_ref[i], weights.W2) + _quadratic_form(
+            U[i] - previous_input, weights.W3
+        )
         state = A @ state + B @ U[i]
         output_weight = weights.W4 if i == H - 1 else weights.W1
         total += _quadratic_form(C @ state - Y_ref[i], output_weight)
@@ -142,9 +145,12 @@ def mpc_cost(
 class CondensedMPC:
     """Condensed QP of eq. (21) for one internal model (THEORY §9.2).
 
-    hessian (H n_u, H n_u) = calBᵀ calCᵀ W̄ calC calB + W̄2 + Dᵀ W̄3 D and its lower Cholesky factor; the linear term is
-    g = state_to_gradient s_T + output_ref_to_gradient vec(Y_ref) + input_ref_to_gradient vec(U_ref)
-        + previous_input_to_gradient u_prev,
+    hessian (H n_u, H n_u) = calBᵀ calCᵀ W̄ calC calB + W̄2 + Dᵀ W̄3 D and its lower Cholesky factor; the
+    linear term is
+
+        g = state_to_gradient s_T + output_ref_to_gradient vec(Y_ref) + input_ref_to_gradient vec(U_ref)
+            + previous_input_to_gradient u_prev,
+
     so a solve costs four matrix-vector products and one triangular solve pair.
     """
 
@@ -196,8 +202,8 @@ class CondensedMPC:
     ) -> FloatArray:
         """Optimal input sequence U* (H, n_u) of eq. (21).
 
-        s_T (n_x,); Y_ref (H, n_y) = y_ref(T+1..T+H | T) or (n_y,) held constant; U_ref (H, n_u) = u_ref(T..T+H-1 | T)
-        or (n_u,); u_prev (n_u,) = u_{T-1} of (21d). None means zero (trim).
+        s_T (n_x,); Y_ref (H, n_y) = y_ref(T+1..T+H | T) or (n_y,) held constant; U_ref (H, n_u) =
+        u_ref(T..T+H-1 | T) or (n_u,); u_prev (n_u,) = u_{T-1} of (21d). None means zero (trim).
         """
         gradient = self.gradient(s_T, Y_ref, U_ref, u_prev)
         return -cho_solve(self.hessian_cholesky, gradient).reshape(self.horizon, self.n_inputs)
@@ -210,24 +216,28 @@ class CondensedMPC:
         U_ref: ArrayLike | None = None,
         u_prev: ArrayLike | None = None,
     ) -> float:
-        """Cost (21a) of the input sequence U (H, n_u) by literal forward simulation (see :func:`mpc_cost`)."""
+        """Cost (21a) of the input sequence U (H, n_u) by literal forward simulation (:func:`mpc_cost`)."""
         return mpc_cost(self.A, self.B, self.C, self.weights, U, s_T, Y_ref, U_ref, u_prev)
 
     def first_step_gains(self) -> tuple[FloatArray, FloatArray]:
-        """Gains (K_s (n_u, n_x), K_u (n_u, n_u)) of the applied input ν_T* = K_s s_T + K_u u_{T-1} at zero references."""
+        """Gains K_s (n_u, n_x), K_u (n_u, n_u) of the applied input ν_T* = K_s s_T + K_u u_{T-1}.
+
+        Valid at zero references; with references the law adds a feed-forward term (see :meth:`solve`).
+        """
         n_u = self.n_inputs
-        first_rows = -cho_solve(self.hessian_cholesky, np.hstack([self.state_to_gradient,
-                                                                  self.previous_input_to_gradient]))[:n_u]
+        first_rows = -cho_solve(
+            self.hessian_cholesky, np.hstack([self.state_to_gradient, self.previous_input_to_gradient])
+        )[:n_u]
         n_x = self.A.shape[0]
         return first_rows[:, :n_x], first_rows[:, n_x:]
 
 
 def condensed_qp(A: ArrayLike, B: ArrayLike, C: ArrayLike, weights: MPCWeights, H: int) -> CondensedMPC:
-    """Build the condensed QP of eq. (21) for A (n_x, n_x), B (n_x, n_u), C (n_y, n_x) and horizon H (THEORY §9.2).
+    """Condensed QP of eq. (21) for A (n_x, n_x), B (n_x, n_u), C (n_y, n_x) and horizon H (THEORY §9.2).
 
-    Output weights W̄ = blockdiag(W1, …, W1, W4) on outputs T+1..T+H, W̄2 = I_H ⊗ W2, W̄3 = I_H ⊗ W3, rate operator D
-    block lower-bidiagonal (I, −I) and E1 = (I; 0; …; 0) so that DU − E1 u_{T-1} stacks the input increments.
-    𝓗 must be positive definite (guaranteed for W2 ≻ 0).
+    Output weights W̄ = blockdiag(W1, …, W1, W4) on outputs T+1..T+H, W̄2 = I_H ⊗ W2, W̄3 = I_H ⊗ W3, rate
+    operator D block lower-bidiagonal (I, −I) and E1 = (I; 0; …; 0) so that DU − E1 u_{T-1} stacks the input
+    increments. 𝓗 must be positive definite (guaranteed for W2 ≻ 0).
     """
     A, B, C = (np.asarray(M, dtype=float) for M in (A, B, C))
     n_u = B.shape[1]
@@ -264,10 +274,11 @@ def condensed_qp(A: ArrayLike, B: ArrayLike, C: ArrayLike, weights: MPCWeights, 
 class RelinearisingMPC:
     """Receding-horizon controller u_T = ν_T* of eq. (21) (THEORY §9.3).
 
-    ``model_at(s) -> (A_bar, B_bar)`` returns the discrete model of eq. (20) linearised at the reduced state s (n_x,).
-    With ``update=True`` (nonlinear, model-updating MPC) the QP is rebuilt from ``model_at(s_T)`` at every step; with
-    ``update=False`` (linear MPC) it is built once from ``model_at(0)`` (trim) at construction and reused.
-    The previous applied input u_{T-1} of (21d) starts at zero (trim) and is updated by :meth:`step`.
+    ``model_at(s) -> (A_bar, B_bar)`` returns the discrete model of eq. (20) linearised at the reduced state s
+    (n_x,). With ``update=True`` (nonlinear, model-updating MPC) the QP is rebuilt from ``model_at(s_T)`` at
+    every step; with ``update=False`` (linear MPC) it is built once from ``model_at(0)`` (trim) at
+    construction and reused. The previous applied input u_{T-1} of (21d) starts at zero (trim) and is updated
+    by :meth:`step`.
     """
 
     def __init__(
@@ -292,8 +303,10 @@ class RelinearisingMPC:
         A_bar, B_bar = self.model_at(s)
         return condensed_qp(A_bar, B_bar, self.C, self.weights, self.horizon)
 
-    def step(self, s_T: ArrayLike, Y_ref: ArrayLike | None = None, U_ref: ArrayLike | None = None) -> FloatArray:
-        """Applied input u_T (n_u,) for the state s_T (n_x,) and references as in :meth:`CondensedMPC.solve`."""
+    def step(
+        self, s_T: ArrayLike, Y_ref: ArrayLike | None = None, U_ref: ArrayLike | None = None
+    ) -> FloatArray:
+        """Applied input u_T (n_u,) for the state s_T (n_x,); references as in :meth:`CondensedMPC.solve`."""
         s_T = np.asarray(s_T, dtype=float)
         if self.update or self.qp is None:
             self.qp = self._build(s_T)

@@ -279,7 +279,7 @@ def _atomic_target(path: PathLike) -> Iterator[Path]:
     """Yield a temporary path; on success fsync it and ``os.replace`` it onto ``path``, else delete it."""
     final_path = Path(path)
     final_path.parent.mkdir(parents=True, exist_ok=True)
-    staging_path = final_path
+    staging_path = temporary_path(final_path)
     try:
         yield staging_path
         _fsync_file(staging_path)
@@ -319,7 +319,7 @@ def write_artefact(
     digest = content_digest(arrays, units, docs, plain_attrs)
     json_names = sorted(name for name, value in plain_attrs.items() if not _is_native_attr(value))
 
-    with _atomic_target(path) as staging_path, h5py.File(staging_path, "w") as handle:
+    with _atomic_target(path) as staging_path, h5py.File(staging_path, "x") as handle:
         for name in sorted(arrays):
             dataset = handle.create_dataset(name, data=arrays[name])
             dataset.attrs["unit"] = units[name]

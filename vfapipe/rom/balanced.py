@@ -1,16 +1,16 @@
 """Balanced truncation of a linear system with unstable and marginal modes (seed eq. (16), THEORY §8).
 
 The linear part ``(S_A, S_B, S_C)`` of eq. (13)-(14) is split into an "unstable" invariant subspace
-(eigenvalues with ``Re >= -eps``: phugoid, heading zero, near-marginal roots), kept exactly, and a stable part that
-is balanced and truncated by the square-root method. The result is the projection ``R`` (``N_s x N_q``) and its
-right inverse ``R_pinv`` ("R†", ``N_q x N_s``, ``R @ R_pinv = I``) of eq. (16), and the reduced matrices
-``S_rA = R S_A R†``, ``S_rB = R S_B``, ``S_rC = S_C R†`` of eq. (17).
+(eigenvalues with ``Re >= -eps``: phugoid, heading zero, near-marginal roots), kept exactly, and a stable
+part that is balanced and truncated by the square-root method. The result is the projection ``R``
+(``N_s x N_q``) and its right inverse ``R_pinv`` ("R†", ``N_q x N_s``, ``R @ R_pinv = I``) of eq. (16),
+and the reduced matrices ``S_rA = R S_A R†``, ``S_rB = R S_B``, ``S_rC = S_C R†`` of eq. (17).
 
 Cost (dense, ``n = N_q``): one ordered real Schur form, one Sylvester solve and two Lyapunov solves, all
 ``O(n^3)``. The Lyapunov solves (Bartels-Stewart in ``scipy.linalg.solve_continuous_lyapunov``) dominate:
 about 0.5 s at n = 500, 3 s at n = 1000 and of the order of a minute or more at n = 2000 on a 2-core machine.
-Compute :func:`balancing_factors` once and pass it as ``factors=`` to :func:`balanced_truncation` to build ROMs of
-several sizes at the cost of a matrix product each.
+Compute :func:`balancing_factors` once and pass it as ``factors=`` to :func:`balanced_truncation` to build
+ROMs of several sizes at the cost of a matrix product each.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ ComplexArray = NDArray[np.complex128]
 
 
 class ModalSplit(NamedTuple):
-    """Decoupling ``Pi @ A @ S = blockdiag(A_u, A_s)``, ``Pi @ S = I`` with ``S = [S_u, S_s]``, ``Pi = [Pi_u; Pi_s]``.
+    """Decoupling ``Pi A S = blockdiag(A_u, A_s)``, ``Pi S = I``; ``S = [S_u, S_s]``, ``Pi = [Pi_u; Pi_s]``.
 
     Shapes: ``S_u`` (n, n_u), ``S_s`` (n, n_s), ``Pi_u`` (n_u, n), ``Pi_s`` (n_s, n), ``A_u`` (n_u, n_u) and
     ``A_s`` (n_s, n_s), both quasi-upper-triangular (real Schur blocks). THEORY §8 steps 1-2.
@@ -42,7 +42,7 @@ class ModalSplit(NamedTuple):
 
 
 def split_unstable(A: FloatArray, eps: float = 1e-3) -> ModalSplit:
-    """Split ``A`` (n, n) into its ``Re(lambda) >= -eps`` and ``Re(lambda) < -eps`` invariant subspaces (THEORY §8).
+    """Split ``A`` (n, n) into its ``Re(lambda) >= -eps`` and ``< -eps`` invariant subspaces (THEORY §8).
 
     Ordered real Schur form ``A = U T U^T`` with the unstable/marginal eigenvalues first, then the Sylvester
     equation ``T11 X - X T22 + T12 = 0`` removes the coupling block: ``S = U [[I, X], [0, I]]``,
@@ -95,8 +95,8 @@ def stable_gramians(A_s: FloatArray, B_s: FloatArray, C_s: FloatArray) -> tuple[
 class BalancingFactors:
     """Everything expensive of a balanced truncation, reusable for any ROM size (THEORY §8 steps 1-3).
 
-    ``controllability_factor`` L_c (n_s, k_c) and ``observability_factor`` L_o (n_s, k_o) in the coordinates of
-    ``split.A_s``; ``L_o^T L_c = Z diag(hankel_singular_values) Y^T`` with ``Z`` (k_o, k), ``Y`` (k_c, k).
+    ``controllability_factor`` L_c (n_s, k_c) and ``observability_factor`` L_o (n_s, k_o) in the coordinates
+    of ``split.A_s``; ``L_o^T L_c = Z diag(hankel_singular_values) Y^T`` with ``Z`` (k_o, k), ``Y`` (k_c, k).
     """
 
     split: ModalSplit
@@ -122,9 +122,10 @@ def balancing_factors(
 ) -> BalancingFactors:
     """Unstable/stable split, gramian factors and their SVD for ``(A, B, C)`` ((n, n), (n, m), (p, n)).
 
-    ``gramian_factors = (L_c, L_o)`` may be supplied (e.g. from a previous run or a low-rank solver); they must be
-    factors of the gramians of ``(split.A_s, split.Pi_s @ B, C @ split.S_s)`` for ``split = split_unstable(A, eps)``
-    and may be rectangular (n_s, k). Otherwise two Lyapunov equations are solved (the dominant cost).
+    ``gramian_factors = (L_c, L_o)`` may be supplied (e.g. from a previous run or a low-rank solver); they
+    must be factors of the gramians of ``(split.A_s, split.Pi_s @ B, C @ split.S_s)`` for
+    ``split = split_unstable(A, eps)`` and may be rectangular (n_s, k). Otherwise two Lyapunov
+    equations are solved (the dominant cost).
     """
     split = split_unstable(A, eps)
     if gramian_factors is None:
@@ -155,8 +156,9 @@ def balancing_factors(
 class BalancedROM:
     """Reduced linear model of eqs. (16)-(17): ``s = R q``, ``q ~ R_pinv s``.
 
-    ``R`` (N_s, N_q), ``R_pinv`` (N_q, N_s) with ``R @ R_pinv = I``; the first ``n_unstable`` reduced states span the
-    unstable/marginal subspace exactly, the rest are balanced states in descending Hankel singular value.
+    ``R`` (N_s, N_q), ``R_pinv`` (N_q, N_s) with ``R @ R_pinv = I``; the first ``n_unstable`` reduced states
+    span the unstable/marginal subspace exactly, the rest are balanced states by descending Hankel singular
+    value.
     ``hankel_singular_values``: all of the stable part (descending), not only the kept ones.
     ``A_r`` (N_s, N_s), ``B_r`` (N_s, m), ``C_r`` (p, N_s); ``poles`` = eigenvalues of ``A_r``.
     """
@@ -188,8 +190,8 @@ def balanced_truncation(
 
     ``A`` (n, n), ``B`` (n, m), ``C`` (p, n). THEORY §8 steps 3-5: ``W_r = L_c Y_r S_r^{-1/2}``,
     ``W_l = S_r^{-1/2} Z_r^T L_o^T``, ``R = [Pi_u; W_l Pi_s]``, ``R† = [S_u, S_s W_r]``, ``A_r = R A R†``
-    (i.e. ``T^{-1} A T`` with ``T = R†``). Pass ``factors`` from :func:`balancing_factors` (same ``A, B, C, eps``)
-    to skip the Lyapunov solves.
+    (i.e. ``T^{-1} A T`` with ``T = R†``). Pass ``factors`` from :func:`balancing_factors` (same
+    ``A, B, C, eps``) to skip the Lyapunov solves.
     """
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
@@ -206,12 +208,14 @@ def balanced_truncation(
         )
     if n_balanced > hsv.size:
         raise ValueError(
-            f"n_states={n_states} exceeds n_unstable + number of Hankel singular values = {n_unstable + hsv.size}"
+            f"n_states={n_states} exceeds n_unstable + number of Hankel singular values "
+            f"= {n_unstable + hsv.size}"
         )
     if n_balanced > 0 and not hsv[n_balanced - 1] > 10.0 * np.finfo(float).eps * hsv[0]:
         raise ValueError(
             f"balanced state {n_balanced} has a negligible Hankel singular value "
-            f"({hsv[n_balanced - 1]:.3e} vs {hsv[0]:.3e}): it is uncontrollable/unobservable; use fewer states"
+            f"({hsv[n_balanced - 1]:.3e} vs {hsv[0]:.3e}): it is uncontrollable/unobservable; "
+            "use fewer states"
         )
     inverse_sqrt_sigma = 1.0 / np.sqrt(hsv[:n_balanced])
     right_balancing = (factors.controllability_factor @ factors.Y[:, :n_balanced]) * inverse_sqrt_sigma
@@ -237,7 +241,7 @@ def balanced_truncation(
 def balanced_gramians(
     rom: BalancedROM, A: FloatArray, B: FloatArray, C: FloatArray, eps: float = 1e-3
 ) -> tuple[FloatArray, FloatArray]:
-    """Gramians (r, r) of the full stable part expressed in the ROM's balanced coordinates (verification helper).
+    """Gramians (r, r) of the full stable part in the ROM's balanced coordinates (verification helper).
 
     Recomputes the split and solves the stable-part Lyapunov equations of the FULL model independently of the
     factors used to build ``rom`` (cost of two Lyapunov solves, see module docstring), then projects:
@@ -264,7 +268,8 @@ def frequency_response(
     """Transfer matrix ``G(i w) = C (i w I - A)^{-1} B`` for every ``w`` in ``omegas``; shape (n_omega, p, m).
 
     ``direct``: batched complex LU solves of ``(i w I - A) X = B`` (chunks of about 32 MB), ``O(n^3)`` per
-    frequency. ``schur``: one complex Schur form ``A = U T U^H`` and triangular solves ``(i w I - T) Y = U^H B``,
+    frequency. ``schur``: one complex Schur form ``A = U T U^H`` and triangular solves
+    ``(i w I - T) Y = U^H B``,
     ``O(n^2 m)`` per frequency after an ``O(n^3)`` start; ``auto`` picks ``schur`` for n > 200.
     """
     A = np.asarray(A, dtype=float)
@@ -307,6 +312,6 @@ def bode(
     output_index: int,
     method: Literal["auto", "direct", "schur"] = "auto",
 ) -> tuple[FloatArray, FloatArray]:
-    """Bode magnitude [dB] and unwrapped phase [deg] (n_omega,) of one input -> output channel (seed Fig. 4)."""
+    """Bode magnitude [dB] and unwrapped phase [deg] (n_omega,) of one input -> output pair (seed Fig. 4)."""
     response = frequency_response(A, B[:, [input_index]], C[[output_index], :], omegas, method)[:, 0, 0]
     return 20.0 * np.log10(np.abs(response)), np.degrees(np.unwrap(np.angle(response)))

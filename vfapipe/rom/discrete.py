@@ -2,8 +2,8 @@
 
 Linearising eq. (17) about ``s_i`` and holding ``u_i`` over ``[0, dt]`` gives the exact ZOH step
 ``s_{i+1} = s_i + Phi_1 [(S_rA + Q_r(s_i)) s_i + S_rB u_i]`` with ``Phi_1 = int_0^dt exp(tau A~) dtau`` and
-``A~ = A~(s_i)`` the Jacobian. Eq. (19) writes ``Phi_1 = A~^{-1} (exp(dt A~) - I)``, but ``A~`` is singular when the
-heading zero eigenvalue is kept, so ``Phi_1`` is taken from one exponential of an augmented matrix:
+``A~ = A~(s_i)`` the Jacobian. Eq. (19) writes ``Phi_1 = A~^{-1} (exp(dt A~) - I)``, but ``A~`` is singular
+when the heading zero eigenvalue is kept, so ``Phi_1`` is taken from one exponential of an augmented matrix:
 ``expm(dt [[A~, G], [0, 0]]) = [[exp(dt A~), Phi_1 G], [0, I]]``.
 """
 
@@ -34,8 +34,8 @@ def exponential_integral(A: FloatArray, dt: float, G: FloatArray | None = None) 
 def relinearised_discrete_model(rom: QuadraticROM, s: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
     """``(S_bar_A, S_bar_B)`` of eq. (20) at ``s`` (Ns,): shapes (Ns, Ns) and (Ns, m).
 
-    ``S_bar_A = I + Phi_1 (S_rA + Q_r(s))``, ``S_bar_B = Phi_1 S_rB`` with ``Phi_1`` built on ``A~(s)`` (eq. (19)),
-    from one ``expm`` of size ``2 Ns + m``.
+    ``S_bar_A = I + Phi_1 (S_rA + Q_r(s))``, ``S_bar_B = Phi_1 S_rB`` with ``Phi_1`` built on ``A~(s)``
+    (eq. (19)), from one ``expm`` of size ``2 Ns + m``.
     """
     state_matrix = rom.A_r + rom.quadratic_matrix(s)
     Phi1_blocks = exponential_integral(rom.jacobian(s), dt, np.hstack([state_matrix, rom.B_r]))

@@ -1,11 +1,11 @@
 """Quadratic state-space form (eq. (13)) and its projection on the balanced states (eqs. (17)-(18)).
 
-The full right-hand side ``f(q)`` (trim at ``q = 0``, ``f(0) = 0``) is only ever *evaluated*: the linear part by
-central differences and the quadratic tensor through bilinear evaluations ``Q(x, y) = Q_ijk x_j y_k`` obtained by
-polarisation (THEORY §7.2), so the ``N_q^3`` tensor is never formed. Only the reduced tensor
+The full right-hand side ``f(q)`` (trim at ``q = 0``, ``f(0) = 0``) is only ever *evaluated*: the linear
+part by central differences and the quadratic tensor through bilinear evaluations ``Q(x, y) = Q_ijk x_j y_k``
+obtained by polarisation (THEORY §7.2), so the ``N_q^3`` tensor is never formed. Only the reduced tensor
 ``Q_r,ijk = R_im Q_m(R†_:j, R†_:k)`` (``N_s^3``) is stored.
 
-Convention (THEORY §0): ``[Q(x)]_ik = Q_ijk x_j``, so ``Q(x) y = Q_ijk x_j y_k``; ``Q`` is symmetric in ``j, k``.
+Convention (THEORY §0): ``[Q(x)]_ik = Q_ijk x_j``, so ``Q(x) y = Q_ijk x_j y_k``; ``Q`` symmetric in ``j, k``.
 
 ``f`` maps a state (n,) to (p,); with ``vectorised=True`` it must also map a batch (n, m) to (p, m) column by
 column, which lets all perturbed states of a batch be evaluated in one call.
@@ -65,10 +65,10 @@ def reduced_quadratic_tensor(
     vectorised: bool = False,
     batch_pairs: int = 256,
 ) -> FloatArray:
-    """Reduced quadratic tensor of eq. (18), ``Q_r[i, j, k] = R[i, :] @ Q(R_pinv[:, j], R_pinv[:, k])``; (Ns, Ns, Ns).
+    """Reduced tensor of eq. (18), ``Q_r[i, j, k] = R[i, :] @ Q(R_pinv[:, j], R_pinv[:, k])``; (Ns, Ns, Ns).
 
-    ``R`` (Ns, n), ``R_pinv`` (n, Ns). Only ``j <= k`` is polarised (``4 Ns (Ns + 1) / 2`` calls of ``f``) and the
-    result is symmetrised. Each column of ``R_pinv`` is normalised to unit norm in the scaled coordinates
+    ``R`` (Ns, n), ``R_pinv`` (n, Ns). Only ``j <= k`` is polarised (``4 Ns (Ns + 1) / 2`` calls of ``f``) and
+    the result is symmetrised. Each column of ``R_pinv`` is normalised to unit norm in the scaled coordinates
     ``q / scale`` (``scale`` (n,) typical state magnitudes, default ones) before polarisation and the result
     rescaled, so ``h`` is a relative perturbation size. ``batch_pairs`` pairs are evaluated per batch.
     """
@@ -106,7 +106,7 @@ def linear_part(
     vectorised: bool = False,
     batch_size: int = 512,
 ) -> FloatArray:
-    """Jacobian ``df/dq(0)`` (p, n) by central differences, column ``j`` with step ``h * scale[j]`` (THEORY §7.2).
+    """Jacobian ``df/dq(0)`` (p, n) by central differences, step ``h * scale[j]`` for column j (THEORY §7.2).
 
     Quadratic terms cancel exactly, cubic terms leave ``O(h^2)``. For ``S_A`` pass ``q -> f(q, 0)`` with
     ``n = N_q``; for ``S_B`` pass ``u -> f(0, u)`` with ``n = N_u``.
@@ -126,8 +126,8 @@ def linear_part(
 class QuadraticROM:
     """Reduced quadratic model of eq. (17): ``ds/dt = (A_r + Q_r(s)) s + B_r u``, ``y = C_r s``.
 
-    ``A_r`` (Ns, Ns) = S_rA, ``B_r`` (Ns, m) = S_rB, ``C_r`` (p, Ns) = S_rC, ``Q_r`` (Ns, Ns, Ns) symmetric in its
-    last two indices, ``R`` (Ns, Nq), ``R_pinv`` (Nq, Ns).
+    ``A_r`` (Ns, Ns) = S_rA, ``B_r`` (Ns, m) = S_rB, ``C_r`` (p, Ns) = S_rC, ``Q_r`` (Ns, Ns, Ns) symmetric in
+    its last two indices, ``R`` (Ns, Nq), ``R_pinv`` (Nq, Ns).
     """
 
     A_r: FloatArray
@@ -156,7 +156,7 @@ class QuadraticROM:
         return self.A_r @ s + np.einsum("ijk,j,k->i", self.Q_r, s, s) + self.B_r @ u
 
     def jacobian(self, s: FloatArray) -> FloatArray:
-        """``A~(s) = A_r + (Q_r[:, j, :] + Q_r[:, :, j]) s_j`` (Ns, Ns), the Jacobian of eq. (17) used in eq. (19)."""
+        """``A~(s) = A_r + (Q_r[:, j, :] + Q_r[:, :, j]) s_j`` (Ns, Ns), Jacobian of eq. (17) (eq. (19))."""
         return self.A_r + np.einsum("ijk,j->ik", self.Q_r, s) + np.einsum("ikj,j->ik", self.Q_r, s)
 
     def outputs(self, s: FloatArray) -> FloatArray:

@@ -109,7 +109,9 @@ def tree_topology(
             raise ValueError("elements must be ordered parents-first (parent node not reached yet)")
         node_depth[child] = node_depth[parent] + 1
     parent_depth = node_depth[elem_parent]
-    levels = tuple(np.flatnonzero(parent_depth == depth) for depth in range(int(parent_depth.max(initial=-1)) + 1))
+    levels = tuple(
+        np.flatnonzero(parent_depth == depth) for depth in range(int(parent_depth.max(initial=-1)) + 1)
+    )
     frame_jump = np.swapaxes(node_frame[elem_parent], -1, -2) @ elem_frame
     return TreeTopology(
         elem_parent=elem_parent,
@@ -205,7 +207,9 @@ def element_point_frames(
     rotation, offset = element_transfer(topology, strain, fraction)
     start_frame = node_frames[..., topology.elem_parent, :, :] @ topology.frame_jump
     frames = start_frame @ rotation
-    positions = node_positions[..., topology.elem_parent, :] + np.einsum("...ij,...j->...i", start_frame, offset)
+    positions = node_positions[..., topology.elem_parent, :] + np.einsum(
+        "...ij,...j->...i", start_frame, offset
+    )
     return BeamShape(frames, positions)
 
 
@@ -221,9 +225,7 @@ def element_midpoint_frames(
 # reference node (eq. (4), THEORY §3.1)
 
 
-def reference_node_rates(
-    T0: ArrayLike, v0: ArrayLike, omega0: ArrayLike
-) -> tuple[FloatArray, FloatArray]:
+def reference_node_rates(T0: ArrayLike, v0: ArrayLike, omega0: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Eq. (4): dT0/dt = T0 skew(omega0), dr0/dt = T0 v0 (v0, omega0 in node-0 body components).
 
     Shapes: T0 (..., 3, 3), v0 (..., 3), omega0 (..., 3) -> (..., 3, 3), (..., 3).
