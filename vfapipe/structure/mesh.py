@@ -136,12 +136,30 @@ def lumped_mass_matrix(mass: float, offset: np.ndarray, inertia_cg: np.ndarray) 
     return out
 
 
+def _direction(seg: SegmentConfig, path: str) -> np.ndarray:
+    """Unit start direction from ``direction`` or ``side`` + ``dihedral_deg``/``sweep_deg``."""
+    if seg.direction is not None:
+        direction = np.asarray(seg.direction, float)
+    elif seg.side is not None:
+        dihedral = np.deg2rad(seg.dihedral_deg or 0.0)
+        sweep = np.deg2rad(seg.sweep_deg or 0.0)
+        sign = 1.0 if seg.side == "right" else -1.0
+        direction = np.array(
+            [sign * np.cos(dihedral) * np.cos(sweep), -np.cos(dihedral) * np.sin(sweep), np.sin(dihedral)]
+        )
+    else:
+        raise ConfigError(path, "give one of direction, end, or side with dihedral_deg/sweep_deg")
+    norm = np.linalg.norm(direction)
+    if norm == 0.0:
+        raise ConfigError(f"{path}.direction", "the direction vector is zero")
+    return direction / norm
+
+
 def _segment_points(seg: SegmentConfig, start: np.ndarray, path: str) -> np.ndarray:
     """Node positions 1..n along a segment (n,3)."""
     n = seg.n_elements
     if seg.arc is not None:
-        tangent = np.asarray(seg.direction if seg.direction is not None else [1.0, 0.0, 0.0], float)
-        tangent /= np.linalg.norm(tangent)
+        tangent = _direction(seg, path)
         axis = np.asarray(seg.arc.axis, float)
         axis = axis - axis.dot(tangent) * tangent
         if np.linalg.norm(axis) < 1e-9:
@@ -159,21 +177,7 @@ def _segment_points(seg: SegmentConfig, start: np.ndarray, path: str) -> np.ndar
             raise ConfigError(f"{path}.end", "the end point coincides with the start node")
         direction = vec / length
     else:
-        if seg.direction is not None:
-            direction = np.asarray(seg.direction, float)
-        elif seg.side is not None:
-            dihedral = np.deg2rad(seg.dihedral_deg or 0.0)
-            sweep = np.deg2rad(seg.sweep_deg or 0.0)
-            sign = 1.0 if seg.side == "right" else -1.0
-            direction = np.array(
-                [sign * np.cos(dihedral) * np.cos(sweep), -np.cos(dihedral) * np.sin(sweep), np.sin(dihedral)]
-            )
-        else:
-            raise ConfigError(path, "give one of direction, end, or side with dihedral_deg/sweep_deg")
-        norm = np.linalg.norm(direction)
-        if norm == 0.0:
-            raise ConfigError(f"{path}.direction", "the direction vector is zero")
-        direction = direction / norm
+        direction = _direction(seg, path)
         if seg.length is None:
             raise ConfigError(f"{path}.length", "a length is required with direction/angles")
         length = seg.length
