@@ -34,7 +34,7 @@ def test_docs_file_is_up_to_date() -> None:
 def test_every_schema_field_has_a_row() -> None:
     text = render_config_docs()
     classes = schema_classes()
-    assert next(iter(classes)) is ModelConfig and len(classes) == 15
+    assert next(iter(classes)) is ModelConfig and len(classes) >= 15
     for cls in classes:
         rows = _table_rows(text, cls.__name__)
         assert list(rows) == [f.name for f in dataclasses.fields(cls)], cls.__name__

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import copy
 import json
 from pathlib import Path
@@ -576,16 +578,6 @@ def test_config_section_dict_is_json_and_tracks_changes() -> None:
     wing = config_section_dict(config_from_raw(_wing_raw()), "masses", "inputs")
     assert wing["masses"]["pod"]["mass_kg"] == 10.0 and wing["inputs"]["thrust"]["unit"] == "N"
     json.dumps(wing)
-    assert set(config_section_dict(cfg)) == {
-        "name",
-        "structure",
-        "description",
-        "masses",
-        "loads",
-        "engines",
-        "flight",
-        "inputs",
-        "modes",
-    }
+    assert set(config_section_dict(cfg)) == {f.name for f in dataclasses.fields(ModelConfig)}
     with pytest.raises(ValueError, match="unknown config section"):
         config_section_dict(cfg, "struct")

@@ -333,3 +333,54 @@ class ModelConfig:
         "Control input channels by name (Table 2).", default_factory=dict
     )
     modes: ModesConfig = option("Normal-mode settings.", default_factory=ModesConfig)
+    static: StaticSolverConfig = option("Static nonlinear solver.", default_factory=lambda: StaticSolverConfig())
+    integrator: IntegratorConfig = option("Time integrator.", default_factory=lambda: IntegratorConfig())
+    vibration: VibrationConfig = option("Free-vibration case.", default_factory=lambda: VibrationConfig())
+
+
+# --------------------------------------------------------------------------------------
+# Solver settings (structural stages)
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StaticSolverConfig:
+    """Nonlinear static solver (Newton on all modal unknowns with load stepping)."""
+
+    load_steps: int = option("Initial number of equal load increments (halved on failure).", 10, min=1)
+    tolerance: float = option(
+        "Convergence tolerance on max|R| relative to the unloaded residual scale.", 1e-10, min=0.0, exclusive_min=True
+    )
+    max_iterations: int = option("Newton iterations per load step.", 30, min=1)
+
+
+@dataclass(frozen=True)
+class IntegratorConfig:
+    """Time integration of the full-order state."""
+
+    method: Literal["DOP853", "RK45", "Radau", "BDF", "LSODA", "rk4"] = option(
+        "scipy solve_ivp method, or 'rk4' for the classical fixed-step Runge–Kutta.", "DOP853"
+    )
+    rtol: float = option("Relative tolerance (adaptive methods).", 1e-8, min=0.0, exclusive_min=True)
+    atol: float = option("Absolute tolerance (adaptive methods).", 1e-10, min=0.0, exclusive_min=True)
+    max_step_s: float | None = option("Largest step (adaptive methods).", None, unit="s", min=0.0, exclusive_min=True)
+    fixed_step_s: float = option("Step of the fixed-step 'rk4' method.", 1e-3, unit="s", min=0.0, exclusive_min=True)
+
+
+@dataclass(frozen=True)
+class VibrationConfig:
+    """Free-vibration case run by `vfa vibrate` (no damping)."""
+
+    duration_s: float = option("Simulated time.", 10.0, unit="s", min=0.0, exclusive_min=True)
+    output_dt_s: float = option("Output sampling interval.", 0.01, unit="s", min=0.0, exclusive_min=True)
+    initial_q1: dict[int, float] = option(
+        "Initial velocity-mode amplitudes {mode number (1-based): value}.", default_factory=dict, unit="sqrt(kg) m/s"
+    )
+    initial_q2: dict[int, float] = option(
+        "Initial force-mode amplitudes {mode number (1-based, elastic modes only): value}.",
+        default_factory=dict,
+        unit="sqrt(kg) m/s",
+    )
+    release_from_static: bool = option(
+        "Start from the static solution under the configured loads, then remove the loads (clamped only).", False
+    )

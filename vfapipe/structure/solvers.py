@@ -1,0 +1,215 @@
+"""Static (Newton + load stepping) and dynamic (solve_ivp / fixed-step RK4) solvers.
+
+Static equilibrium of a clamped structure (THEORY §11 item 7): with q1 = 0 the q2-equations
+are satisfied identically and the q1-equations reduce to
+
+    R(q2) = omega q2 - Gamma2 q2 q2 + eta_g(q2) + eta_dead(q2) + eta_follower = 0,
+
+solved by Newton's method on all unknowns with a finite-difference Jacobian, continuation in
+the load factor (steps halve on failure) and a logged residual history.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.integrate
+
+from vfapipe.errors import NumericalFailure
+from vfapipe.structure.dynamics import StructuralSystem
+
+Log = Callable[[str], None]
+
+
+@dataclass
+class NewtonResult:
+    x: np.ndarray
+    converged: bool
+    iterations: int
+    residual: float
+    history: list[float] = field(default_factory=list)
+
+
+def finite_difference_jacobian(residual: Callable[[np.ndarray], np.ndarray], x: np.ndarray, r0: np.ndarray) -> np.ndarray:
+    """Forward-difference Jacobian with steps scaled to |x| (one residual call per unknown)."""
+    h = 1e-7 * np.maximum(1.0, np.abs(x))
+    jac = np.empty((r0.size, x.size))
+    for k in range(x.size):
+        xk = x.copy()
+        xk[k] += h[k]
+        jac[:, k] = (residual(xk) - r0) / h[k]
+    return jac
+
+
+def newton(
+    residual: Callable[[np.ndarray], np.ndarray],
+    x0: np.ndarray,
+    tol: float = 1e-10,
+    max_iterations: int = 30,
+    scale: float = 1.0,
+    jacobian: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+    log: Log | None = None,
+) -> NewtonResult:
+    """Newton's method with a backtracking line search on |R|; least-squares steps (handles redundant rows).
+
+    Converged when max|R| <= tol * scale.
+    """
+    x = np.array(x0, dtype=float)
+    r = residual(x)
+    norm = float(np.max(np.abs(r)))
+    history = [norm]
+    for it in range(1, max_iterations + 1):
+        if norm <= tol * scale:
+            return NewtonResult(x, True, it - 1, norm, history)
+        jac = jacobian(x, r) if jacobian is not None else finite_difference_jacobian(residual, x, r)
+        step = np.linalg.lstsq(jac, -r, rcond=None)[0]
+        alpha = 1.0
+        while True:
+            x_new = x + alpha * step
+            r_new = residual(x_new)
+            norm_new = float(np.max(np.abs(r_new)))
+            if np.isfinite(norm_new) and (norm_new < norm or alpha < 1e-3):
+                break
+            alpha *= 0.5
+        x, r, norm = x_new, r_new, norm_new
+        history.append(norm)
+        if log is not None:
+            log(f"  newton {it:2d}: |R|max = {norm:.3e} (step {alpha:g})")
+        if not np.isfinite(norm):
+            break
+    return NewtonResult(x, norm <= tol * scale, len(history) - 1, norm, history)
+
+
+@dataclass
+class StaticSolution:
+    q2: np.ndarray
+    converged: bool
+    iterations: int
+    residual: float
+    load_steps: list[float]
+    history: list[float]
+
+
+def static_residual(system: StructuralSystem, load_factor: float) -> Callable[[np.ndarray], np.ndarray]:
+    """R(q2): the elastic q1-rows of the right-hand side at q1 = 0."""
+    layout = system.layout
+    r = system.basis.n_rigid
+
+    def residual(q2: np.ndarray) -> np.ndarray:
+        y = system.initial_state(q2=q2)
+        return system.rhs(y, load_factor=load_factor)[layout.q1][r:]
+
+    return residual
+
+
+def solve_static(
+    system: StructuralSystem,
+    load_steps: int = 10,
+    tol: float = 1e-10,
+    max_iterations: int = 30,
+    q2_start: np.ndarray | None = None,
+    log: Log | None = None,
+) -> StaticSolution:
+    """Nonlinear static solution of a clamped structure under its configured loads and gravity."""
+    if system.free:
+        raise NumericalFailure("a static solution needs a clamped structure (use `vfa trim` for a free aircraft)")
+    q2 = np.zeros(system.layout.n_elastic) if q2_start is None else np.array(q2_start, float)
+    full = static_residual(system, 1.0)(np.zeros_like(q2))
+    scale = max(1.0, float(np.max(np.abs(full))))
+    factor, step = 0.0, 1.0 / max(1, load_steps)
+    done, history, iterations = [], [], 0
+    while factor < 1.0 - 1e-12:
+        target = min(1.0, factor + step)
+        result = newton(static_residual(system, target), q2, tol=tol, max_iterations=max_iterations, scale=scale, log=log)
+        iterations += result.iterations
+        history.extend(result.history)
+        if result.converged:
+            q2, factor = result.x, target
+            done.append(target)
+            if log is not None:
+                log(f"load factor {target:.4f}: converged in {result.iterations} iterations")
+        else:
+            step *= 0.5
+            if log is not None:
+                log(f"load factor {target:.4f}: no convergence (|R| = {result.residual:.3e}); halving the step")
+            if step < 1e-4:
+                return StaticSolution(q2, False, iterations, result.residual, done, history)
+    final = float(np.max(np.abs(static_residual(system, 1.0)(q2))))
+    return StaticSolution(q2, True, iterations, final, done, history)
+
+
+@dataclass
+class TimeHistory:
+    t: np.ndarray  # (T,)
+    y: np.ndarray  # (T, n_state)
+    success: bool
+    message: str
+    n_rhs: int
+
+
+def integrate(
+    rhs: Callable[[float, np.ndarray], np.ndarray],
+    y0: np.ndarray,
+    t_end: float,
+    t_eval: np.ndarray,
+    method: str = "DOP853",
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    max_step: float | None = None,
+    fixed_step: float = 1e-3,
+    divergence_limit: float = 1e8,
+) -> TimeHistory:
+    """Integrate dy/dt = rhs(t, y).
+
+    ``method`` is a scipy ``solve_ivp`` method (default DOP853: an explicit 8th-order pair, efficient at the
+    tight tolerances energy conservation needs; use "Radau"/"BDF" when many stiff high modes are kept) or
+    "rk4" (classical fixed step ``fixed_step``).  A state whose norm exceeds ``divergence_limit`` stops the
+    run with success=False and message "diverged": a divergent simulation is a result, not a crash.
+    """
+    counter = [0]
+
+    def counted(t, y):
+        counter[0] += 1
+        return rhs(t, y)
+
+    if method == "rk4":
+        n_steps = int(np.ceil(t_end / fixed_step))
+        dt = t_end / n_steps
+        ts = np.linspace(0.0, t_end, n_steps + 1)
+        y = np.array(y0, float)
+        out = [y.copy()]
+        ok, message = True, "completed"
+        for k in range(n_steps):
+            t = ts[k]
+            k1 = counted(t, y)
+            k2 = counted(t + dt / 2, y + dt / 2 * k1)
+            k3 = counted(t + dt / 2, y + dt / 2 * k2)
+            k4 = counted(t + dt, y + dt * k3)
+            y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            out.append(y.copy())
+            if not np.all(np.isfinite(y)) or np.max(np.abs(y)) > divergence_limit:
+                ok, message = False, "diverged"
+                break
+        traj = np.array(out)
+        idx = np.clip(np.searchsorted(ts[: len(traj)], t_eval), 0, len(traj) - 1)
+        return TimeHistory(ts[idx], traj[idx], ok, message, counter[0])
+
+    def diverged(t, y):
+        return divergence_limit - np.max(np.abs(y))
+
+    diverged.terminal = True
+    sol = scipy.integrate.solve_ivp(
+        counted,
+        (0.0, t_end),
+        y0,
+        method=method,
+        t_eval=t_eval,
+        rtol=rtol,
+        atol=atol,
+        max_step=np.inf if max_step is None else max_step,
+        events=diverged,
+    )
+    message = "diverged" if sol.status == 1 else ("completed" if sol.success else sol.message)
+    return TimeHistory(sol.t, sol.y.T, sol.status == 0, message, counter[0])
