@@ -1,0 +1,326 @@
+"""Speed benchmarks of the structural model (``make bench``); speed is measured here, never in unit tests.
+
+1. Quadratic terms of seed eq. (2) for the flying wing at N = 50, 100 and all modes: nodal-space
+   evaluation (:func:`couplings.nonlinear_terms`, cost ~ N x nodes) against the dense tensors
+   (:func:`couplings.nonlinear_terms_dense`, cost ~ N^3; THEORY §2.5), and the full structural
+   right-hand side ``StructuralSystem.rhs`` with gravity (strain integration, eqs. (5)–(8)).
+   Criterion: nodal >= 20x faster than dense at the largest mode count (exit status 1 on FAIL).
+2. Stage timings: ``build_structural_model`` at 120 and all modes, Gamma1 + Gamma2 assembly at 120 modes.
+
+Timing: ``time.perf_counter``; each figure is the median over >= 5 repeats of an inner loop sized to
+take >= 0.2 s, after warm-up calls.  BLAS is capped to one thread (recorded in the JSON).
+
+    python benchmarks/run_benchmarks.py --out results/benchmarks.json [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+# numpy and scipy each ship their own OpenBLAS: both must be loaded before the thread cap is applied.
+import numpy as np
+import scipy
+import scipy.linalg  # noqa: F401  (loads scipy's BLAS so that threadpool_limits sees it)
+from threadpoolctl import threadpool_info, threadpool_limits
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from vfapipe.config.loader import load_config  # noqa: E402
+from vfapipe.config.schema import ModelConfig  # noqa: E402
+from vfapipe.structure import couplings  # noqa: E402
+from vfapipe.structure.dynamics import build_structural_system  # noqa: E402
+from vfapipe.structure.model import StructuralModel, build_structural_model  # noqa: E402
+
+FLYING_WING = REPO / "configs" / "flying_wing.yaml"
+ALL_MODES = 10_000  # more than the FE has independent DOFs: capped to all modes by normal_modes
+GRAVITY = 9.80665  # m/s^2
+SPEEDUP_THRESHOLD = 20.0
+STATE_SCALE = 1e-2  # std of the random q1, q2 [sqrt(kg) m/s]
+INNER_LOOP_SECONDS = 0.2
+REPEATS = 5
+SEED = 20240613
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Per-call wall time [s]: median and spread over ``repeats`` loops of ``inner_calls`` calls."""
+
+    median_s: float
+    min_s: float
+    max_s: float
+    inner_calls: int
+    repeats: int
+
+
+def time_per_call(
+    func: Callable[[], object], repeats: int = REPEATS, loop_seconds: float = INNER_LOOP_SECONDS
+) -> Timing:
+    """Median per-call time of ``func``: warm-up, inner loop doubled until it takes >= ``loop_seconds``."""
+    func()
+    func()
+    inner = 1
+    while True:
+        start = time.perf_counter()
+        for _ in range(inner):
+            func()
+        if time.perf_counter() - start >= loop_seconds:
+            break
+        inner *= 2
+    per_call = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(inner):
+            func()
+        per_call.append((time.perf_counter() - start) / inner)
+    return Timing(statistics.median(per_call), min(per_call), max(per_call), inner, repeats)
+
+
+def wall_time(func: Callable[[], object]) -> tuple[float, object]:
+    """(seconds, result) of one call."""
+    start = time.perf_counter()
+    result = func()
+    return time.perf_counter() - start, result
+
+
+def flying_wing(n_modes: int) -> ModelConfig:
+    return load_config(FLYING_WING, [f"modes.n_modes={n_modes}"])
+
+
+def mode_label(requested: int) -> str:
+    return "all" if requested >= ALL_MODES else str(requested)
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def load_average() -> list[float] | None:
+    try:
+        return [float(x) for x in Path("/proc/loadavg").read_text().split()[:3]]
+    except OSError:
+        return None
+
+
+def environment(quick: bool) -> dict:
+    """Machine, library versions and the BLAS thread setting actually in force."""
+    return {
+        "timestamp": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "quick": quick,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "platform": platform.platform(),
+        "cpu_model": cpu_model(),
+        "n_cpus": os.cpu_count(),
+        "load_average_start": load_average(),
+        "blas_thread_limit": 1,
+        "threadpools": [
+            {k: d.get(k) for k in ("internal_api", "num_threads", "version", "filepath")}
+            for d in threadpool_info()
+        ],
+        "env_threads": {
+            k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+        },
+        "timing": {
+            "method": "time.perf_counter, median per call",
+            "repeats": REPEATS,
+            "inner_loop_s": INNER_LOOP_SECONDS,
+        },
+    }
+
+
+def random_modal_state(
+    n_modes: int, n_elastic: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """q1 (N,), q2 (N_el,) with entries ~ STATE_SCALE."""
+    return STATE_SCALE * rng.standard_normal(n_modes), STATE_SCALE * rng.standard_normal(n_elastic)
+
+
+def quadratic_terms_case(requested: int, model: StructuralModel, rng: np.random.Generator) -> dict:
+    """Nodal vs dense quadratic terms and the full structural rhs for one mode count (benchmark 1)."""
+    modes, mesh = model.modes, model.mesh
+    basis = couplings.ModalBasis.from_modes(modes, mesh.length)
+    t_gamma1, g1 = wall_time(lambda: couplings.gamma1(modes))
+    t_gamma2, g2 = wall_time(lambda: couplings.gamma2(modes, mesh.length))
+    q1, q2 = random_modal_state(modes.n_modes, modes.n_elastic, rng)
+
+    nodal = couplings.nonlinear_terms(basis, q1, q2)
+    dense = couplings.nonlinear_terms_dense(g1, g2, modes.n_rigid, q1, q2)
+    rel_diff = max(
+        float(np.max(np.abs(a - b)) / np.max(np.abs(b))) for a, b in zip(nodal, dense, strict=True)
+    )
+
+    t_nodal = time_per_call(lambda: couplings.nonlinear_terms(basis, q1, q2))
+    t_dense = time_per_call(lambda: couplings.nonlinear_terms_dense(g1, g2, modes.n_rigid, q1, q2))
+
+    system = build_structural_system(mesh, modes, GRAVITY)
+    y = system.initial_state(q1, q2, quat=[1.0, 0.0, 0.0, 0.0])
+    t_rhs = time_per_call(lambda: system.rhs(y))
+    return {
+        "n_modes_requested": mode_label(requested),
+        "n_modes": int(modes.n_modes),
+        "n_rigid": int(modes.n_rigid),
+        "n_nodes": int(mesh.n_nodes),
+        "n_elements": int(mesh.n_elements),
+        "gamma_assembly_s": {"gamma1": t_gamma1, "gamma2": t_gamma2, "total": t_gamma1 + t_gamma2},
+        "nodal": asdict(t_nodal),
+        "dense": asdict(t_dense),
+        "speedup_dense_over_nodal": t_dense.median_s / t_nodal.median_s,
+        "max_rel_diff_nodal_vs_dense": rel_diff,
+        "rhs_with_gravity": asdict(t_rhs),
+        "gravity_m_s2": GRAVITY,
+    }
+
+
+def timed_build(requested: int) -> tuple[dict, StructuralModel]:
+    """``build_structural_model`` wall time: one run after one warm-up (benchmark 2)."""
+    cfg = flying_wing(requested)
+    build_structural_model(cfg)
+    seconds, model = wall_time(lambda: build_structural_model(cfg))
+    return {
+        "n_modes_requested": mode_label(requested),
+        "n_modes": int(model.modes.n_modes),
+        "wall_s": seconds,
+    }, model
+
+
+def timed_gamma_assembly(model: StructuralModel) -> dict:
+    """Gamma1 + Gamma2 assembly wall time (one run; the einsum paths are warm from benchmark 1)."""
+    t_gamma1, _ = wall_time(lambda: couplings.gamma1(model.modes))
+    t_gamma2, _ = wall_time(lambda: couplings.gamma2(model.modes, model.mesh.length))
+    return {
+        "n_modes": int(model.modes.n_modes),
+        "gamma1_s": t_gamma1,
+        "gamma2_s": t_gamma2,
+        "total_s": t_gamma1 + t_gamma2,
+    }
+
+
+def speedup_criterion(cases: list[dict], full_set: bool) -> dict:
+    """Nodal >= SPEEDUP_THRESHOLD x faster than dense at the largest mode count (full run only)."""
+    largest = max(cases, key=lambda c: c["n_modes"])
+    speedup = largest["speedup_dense_over_nodal"]
+    passed = speedup >= SPEEDUP_THRESHOLD if full_set else None
+    return {
+        "description": f"nodal quadratic terms >= {SPEEDUP_THRESHOLD:g}x faster than dense at the largest mode count",
+        "threshold": SPEEDUP_THRESHOLD,
+        "n_modes": largest["n_modes"],
+        "speedup": speedup,
+        "evaluated": full_set,
+        "passed": passed,
+        "status": "SKIP" if passed is None else ("PASS" if passed else "FAIL"),
+    }
+
+
+def _ms(seconds: float) -> str:
+    return f"{1e3 * seconds:10.3f}"
+
+
+def print_report(report: dict) -> None:
+    env = report["environment"]
+    print(
+        f"\nvfapipe benchmarks  ({env['cpu_model']}, {env['n_cpus']} CPUs, numpy {env['numpy']}, "
+        f"BLAS threads {[p['num_threads'] for p in env['threadpools']]}, load {env['load_average_start']})"
+    )
+    print("\n1. Quadratic terms of eq. (2), flying wing  [ms per call, median]")
+    print(
+        f"{'N':>5} {'nodal':>10} {'dense':>10} {'speed-up':>9} {'rel.diff':>9} {'rhs(g)':>10} {'G1+G2 [s]':>10}"
+    )
+    for c in report["quadratic_terms"]:
+        print(
+            f"{c['n_modes']:>5} {_ms(c['nodal']['median_s'])} {_ms(c['dense']['median_s'])} "
+            f"{c['speedup_dense_over_nodal']:8.1f}x {c['max_rel_diff_nodal_vs_dense']:9.1e} "
+            f"{_ms(c['rhs_with_gravity']['median_s'])} {c['gamma_assembly_s']['total']:10.2f}"
+        )
+    crit = report["criterion"]
+    print(
+        f"   criterion: {crit['description']}: N = {crit['n_modes']}, "
+        f"speed-up {crit['speedup']:.1f}x -> {crit['status']}"
+    )
+    stages = report["stages"]
+    print("\n2. Stage timings, flying wing  [s wall]")
+    for b in stages["build_structural_model"]:
+        print(
+            f"   build_structural_model  N = {b['n_modes']:>4} ({b['n_modes_requested']:>3} requested): "
+            f"{b['wall_s']:8.2f}"
+        )
+    g = stages["gamma_assembly"]
+    print(
+        f"   gamma1 + gamma2         N = {g['n_modes']:>4}: {g['total_s']:8.2f}  "
+        f"(gamma1 {g['gamma1_s']:.2f}, gamma2 {g['gamma2_s']:.2f})"
+    )
+    print(f"\ntotal benchmark wall time {report['total_wall_s']:.1f} s")
+
+
+def run(quick: bool) -> dict:
+    start = time.perf_counter()
+    rng = np.random.default_rng(SEED)
+    term_modes = [50] if quick else [50, 100, ALL_MODES]
+    build_modes = [50] if quick else [120, ALL_MODES]
+    gamma_modes = 50 if quick else 120
+
+    builds, built = [], {}
+    for requested in build_modes:
+        record, model = timed_build(requested)
+        builds.append(record)
+        built[requested] = model
+
+    cases = []
+    for requested in term_modes:
+        model = built[requested] if requested in built else build_structural_model(flying_wing(requested))
+        cases.append(quadratic_terms_case(requested, model, rng))
+
+    gamma_model = (
+        built[gamma_modes] if gamma_modes in built else build_structural_model(flying_wing(gamma_modes))
+    )
+    gamma = timed_gamma_assembly(gamma_model)
+    return {
+        "quadratic_terms": cases,
+        "criterion": speedup_criterion(cases, full_set=not quick),
+        "stages": {"build_structural_model": builds, "gamma_assembly": gamma},
+        "total_wall_s": time.perf_counter() - start,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--out", type=Path, default=REPO / "results" / "benchmarks.json", help="JSON output file"
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="reduced set (N = 50 only, < 30 s); the 20x criterion is not evaluated",
+    )
+    args = parser.parse_args(argv)
+
+    threadpool_limits(1, "blas")  # process-wide, before any timing
+    report = {"environment": environment(args.quick), **run(args.quick)}
+    report["environment"]["load_average_end"] = load_average()
+
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(report, indent=2) + "\n")
+    print_report(report)
+    print(f"written {args.out}")
+    return 1 if report["criterion"]["passed"] is False else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
