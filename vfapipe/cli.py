@@ -302,6 +302,29 @@ def vibrate_cmd(
     _emit_json({**a, "artefact": str(artefact.path), "recomputed": recomputed, "wall_time_s": elapsed}, json_)
 
 
+@app.command("report")
+@command
+def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_: JsonOpt = False) -> None:
+    """Figures from the artefacts present in the case directory (figures/*.png)."""
+    from vfapipe.io.artefacts import ArtefactInvalid, read_artefact
+    from vfapipe.pipeline import case_directory
+    from vfapipe.reports.figures import plot_frequencies, plot_mode_shapes
+
+    cfg = _load(config, set_)
+    out_dir = case_directory(cfg, out)
+    figures = out_dir / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
+    written = []
+    try:
+        modes = read_artefact(out_dir / "modes.h5")
+    except ArtefactInvalid as error:
+        raise ConfigError("--out", f"no valid modes.h5 in {out_dir} ({error.reason})", "run `vfa build-model` first") from None
+    written.append(plot_frequencies(modes, figures / "frequencies.png"))
+    written.append(plot_mode_shapes(modes, figures / "mode_shapes.png"))
+    console.print(_table(f"{cfg.name}: report", [("figure", str(p)) for p in written]))
+    _emit_json({"figures": [str(p) for p in written]}, json_)
+
+
 def main() -> None:
     """Console-script entry point."""
     _limit_blas_threads()

@@ -45,16 +45,19 @@ def l2_product(x2: np.ndarray, strain: np.ndarray) -> np.ndarray:
     return np.concatenate([np.cross(f, kappa), np.cross(f, gamma) + np.cross(m, kappa)], axis=-1)
 
 
-_LEVI_CIVITA = np.zeros((3, 3, 3))
-_LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
-_LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
-
-
 def _triple(a: np.ndarray, b: np.ndarray, c: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
-    """T_ijk = sum_p w_p a_ip . (b_jp x c_kp) for a, b, c of shape (N, P, 3)."""
+    """T_ijk = sum_p w_p a_ip . (b_jp x c_kp) for a, b, c of shape (N, P, 3).
+
+    One BLAS product per j (assembly only, not a hot path): cost N^3 P instead of einsum's
+    intermediate N^2 P^2 blow-up.
+    """
     if weights is not None:
         a = a * weights[None, :, None]
-    return np.einsum("ipa,abc,jpb,kpc->ijk", a, _LEVI_CIVITA, b, c, optimize=True)
+    a_flat = a.reshape(a.shape[0], -1)
+    out = np.empty((a.shape[0], b.shape[0], c.shape[0]))
+    for j in range(b.shape[0]):
+        out[:, j, :] = a_flat @ np.cross(b[j][None], c).reshape(c.shape[0], -1).T
+    return out
 
 
 def gamma1(modes: IntrinsicModes) -> np.ndarray:

@@ -1,0 +1,1 @@
+"""Figures and reports (plotting lives apart from computing: it only reads artefacts)."""
