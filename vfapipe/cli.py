@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
-
 import typer
 from rich.console import Console
 from rich.markup import escape
