@@ -12,7 +12,9 @@ from vfapipe.rom.balanced import (
     bode,
     frequency_response,
     gramian_factor,
+    solve_quasi_triangular_sylvester,
     split_unstable,
+    stable_gramians,
 )
 
 # Designed unstable/marginal spectrum: two unstable pairs (phugoid-like) and one exact zero (heading).
@@ -211,3 +213,49 @@ def test_frequency_response_methods_agree_with_pointwise_solve(unstable_system):
         np.testing.assert_allclose(
             frequency_response(A, B, C, omegas, method=method), reference, rtol=1e-10, atol=0
         )
+
+
+@pytest.mark.parametrize("block_size", [3, 8, 64])
+def test_quasi_triangular_sylvester_residual_and_scipy_agreement(block_size):
+    """Recursive blocked solver vs scipy solve_sylvester; small blocks force splits next to 2x2 blocks."""
+    rng = np.random.default_rng(21)
+    A, _ = sla.schur(rng.standard_normal((37, 37)) - 6.0 * np.eye(37), output="real")
+    B, _ = sla.schur(rng.standard_normal((23, 23)) - 6.0 * np.eye(23), output="real")
+    assert np.count_nonzero(np.diag(A, -1)) >= 8  # several complex pairs present
+    C = rng.standard_normal((37, 23))
+    X = solve_quasi_triangular_sylvester(A, B, C, block_size=block_size)
+    np.testing.assert_allclose(A @ X + X @ B.T, C, atol=1e-12 * np.abs(C).max())
+    np.testing.assert_allclose(X, sla.solve_sylvester(A, B.T, C), atol=1e-12 * np.abs(X).max())
+
+
+def test_stable_gramians_match_scipy_lyapunov(unstable_system):
+    A, B, C, factors = unstable_system
+    split = factors.split
+    B_s, C_s = split.Pi_s @ B, C @ split.S_s
+    controllability, observability = stable_gramians(split.A_s, B_s, C_s)
+    reference_P = sla.solve_continuous_lyapunov(split.A_s, -B_s @ B_s.T)
+    reference_Q = sla.solve_continuous_lyapunov(split.A_s.T, -C_s.T @ C_s)
+    np.testing.assert_allclose(controllability, reference_P, atol=1e-10 * np.abs(reference_P).max())
+    np.testing.assert_allclose(observability, reference_Q, atol=1e-10 * np.abs(reference_Q).max())
+    with pytest.raises(ValueError, match="quasi-triangular"):
+        stable_gramians(A, B, C)
+
+
+def test_hankel_singular_value_of_first_order_lag_with_unstable_mode():
+    """A = diag(0.5, -0.7), B = C^T = 1: stable part 1/(s + 0.7) has P = Q = 1/(2 * 0.7), sigma = 1/1.4."""
+    A, B, C = np.diag([0.5, -0.7]), np.ones((2, 1)), np.ones((1, 2))
+    rom = balanced_truncation(A, B, C, 2)
+    assert rom.n_unstable == 1
+    np.testing.assert_allclose(rom.hankel_singular_values, [1 / 1.4], rtol=1e-14)
+    np.testing.assert_allclose(np.sort(rom.poles.real), [-0.7, 0.5], atol=1e-14)
+    only_unstable = balanced_truncation(A, B, C, 1)
+    np.testing.assert_allclose(only_unstable.A_r, [[0.5]], atol=1e-14)
+    np.testing.assert_allclose(only_unstable.C_r @ only_unstable.B_r, [[1.0]], atol=1e-14)
+
+
+def test_all_modes_unstable_gives_empty_stable_part():
+    A = np.array([[0.1, 1.0, 0.0], [0.0, 0.2, 0.0], [0.0, 0.0, 0.0]])
+    rom = balanced_truncation(A, np.ones((3, 1)), np.ones((1, 3)), 3)
+    assert rom.n_unstable == 3 and rom.hankel_singular_values.size == 0
+    np.testing.assert_allclose(rom.R @ rom.R_pinv, np.eye(3), atol=1e-14)
+    np.testing.assert_allclose(np.sort(rom.poles.real), [0.0, 0.1, 0.2], atol=1e-14)

@@ -6,9 +6,10 @@ part that is balanced and truncated by the square-root method. The result is the
 (``N_s x N_q``) and its right inverse ``R_pinv`` ("R†", ``N_q x N_s``, ``R @ R_pinv = I``) of eq. (16),
 and the reduced matrices ``S_rA = R S_A R†``, ``S_rB = R S_B``, ``S_rC = S_C R†`` of eq. (17).
 
-Cost (dense, ``n = N_q``): one ordered real Schur form, one Sylvester solve and two Lyapunov solves, all
-``O(n^3)``. The Lyapunov solves (Bartels-Stewart in ``scipy.linalg.solve_continuous_lyapunov``) dominate:
-about 0.5 s at n = 500, 3 s at n = 1000 and of the order of a minute or more at n = 2000 on a 2-core machine.
+Cost (dense, ``n = N_q``): one ordered real Schur form, one Sylvester and two Lyapunov solves, two ``eigh``
+and one SVD, all ``O(n^3)``. The Lyapunov solves reuse the Schur form with a recursive blocked solver
+(:func:`solve_quasi_triangular_sylvester`, ~1 s at n = 2000 where ``scipy.linalg.solve_continuous_lyapunov``
+takes ~60 s each). Measured totals (2 cores): 0.3 s at n = 500, 1.3 s at n = 1000, 11 s at n = 2000.
 Compute :func:`balancing_factors` once and pass it as ``factors=`` to :func:`balanced_truncation` to build
 ROMs of several sizes at the cost of a matrix product each.
 """
@@ -21,6 +22,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
+from scipy.linalg import lapack
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -81,14 +83,64 @@ def gramian_factor(gramian: FloatArray) -> FloatArray:
     return eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None))
 
 
+def _block_split(T: FloatArray, size: int) -> int:
+    """Split index near ``size // 2`` that does not cut a 2x2 block of the quasi-triangular ``T``."""
+    split = size // 2
+    return split + 1 if T[split, split - 1] != 0.0 else split
+
+
+def solve_quasi_triangular_sylvester(
+    A: FloatArray, B: FloatArray, C: FloatArray, block_size: int = 64
+) -> FloatArray:
+    """Solve ``A X + X B^T = C`` for ``X`` (m, n); ``A`` (m, m), ``B`` (n, n) upper quasi-triangular (Schur).
+
+    Recursive blocked Bartels-Stewart: the larger of ``A``, ``B`` is halved (never inside a 2x2 block), the
+    trailing block solved first and its coupling removed by one matrix product; blocks up to ``block_size`` go
+    to LAPACK ``dtrsyl``. The work is in matrix products, so this is ~50x faster than the unblocked ``dtrsyl``
+    behind ``scipy.linalg.solve_continuous_lyapunov`` at n = 2000 (about 1 s instead of about 60 s).
+    """
+    m, n = C.shape
+    if m == 0 or n == 0:
+        return np.zeros((m, n))
+    if m <= block_size and n <= block_size:
+        solution, scale, info = lapack.dtrsyl(A, B, C, trana="N", tranb="T", isgn=1)
+        if info < 0:
+            raise ValueError(f"dtrsyl: illegal argument {-info}")
+        return solution / scale
+    if m >= n:
+        split = _block_split(A, m)
+        lower = solve_quasi_triangular_sylvester(A[split:, split:], B, C[split:], block_size)
+        upper = solve_quasi_triangular_sylvester(
+            A[:split, :split], B, C[:split] - A[:split, split:] @ lower, block_size
+        )
+        return np.vstack([upper, lower])
+    split = _block_split(B, n)
+    right = solve_quasi_triangular_sylvester(A, B[split:, split:], C[:, split:], block_size)
+    left = solve_quasi_triangular_sylvester(
+        A, B[:split, :split], C[:, :split] - right @ B[:split, split:].T, block_size
+    )
+    return np.hstack([left, right])
+
+
 def stable_gramians(A_s: FloatArray, B_s: FloatArray, C_s: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Controllability ``P`` and observability ``Q`` gramians (n_s, n_s) of a stable ``(A_s, B_s, C_s)``.
 
-    ``A_s P + P A_s^T + B_s B_s^T = 0``, ``A_s^T Q + Q A_s + C_s^T C_s = 0`` (THEORY §8 step 3).
+    ``A_s P + P A_s^T + B_s B_s^T = 0``, ``A_s^T Q + Q A_s + C_s^T C_s = 0`` (THEORY §8 step 3). ``A_s``
+    must be upper quasi-triangular in real Schur form (``split_unstable(...).A_s``). The observability
+    equation is brought to the same form by the index reversal ``J``: ``J A_s^T J`` is upper quasi-triangular.
     """
-    controllability = sla.solve_continuous_lyapunov(A_s, -B_s @ B_s.T)
-    observability = sla.solve_continuous_lyapunov(A_s.T, -C_s.T @ C_s)
-    return controllability, observability
+    if np.any(np.tril(A_s, -2)) or np.any(np.diag(A_s, -1)[1:] * np.diag(A_s, -1)[:-1]):
+        raise ValueError(
+            "A_s must be upper quasi-triangular (real Schur form), as returned by split_unstable"
+        )
+    reversal = np.arange(A_s.shape[0])[::-1]
+    reversed_transpose = A_s.T[np.ix_(reversal, reversal)]
+    controllability = solve_quasi_triangular_sylvester(A_s, A_s, -B_s @ B_s.T)
+    observability_reversed = solve_quasi_triangular_sylvester(
+        reversed_transpose, reversed_transpose, -(C_s.T @ C_s)[np.ix_(reversal, reversal)]
+    )
+    observability = observability_reversed[np.ix_(reversal, reversal)]
+    return 0.5 * (controllability + controllability.T), 0.5 * (observability + observability.T)
 
 
 @dataclass(frozen=True, eq=False)
@@ -243,13 +295,16 @@ def balanced_gramians(
 ) -> tuple[FloatArray, FloatArray]:
     """Gramians (r, r) of the full stable part in the ROM's balanced coordinates (verification helper).
 
-    Recomputes the split and solves the stable-part Lyapunov equations of the FULL model independently of the
-    factors used to build ``rom`` (cost of two Lyapunov solves, see module docstring), then projects:
+    Recomputes the split and solves the stable-part Lyapunov equations of the FULL model with
+    ``scipy.linalg.solve_continuous_lyapunov``, independently of :func:`stable_gramians` (slow: about a minute
+    at n = 2000), then projects:
     ``P_b = W_l P W_l^T`` and ``Q_b = W_r^T Q W_r`` with ``W_l = R_s S_s``, ``W_r = Pi_s R†_s``. For a correct
     balancing both equal ``diag(hankel_singular_values[:r])``.
     """
     split = split_unstable(A, eps)
-    controllability, observability = stable_gramians(split.A_s, split.Pi_s @ B, C @ split.S_s)
+    B_s, C_s = split.Pi_s @ B, C @ split.S_s
+    controllability = sla.solve_continuous_lyapunov(split.A_s, -B_s @ B_s.T)
+    observability = sla.solve_continuous_lyapunov(split.A_s.T, -C_s.T @ C_s)
     left_balancing = rom.R[rom.n_unstable :] @ split.S_s
     right_balancing = split.Pi_s @ rom.R_pinv[:, rom.n_unstable :]
     return (

@@ -1,0 +1,162 @@
+"""Linear stability of the aeroelastic model: finite-difference Jacobians, eigenvalues, flutter and divergence
+speeds (THEORY §7, §11 items 9–10; linearisation of seed eqs. (2), (9)).
+
+Flutter is the lowest speed at which an *oscillatory* eigenvalue (|Im λ| > ``oscillatory_tol``) crosses into
+the right half-plane; static divergence is the lowest speed at which a *real* eigenvalue does. Both are
+located first on a speed sweep and then refined by bisection on the largest real part of the respective root
+family. Real parts within ``neutral_tol`` (1 + |λ|) of zero count as neutral, so that modes without any
+aerodynamic damping (in-plane bending, extension) do not trigger the criterion through round-off.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+Scheme = Literal["central", "forward", "richardson"]
+
+_DEFAULT_RELATIVE_STEP = {"central": 6e-6, "forward": 1.5e-8, "richardson": 1e-3}
+
+
+def jacobian(
+    f: Callable[[FloatArray], FloatArray], x0: ArrayLike, h: float | ArrayLike | None = None,
+    scheme: Scheme = "central",
+) -> FloatArray:
+    """A = ∂f/∂x at x0, shape (len f, len x0), by finite differences.
+
+    ``scheme``: 'central' (f(x+h) − f(x−h))/2h, error O(h²); 'forward' (f(x+h) − f(x))/h, error O(h);
+    'richardson' (4 D(h/2) − D(h))/3 on central differences D, error O(h⁴) — an independent second estimate.
+    ``h``: step per component (scalar or (n,)); default relative step × max(1, |x0_j|).
+    """
+    x0 = np.asarray(x0, dtype=float)
+    steps = np.broadcast_to(
+        _DEFAULT_RELATIVE_STEP[scheme] * np.maximum(1.0, np.abs(x0)) if h is None else np.asarray(h, float),
+        x0.shape,
+    )
+    if scheme == "richardson":
+        coarse = jacobian(f, x0, steps, "central")
+        fine = jacobian(f, x0, 0.5 * steps, "central")
+        return (4.0 * fine - coarse) / 3.0
+    f0 = np.asarray(f(x0), dtype=float) if scheme == "forward" else None
+    columns = []
+    for j, step in enumerate(steps):  # one column per state: the function is the expensive part
+        shift = np.zeros_like(x0)
+        shift[j] = step
+        if scheme == "central":
+            columns.append((np.asarray(f(x0 + shift)) - np.asarray(f(x0 - shift))) / (2.0 * step))
+        elif scheme == "forward":
+            columns.append((np.asarray(f(x0 + shift)) - f0) / step)
+        else:
+            raise ValueError(f"unknown finite-difference scheme '{scheme}'")
+    return np.stack(columns, axis=1)
+
+
+def eigen_analysis(A: ArrayLike) -> ComplexArray:
+    """Eigenvalues of A sorted by decreasing real part, then by increasing |Im| (ties of conjugate pairs: +Im
+    first)."""
+    eigenvalues = np.linalg.eigvals(np.asarray(A, dtype=float))
+    order = np.lexsort((-eigenvalues.imag, np.abs(eigenvalues.imag), -eigenvalues.real))
+    return eigenvalues[order]
+
+
+@dataclass(frozen=True)
+class RootFamilies:
+    """Largest real parts of the oscillatory and of the real eigenvalues at one speed."""
+
+    oscillatory_growth: float  # max Re λ over |Im λ| > tol (−inf if none), minus the neutral band
+    oscillatory_frequency: float  # |Im λ| of that root [rad/s]
+    real_growth: float  # max Re λ over real roots, minus the neutral band
+    eigenvalues: ComplexArray
+
+
+def root_families(
+    eigenvalues: ArrayLike, oscillatory_tol: float = 1e-6, neutral_tol: float = 1e-7
+) -> RootFamilies:
+    """Split eigenvalues into oscillatory (|Im λ| > oscillatory_tol (1 + |λ|)) and real roots and return the
+    largest growth rate Re λ − neutral_tol (1 + |λ|) of each family (−inf for an empty family)."""
+    lam = np.asarray(eigenvalues, dtype=complex)
+    band = neutral_tol * (1.0 + np.abs(lam))
+    growth = lam.real - band
+    oscillatory = np.abs(lam.imag) > oscillatory_tol * (1.0 + np.abs(lam))
+    osc_growth, osc_freq = -np.inf, np.nan
+    if np.any(oscillatory):
+        k = np.flatnonzero(oscillatory)[np.argmax(growth[oscillatory])]
+        osc_growth, osc_freq = float(growth[k]), float(abs(lam[k].imag))
+    real_growth = float(growth[~oscillatory].max()) if np.any(~oscillatory) else -np.inf
+    return RootFamilies(osc_growth, osc_freq, real_growth, lam)
+
+
+@dataclass(frozen=True)
+class FlutterResult:
+    """Flutter and divergence onset (NaN when not found in the sweep).
+
+    ``speeds`` (S,) swept speeds; ``oscillatory_growth``, ``real_growth`` (S,) largest growth rates of the two
+    root families on the sweep [1/s]; ``flutter_frequency`` |Im λ| of the crossing root [rad/s].
+    """
+
+    flutter_speed: float
+    flutter_frequency: float
+    divergence_speed: float
+    speeds: FloatArray
+    oscillatory_growth: FloatArray
+    real_growth: FloatArray
+
+
+def _bisect_crossing(
+    growth_at: Callable[[float], float], low: float, high: float, tol: float
+) -> float:
+    """Speed where growth_at changes sign from < 0 (low) to ≥ 0 (high), to within ``tol``."""
+    while high - low > tol:
+        middle = 0.5 * (low + high)
+        if growth_at(middle) >= 0.0:
+            high = middle
+        else:
+            low = middle
+    return 0.5 * (low + high)
+
+
+def flutter_search(
+    build_A_at_speed: Callable[[float], FloatArray],
+    speeds: Sequence[float] | ArrayLike,
+    tol: float = 1e-4,
+    oscillatory_tol: float = 1e-6,
+    neutral_tol: float = 1e-7,
+) -> FlutterResult:
+    """Lowest flutter speed/frequency and divergence speed of the linear systems A(V) (THEORY §11).
+
+    ``build_A_at_speed(V)`` returns the state matrix at speed V; ``speeds`` (S,) ascending sweep. The first
+    sweep interval in which the oscillatory (resp. real) growth rate changes sign is refined by bisection to
+    ``tol`` [m/s]; the flutter frequency is that of the critical oscillatory root at the refined speed.
+    Real roots never count as flutter; they give the divergence speed.
+    """
+    speeds = np.asarray(speeds, dtype=float)
+    cache: dict[float, RootFamilies] = {}
+
+    def families(speed: float) -> RootFamilies:
+        if speed not in cache:
+            cache[speed] = root_families(eigen_analysis(build_A_at_speed(speed)), oscillatory_tol, neutral_tol)
+        return cache[speed]
+
+    sweep = [families(float(v)) for v in speeds]
+    osc = np.array([fam.oscillatory_growth for fam in sweep])
+    real = np.array([fam.real_growth for fam in sweep])
+
+    def onset(growth: FloatArray, pick: Callable[[float], float]) -> float:
+        unstable = np.flatnonzero(growth >= 0.0)
+        if unstable.size == 0:
+            return np.nan
+        first = int(unstable[0])
+        if first == 0:
+            return float(speeds[0])  # already unstable at the lowest swept speed
+        return _bisect_crossing(pick, float(speeds[first - 1]), float(speeds[first]), tol)
+
+    flutter_speed = onset(osc, lambda v: families(v).oscillatory_growth)
+    divergence_speed = onset(real, lambda v: families(v).real_growth)
+    frequency = families(flutter_speed).oscillatory_frequency if np.isfinite(flutter_speed) else np.nan
+    return FlutterResult(flutter_speed, frequency, divergence_speed, speeds, osc, real)
