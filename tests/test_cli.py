@@ -125,3 +125,25 @@ def test_console_script_runs_in_a_subprocess(tmp_path):
         capture_output=True, text=True, timeout=120,
     )
     assert result.returncode == 2 and "structure.sections.uniform.GJ" in result.stderr
+
+
+def test_downstream_stage_recomputes_when_upstream_changes(tmp_path):
+    """assemble (intrinsic.h5) depends on modes.h5: a stiffness change recomputes both; nothing changed, neither."""
+    base = ("--config", str(CONFIGS / "cantilever.yaml"), "--out", str(tmp_path), "--json", "--set", "modes.n_modes=12")
+    assert run("assemble", *base)[1]["recomputed"] is True
+    assert run("assemble", *base)[1]["recomputed"] is False
+    code, payload, stderr = run("assemble", *base, "--set", "structure.sections.uniform.EI2=2e4")
+    assert code == 0 and payload["recomputed"] is True
+    assert "build-model: recomputing (config changed)" in stderr and "upstream modes.h5 changed" in stderr
+
+
+def test_benchmark_runner_quick_smoke(tmp_path):
+    """`make bench` must keep working (figures are not asserted here: speed is never a unit test)."""
+    out = tmp_path / "bench.json"
+    result = subprocess.run(
+        [sys.executable, str(CONFIGS.parent / "benchmarks" / "run_benchmarks.py"), "--quick", "--out", str(out)],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    data = json.loads(out.read_text())
+    assert data["quadratic_terms"] and data["criterion"]["status"] in {"SKIP", "PASS"}
