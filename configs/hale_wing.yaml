@@ -16,8 +16,8 @@ structure:
       GJ: 1.0e4
       EI2: 2.0e4
       EI3: 4.0e6
-      # "rigid" in the source; 1e8 N keeps the extension/shear modes far above the first ten modes
-      # (first extension mode ~1.1e3 rad/s) and changes the first frequencies by < 1e-5.
+      # "rigid" in the source; 1e8 N keeps the extension/shear modes far above the modes kept (first
+      # extension mode ~1.1e3 rad/s); vs 1e10 N: chord_1 -3.6e-4 (shear flexibility), others < 2e-6.
       EA: 1.0e8
       GA2: 1.0e8
       GA3: 1.0e8
@@ -48,4 +48,5 @@ flight:
   air_density: 0.0889
   gravity: 0.0
 modes:
-  n_modes: 30
+  # linear flutter/divergence converged to < 1e-4 with 10 modes (tests/aero/test_hale_flutter.py)
+  n_modes: 20

@@ -110,15 +110,16 @@ class FlutterResult:
 
 def _bisect_crossing(
     growth_at: Callable[[float], float], low: float, high: float, tol: float
-) -> float:
-    """Speed where growth_at changes sign from < 0 (low) to ≥ 0 (high), to within ``tol``."""
+) -> tuple[float, float]:
+    """Bracket (low, high), high − low ≤ ``tol``, of the speed where growth_at changes sign from < 0 (low)
+    to ≥ 0 (high)."""
     while high - low > tol:
         middle = 0.5 * (low + high)
         if growth_at(middle) >= 0.0:
             high = middle
         else:
             low = middle
-    return 0.5 * (low + high)
+    return low, high
 
 
 def flutter_search(
@@ -147,16 +148,42 @@ def flutter_search(
     osc = np.array([fam.oscillatory_growth for fam in sweep])
     real = np.array([fam.real_growth for fam in sweep])
 
-    def onset(growth: FloatArray, pick: Callable[[float], float]) -> float:
+    def onset(growth: FloatArray, pick: Callable[[float], float]) -> tuple[float, float]:
+        """(crossing speed, first unstable speed of the refined bracket); NaN if stable on the sweep."""
         unstable = np.flatnonzero(growth >= 0.0)
         if unstable.size == 0:
-            return np.nan
+            return np.nan, np.nan
         first = int(unstable[0])
         if first == 0:
-            return float(speeds[0])  # already unstable at the lowest swept speed
-        return _bisect_crossing(pick, float(speeds[first - 1]), float(speeds[first]), tol)
+            return float(speeds[0]), float(speeds[0])  # already unstable at the lowest swept speed
+        low, high = _bisect_crossing(pick, float(speeds[first - 1]), float(speeds[first]), tol)
+        return 0.5 * (low + high), high
 
-    flutter_speed = onset(osc, lambda v: families(v).oscillatory_growth)
-    divergence_speed = onset(real, lambda v: families(v).real_growth)
-    frequency = families(flutter_speed).oscillatory_frequency if np.isfinite(flutter_speed) else np.nan
+    flutter_speed, unstable_speed = onset(osc, lambda v: families(v).oscillatory_growth)
+    divergence_speed, _ = onset(real, lambda v: families(v).real_growth)
+    # the critical root is the most unstable oscillatory one just above the crossing
+    frequency = families(unstable_speed).oscillatory_frequency if np.isfinite(flutter_speed) else np.nan
     return FlutterResult(flutter_speed, frequency, divergence_speed, speeds, osc, real)
+
+
+def quadratic_in_speed(
+    build_A_at_speed: Callable[[float], FloatArray], reference_speeds: Sequence[float] = (10.0, 20.0, 30.0)
+) -> Callable[[float], FloatArray]:
+    """A(V) = A0 + V A1 + V² A2 interpolated through three speeds (Lagrange).
+
+    Exact whenever the state matrix is a quadratic polynomial in the speed, as for the strip model of a
+    clamped wing linearised about a speed-independent state: every load is a product of two factors that are
+    affine in V (THEORY §4.4), the lag decay is linear in V and the structure does not depend on V.
+    """
+    nodes = np.asarray(reference_speeds, dtype=float)
+    if nodes.shape != (3,) or len(set(nodes.tolist())) != 3:
+        raise ValueError("quadratic_in_speed needs three distinct reference speeds")
+    samples = np.stack([np.asarray(build_A_at_speed(float(v)), dtype=float) for v in nodes])
+
+    def A_at(speed: float) -> FloatArray:
+        weights = [
+            np.prod([(speed - nodes[m]) / (nodes[k] - nodes[m]) for m in range(3) if m != k]) for k in range(3)
+        ]
+        return np.tensordot(np.asarray(weights), samples, axes=1)
+
+    return A_at
