@@ -187,45 +187,18 @@ def assemble_cmd(
     )
 
 
-def _modes_for(cfg, out_dir: Path, force: bool):
-    from vfapipe.pipeline import stage_modes
-
-    return stage_modes(cfg, out_dir, force=force, log=_log)
-
-
 @app.command("static")
 @command
 def static_cmd(
     config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_: JsonOpt = False, force: ForceOpt = False
 ) -> None:
     """Nonlinear static solution under the config's loads and gravity (clamped structures; static.h5)."""
-    from vfapipe.config.loader import config_section_dict
-    from vfapipe.io.artefacts import Provenance, run_stage
-    from vfapipe.pipeline import case_directory
-    from vfapipe.structure.cases import run_static, static_datasets
+    from vfapipe.pipeline import case_directory, stage_static
 
     cfg = _load(config, set_)
-    out_dir = case_directory(cfg, out)
     start = time.perf_counter()
-    model, modes_result = _modes_for(cfg, out_dir, force)
-    provenance = Provenance.make(
-        "static", config_section_dict(cfg, "loads", "flight", "static"), {"modes.h5": modes_result.artefact.path}
-    )
-
-    def compute():
-        case = run_static(cfg, model, log=_log)
-        attrs = {
-            "converged": bool(case.solution.converged),
-            "iterations": int(case.solution.iterations),
-            "residual": float(case.solution.residual),
-            "displacements_m": case.displacements,
-            "rotations_rad": case.rotations,
-        }
-        return static_datasets(case), attrs
-
-    artefact, recomputed = run_stage("static", out_dir / "static.h5", provenance, compute, force=force, log=_log)
-    a = artefact.attrs
-    elapsed = time.perf_counter() - start
+    model, result = stage_static(cfg, case_directory(cfg, out), force=force, log=_log)
+    a = result.artefact.attrs
     rows = [
         ("converged", str(a["converged"])),
         ("Newton iterations", str(a["iterations"])),
@@ -233,22 +206,11 @@ def static_cmd(
     ]
     for name, d in a["displacements_m"].items():
         rows.append((f"{name} displacement [m]", "[" + ", ".join(f"{x:.5f}" for x in d) + "]"))
-    rows.append(("artefact", str(artefact.path)))
-    rows.append(("wall time [s]", f"{elapsed:.2f}" + ("" if recomputed else " (cached)")))
+    rows += _stage_rows(result, start)
     console.print(_table(f"{cfg.name}: static solution", rows))
-    _emit_json(
-        {
-            "converged": a["converged"],
-            "iterations": a["iterations"],
-            "residual": a["residual"],
-            "displacements_m": a["displacements_m"],
-            "rotations_rad": a["rotations_rad"],
-            "n_modes": int(model.modes.n_modes),
-            "artefact": str(artefact.path),
-            "recomputed": recomputed,
-        },
-        json_,
-    )
+    keys = ("converged", "iterations", "residual", "displacements_m", "rotations_rad")
+    payload = {k: a[k] for k in keys} | {"n_modes": int(model.modes.n_modes)}
+    _emit_json(payload | {"artefact": str(result.artefact.path), "recomputed": result.recomputed}, json_)
     if not a["converged"]:
         sys.stderr.write("numerical failure: the static solution did not converge (see the residual history)\n")
         raise typer.Exit(1)
@@ -260,45 +222,30 @@ def vibrate_cmd(
     config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_: JsonOpt = False, force: ForceOpt = False
 ) -> None:
     """Undamped free vibration from the config's `vibration` section (vibration.h5)."""
-    from vfapipe.config.loader import config_section_dict
-    from vfapipe.io.artefacts import Provenance, run_stage
-    from vfapipe.pipeline import case_directory
-    from vfapipe.structure.cases import run_vibration, system_from_config, vibration_datasets
+    from vfapipe.pipeline import case_directory, stage_vibration
 
     cfg = _load(config, set_)
-    out_dir = case_directory(cfg, out)
     start = time.perf_counter()
-    model, modes_result = _modes_for(cfg, out_dir, force)
-    sections = config_section_dict(cfg, "loads", "flight", "static", "integrator", "vibration")
-    provenance = Provenance.make("vibrate", sections, {"modes.h5": modes_result.artefact.path})
-    layout = system_from_config(cfg, model).layout
-
-    def compute():
-        case = run_vibration(cfg, model, log=_log)
-        e = case.energy
-        attrs = {
-            "status": "completed" if case.history.success else case.history.message,
-            "final_time_s": float(case.history.t[-1]),
-            "energy_initial_J": float(e[0]),
-            "energy_relative_drift": float(np.max(np.abs(e - e[0])) / max(abs(e[0]), 1e-300)),
-            "rhs_evaluations": int(case.history.n_rhs),
-        }
-        return vibration_datasets(case, layout), attrs
-
-    artefact, recomputed = run_stage("vibrate", out_dir / "vibration.h5", provenance, compute, force=force, log=_log)
-    a = artefact.attrs
-    elapsed = time.perf_counter() - start
+    _, result = stage_vibration(cfg, case_directory(cfg, out), force=force, log=_log)
+    a = result.artefact.attrs
     rows = [
         ("status", a["status"]),
         ("simulated time [s]", f"{a['final_time_s']:.3f}"),
         ("initial energy [J]", f"{a['energy_initial_J']:.6g}"),
         ("max relative energy drift", f"{a['energy_relative_drift']:.3e}"),
         ("RHS evaluations", str(a["rhs_evaluations"])),
-        ("artefact", str(artefact.path)),
-        ("wall time [s]", f"{elapsed:.2f}" + ("" if recomputed else " (cached)")),
-    ]
+    ] + _stage_rows(result, start)
     console.print(_table(f"{cfg.name}: free vibration", rows))
-    _emit_json({**a, "artefact": str(artefact.path), "recomputed": recomputed, "wall_time_s": elapsed}, json_)
+    payload = dict(a) | {"artefact": str(result.artefact.path), "recomputed": result.recomputed}
+    _emit_json(payload | {"wall_time_s": time.perf_counter() - start}, json_)
+
+
+def _stage_rows(result, start: float) -> list[tuple[str, str]]:
+    elapsed = time.perf_counter() - start
+    return [
+        ("artefact", str(result.artefact.path)),
+        ("wall time [s]", f"{elapsed:.2f}" + ("" if result.recomputed else " (cached)")),
+    ]
 
 
 @app.command("report")

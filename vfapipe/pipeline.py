@@ -2,6 +2,8 @@
 
     build-model  -> modes.h5      (config sections: structure, masses, modes)
     assemble     -> intrinsic.h5  (modes.h5)
+    static       -> static.h5     (modes.h5; loads, flight, static)
+    vibrate      -> vibration.h5  (modes.h5; loads, flight, static, integrator, vibration)
 
 A stage is reused only if its config section, the digests of its upstream artefacts and
 the code version match the provenance stored in the artefact (see :mod:`vfapipe.io.artefacts`).
@@ -94,3 +96,58 @@ def stage_intrinsic(
     artefact, recomputed = run_stage("assemble", path, provenance, compute, force=force, log=log)
     tensors = {"gamma1": artefact["gamma1"], "gamma2": artefact["gamma2"]}
     return model, tensors, StageResult(artefact, recomputed)
+
+
+def _structural_case(
+    stage: str,
+    filename: str,
+    sections: tuple[str, ...],
+    cfg: ModelConfig,
+    out_dir: Path,
+    compute: Callable[[StructuralModel], tuple[dict, dict]],
+    force: bool,
+    log: Log,
+) -> tuple[StructuralModel, StageResult]:
+    """A case stage that reads ``modes.h5`` and depends on the given config sections."""
+    model, modes_result = stage_modes(cfg, out_dir, force=force, log=log)
+    provenance = Provenance.make(stage, config_section_dict(cfg, *sections), {"modes.h5": modes_result.artefact.path})
+    artefact, recomputed = run_stage(stage, out_dir / filename, provenance, lambda: compute(model), force=force, log=log)
+    return model, StageResult(artefact, recomputed)
+
+
+def stage_static(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):
+    """Nonlinear static solution (``static.h5``); key figures in the artefact attributes."""
+    from vfapipe.structure.cases import run_static, static_datasets
+
+    def compute(model: StructuralModel):
+        case = run_static(cfg, model, log=log)
+        attrs = {
+            "converged": bool(case.solution.converged),
+            "iterations": int(case.solution.iterations),
+            "residual": float(case.solution.residual),
+            "displacements_m": case.displacements,
+            "rotations_rad": case.rotations,
+        }
+        return static_datasets(case), attrs
+
+    return _structural_case("static", "static.h5", ("loads", "flight", "static"), cfg, out_dir, compute, force, log)
+
+
+def stage_vibration(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):
+    """Undamped free vibration (``vibration.h5``); key figures in the artefact attributes."""
+    from vfapipe.structure.cases import run_vibration, system_from_config, vibration_datasets
+
+    def compute(model: StructuralModel):
+        case = run_vibration(cfg, model, log=log)
+        e = case.energy
+        attrs = {
+            "status": "completed" if case.history.success else case.history.message,
+            "final_time_s": float(case.history.t[-1]),
+            "energy_initial_J": float(e[0]),
+            "energy_relative_drift": float(np.max(np.abs(e - e[0])) / max(abs(e[0]), 1e-300)),
+            "rhs_evaluations": int(case.history.n_rhs),
+        }
+        return vibration_datasets(case, system_from_config(cfg, model).layout), attrs
+
+    sections = ("loads", "flight", "static", "integrator", "vibration")
+    return _structural_case("vibrate", "vibration.h5", sections, cfg, out_dir, compute, force, log)
