@@ -24,25 +24,32 @@ import numpy as np
 from vfapipe.structure.modes import IntrinsicModes
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for (..., 3) arrays by explicit components (several times faster than np.cross on small rows)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def l1_product(x1: np.ndarray, p: np.ndarray) -> np.ndarray:
     """L1(x1) p for (..., 6) arrays: (w x P ; v x P + w x H)."""
     v, w = x1[..., :3], x1[..., 3:]
     lin, ang = p[..., :3], p[..., 3:]
-    return np.concatenate([np.cross(w, lin), np.cross(v, lin) + np.cross(w, ang)], axis=-1)
+    return np.concatenate([cross(w, lin), cross(v, lin) + cross(w, ang)], axis=-1)
 
 
 def l1_transpose_product(x1: np.ndarray, strain: np.ndarray) -> np.ndarray:
     """L1(x1)^T eps for (..., 6) arrays: (-w x gamma - v x kappa ; -w x kappa)."""
     v, w = x1[..., :3], x1[..., 3:]
     gamma, kappa = strain[..., :3], strain[..., 3:]
-    return np.concatenate([-np.cross(w, gamma) - np.cross(v, kappa), -np.cross(w, kappa)], axis=-1)
+    return np.concatenate([-cross(w, gamma) - cross(v, kappa), -cross(w, kappa)], axis=-1)
 
 
 def l2_product(x2: np.ndarray, strain: np.ndarray) -> np.ndarray:
     """L2(x2) eps for (..., 6) arrays: (f x kappa ; f x gamma + m x kappa)."""
     f, m = x2[..., :3], x2[..., 3:]
     gamma, kappa = strain[..., :3], strain[..., 3:]
-    return np.concatenate([np.cross(f, kappa), np.cross(f, gamma) + np.cross(m, kappa)], axis=-1)
+    return np.concatenate([cross(f, kappa), cross(f, gamma) + cross(m, kappa)], axis=-1)
 
 
 def _triple(a: np.ndarray, b: np.ndarray, c: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
@@ -97,12 +104,13 @@ class ModalBasis:
     @classmethod
     def from_modes(cls, modes: IntrinsicModes, element_length: np.ndarray) -> ModalBasis:
         n, r = modes.n_modes, modes.n_rigid
+        element_dofs = 6 * modes.force_modes.shape[1]  # explicit: n - r may be 0 (a rigid body)
         return cls(
             velocity=np.ascontiguousarray(modes.velocity_modes.reshape(n, -1)),
             momentum=np.ascontiguousarray(modes.momentum_modes.reshape(n, -1)),
             velocity_mid=np.ascontiguousarray(modes.velocity_mid.reshape(n, -1)),
-            force=np.ascontiguousarray(modes.force_modes[r:].reshape(n - r, -1)),
-            strain=np.ascontiguousarray(modes.strain_modes[r:].reshape(n - r, -1)),
+            force=np.ascontiguousarray(modes.force_modes[r:].reshape(n - r, element_dofs)),
+            strain=np.ascontiguousarray(modes.strain_modes[r:].reshape(n - r, element_dofs)),
             omega=modes.omega.copy(),
             n_rigid=r,
             element_length=np.asarray(element_length, float),

@@ -50,13 +50,14 @@ class PointLoads:
 
     @classmethod
     def from_config(cls, cfg: ModelConfig, mesh: BeamMesh) -> PointLoads:
-        if not cfg.loads:
+        active = [ld for ld in cfg.loads if any(ld.force_N) or any(ld.moment_Nm)]  # zero loads cost nothing
+        if not active:
             return cls.empty()
         return cls(
-            node=np.array([mesh.node_names[ld.node] for ld in cfg.loads], int),
-            force=np.array([ld.force_N for ld in cfg.loads], float),
-            moment=np.array([ld.moment_Nm for ld in cfg.loads], float),
-            follower=np.array([ld.kind == "follower" for ld in cfg.loads], bool),
+            node=np.array([mesh.node_names[ld.node] for ld in active], int),
+            force=np.array([ld.force_N for ld in active], float),
+            moment=np.array([ld.moment_Nm for ld in active], float),
+            follower=np.array([ld.kind == "follower" for ld in active], bool),
         )
 
     def scaled(self, factor: float) -> PointLoads:
