@@ -248,6 +248,34 @@ def _stage_rows(result, start: float) -> list[tuple[str, str]]:
     ]
 
 
+@app.command("trim")
+@command
+def trim_cmd(
+    config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_: JsonOpt = False, force: ForceOpt = False
+) -> None:
+    """Straight level trim at flight.speed: structure, lag states, pitch, flap and thrust (trim.h5)."""
+    from vfapipe.pipeline import case_directory, stage_trim
+
+    cfg = _load(config, set_)
+    start = time.perf_counter()
+    _, result = stage_trim(cfg, case_directory(cfg, out), force=force, log=_log)
+    a = result.artefact.attrs
+    power = a["power_W"]
+    rows = [
+        ("payload [kg] / total mass [kg]", f"{a['payload_kg']:.2f} / {a['mass_kg']:.2f}"),
+        ("root angle of attack [deg]", f"{a['alpha_deg']:.4f}"),
+        ("flap [deg]", f"{a['flap_deg']:.4f}"),
+        ("thrust per engine [N]", f"{a['thrust_per_engine_N']:.3f}"),
+        (f"tip deflection ({a['tip_node']}) [m]", f"{a['tip_deflection_m']:.3f}"),
+        ("max |R|", f"{a['residual']:.2e}"),
+        ("power aero / gravity / thrust [W]", f"{power['aerodynamic']:.1f} / {power['gravity']:.2f} / {power['thrust']:.1f}"),
+    ] + _stage_rows(result, start)
+    console.print(_table(f"{cfg.name}: trim", rows))
+    keys = ("alpha_deg", "flap_deg", "thrust_per_engine_N", "tip_deflection_m", "residual", "payload_kg", "mass_kg")
+    payload = {k: a[k] for k in keys} | {"power_W": power, "iterations": a["iterations"]}
+    _emit_json(payload | {"artefact": str(result.artefact.path), "recomputed": result.recomputed}, json_)
+
+
 @app.command("report")
 @command
 def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_: JsonOpt = False) -> None:

@@ -4,6 +4,7 @@
     assemble     -> intrinsic.h5  (modes.h5)
     static       -> static.h5     (modes.h5; loads, flight, static)
     vibrate      -> vibration.h5  (modes.h5; loads, flight, static, integrator, vibration)
+    trim         -> trim.h5       (modes.h5; structure, masses, loads, engines, flight, inputs, trim)
 
 A stage is reused only if its config section, the digests of its upstream artefacts and
 the code version match the provenance stored in the artefact (see :mod:`vfapipe.io.artefacts`).
@@ -17,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vfapipe.config.errors import ConfigError
 from vfapipe.config.loader import config_section_dict
 from vfapipe.config.schema import ModelConfig
 from vfapipe.io.artefacts import Artefact, Dataset, Provenance, run_stage
@@ -151,3 +153,64 @@ def stage_vibration(cfg: ModelConfig, out_dir: Path, force: bool = False, log: L
 
     sections = ("loads", "flight", "static", "integrator", "vibration")
     return _structural_case("vibrate", "vibration.h5", sections, cfg, out_dir, compute, force, log)
+
+
+TRIM_SECTIONS = ("structure", "masses", "loads", "engines", "flight", "inputs", "trim")
+
+
+def stage_trim(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):
+    """Straight level trim (``trim.h5``): trim state, controls, deformed shape, power balance."""
+    from vfapipe.aero.model import build_aeroelastic_system
+    from vfapipe.trim.solver import solve_trim, tip_deflection
+
+    def compute(model: StructuralModel):
+        system = build_aeroelastic_system(cfg, model, noncirculatory=cfg.trim.noncirculatory)
+        result = solve_trim(cfg, system, model.mass_properties.mass, log=log)
+        mesh = model.mesh
+        tip_name = cfg.trim.tip_node or max(
+            mesh.node_names, key=lambda n: np.linalg.norm(mesh.node_xyz[mesh.node_names[n]] - mesh.node_xyz[0])
+        )
+        if tip_name not in mesh.node_names:
+            raise ConfigError("trim.tip_node", f"unknown node '{tip_name}'", f"use one of {sorted(mesh.node_names)}")
+        structure = system.structure
+        _, q2, t0, r0 = structure.split(result.trim.state[: system.n_structural])
+        shape = structure.shape(q2, t0, r0)
+        payload = cfg.masses.get(cfg.trim.payload_mass) if cfg.trim.payload_mass else None
+        attrs = {
+            "alpha_deg": result.alpha_deg,
+            "flap_deg": result.flap_deg,
+            "thrust_per_engine_N": float(np.mean(result.trim.thrust)),
+            "tip_node": tip_name,
+            "tip_deflection_m": tip_deflection(system, result.trim, mesh.node_xyz, mesh.node_names[tip_name]),
+            "residual": result.residual,
+            "iterations": result.iterations,
+            "payload_kg": float(payload.mass_kg) if payload is not None else 0.0,
+            "mass_kg": float(model.mass_properties.mass),
+            "power_W": result.power_W,
+            "history": result.history,
+            "flap_names": list(system.flap_names),
+            "engine_names": list(system.engines.names),
+        }
+        datasets = {
+            "state": Dataset(result.trim.state, "SI", "full aeroelastic state [q1 | q2 | quat | r0 | lambda] at trim"),
+            "flaps": Dataset(result.trim.flaps, "rad", "(n_flaps,) trim flap deflections, TE down > 0"),
+            "thrust": Dataset(result.trim.thrust, "N", "(n_engines,) trim thrust per engine"),
+            "pitch": Dataset(np.array(result.trim.pitch), "rad", "trim pitch attitude (nose up > 0)"),
+            "node_positions": Dataset(shape.positions, "m", "(Nn, 3) deformed node positions, inertial axes"),
+            "node_frames": Dataset(shape.frames, "", "(Nn, 3, 3) deformed node frames"),
+        }
+        return datasets, attrs
+
+    return _structural_case("trim", "trim.h5", TRIM_SECTIONS, cfg, out_dir, compute, force, log)
+
+
+def trim_state_from_artefact(artefact: Artefact):
+    from vfapipe.trim.state import TrimState
+
+    return TrimState(
+        state=artefact["state"],
+        flaps=artefact["flaps"],
+        thrust=artefact["thrust"],
+        pitch=float(artefact["pitch"]),
+        residual=float(artefact.attrs["residual"]),
+    )

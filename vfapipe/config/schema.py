@@ -336,6 +336,7 @@ class ModelConfig:
     static: StaticSolverConfig = option("Static nonlinear solver.", default_factory=lambda: StaticSolverConfig())
     integrator: IntegratorConfig = option("Time integrator.", default_factory=lambda: IntegratorConfig())
     vibration: VibrationConfig = option("Free-vibration case.", default_factory=lambda: VibrationConfig())
+    trim: TrimConfig = option("Trim solver.", default_factory=lambda: TrimConfig())
 
 
 # --------------------------------------------------------------------------------------
@@ -383,4 +384,32 @@ class VibrationConfig:
     )
     release_from_static: bool = option(
         "Start from the static solution under the configured loads, then remove the loads (clamped only).", False
+    )
+
+
+@dataclass(frozen=True)
+class TrimConfig:
+    """Straight, level trim at ``flight.speed`` (seed Section III.A; THEORY §6)."""
+
+    flap_channel: str | None = option(
+        "Input channel whose amplitude is the trim flap unknown (None: all flaps deflect equally).", "delta_s"
+    )
+    thrust_channel: str | None = option(
+        "Input channel whose amplitude is the trim thrust unknown (None: all engines equal).", "F_s"
+    )
+    gravity_steps: list[float] = option(
+        "Continuation in the gravity (load-factor) scale; each step is solved by Newton's method.",
+        default_factory=lambda: [0.5, 1.0],
+        min=0.0,
+        max=1.0,
+    )
+    tolerance: float = option("Convergence tolerance on max|R| (SI units).", 1e-8, min=0.0, exclusive_min=True)
+    max_iterations: int = option("Newton iterations per continuation step.", 40, min=1)
+    tip_node: str | None = option(
+        "Node whose vertical deflection is reported as the tip deflection (default: the farthest named node).", None
+    )
+    payload_mass: str | None = option("Name of the lumped mass reported as the payload.", "payload")
+    noncirculatory: bool = option("Velocity-level non-circulatory strip terms (THEORY §4.4).", True)
+    max_thrust_per_engine_N: float | None = option(
+        "Thrust an engine can deliver; a trim needing more is infeasible (exit 1).", None, unit="N", min=0.0
     )
