@@ -1,0 +1,91 @@
+"""Parameter sweeps of trims (and what is computed at each trim) in parallel with joblib.
+
+Each point is one `--set` override list applied to a config file; its result (a JSON-able dict) is
+written atomically to ``<directory>/<key>.json`` as soon as it is done, so a killed sweep resumes
+where it stopped (points whose file exists and whose inputs hash matches are skipped).  The joblib
+backend is the caller's choice: loky on two cores by default, or a dask.distributed cluster via
+``joblib.parallel_backend("dask")`` (workers need the usual ``if __name__ == "__main__"`` guard).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import joblib
+
+from vfapipe.io.artefacts import save_json_sidecar
+from vfapipe.io.hashing import code_version, stable_hash
+
+PointFunction = Callable[[str, list[str]], dict[str, Any]]
+
+
+def point_key(config_path: str, overrides: Sequence[str]) -> str:
+    """Hash of the inputs of one sweep point (config text, overrides, code version)."""
+    text = Path(config_path).read_text()
+    return stable_hash({"config": text, "overrides": list(overrides), "code": code_version()})[:16]
+
+
+def _cached_point(function: PointFunction, config_path: str, overrides: list[str], path: Path | None) -> dict:
+    key = point_key(config_path, overrides)
+    if path is not None:
+        target = path / f"{key}.json"
+        if target.exists():
+            try:
+                data = json.loads(target.read_text())
+                if data.get("_key") == key:
+                    return data
+            except (OSError, json.JSONDecodeError):
+                pass  # an unreadable point is recomputed
+    result = dict(function(config_path, overrides))
+    result["_key"] = key
+    result["_overrides"] = list(overrides)
+    if path is not None:
+        save_json_sidecar(path / f"{key}.json", result)
+    return result
+
+
+def run_sweep(
+    function: PointFunction,
+    config_path: str | Path,
+    points: Sequence[Sequence[str]],
+    directory: str | Path | None = None,
+    n_jobs: int = 2,
+) -> list[dict[str, Any]]:
+    """Evaluate ``function(config_path, overrides)`` at every point (in parallel), resuming from ``directory``."""
+    path = Path(directory) if directory is not None else None
+    if path is not None:
+        path.mkdir(parents=True, exist_ok=True)
+    config = str(config_path)
+    jobs = (joblib.delayed(_cached_point)(function, config, list(p), path) for p in points)
+    return list(joblib.Parallel(n_jobs=n_jobs)(jobs))
+
+
+def trim_point(config_path: str, overrides: list[str]) -> dict[str, Any]:
+    """Trim at one point: angle of attack, flap, thrust, tip deflection, residual, power (see `vfa trim`)."""
+    from threadpoolctl import threadpool_limits
+
+    from vfapipe.aero.model import build_aeroelastic_system
+    from vfapipe.config.loader import load_config
+    from vfapipe.structure.model import build_structural_model
+    from vfapipe.trim.solver import solve_trim, tip_deflection
+
+    with threadpool_limits(1, "blas"):
+        cfg = load_config(config_path, overrides)
+        model = build_structural_model(cfg)
+        system = build_aeroelastic_system(cfg, model, noncirculatory=cfg.trim.noncirculatory)
+        result = solve_trim(cfg, system, model.mass_properties.mass)
+        mesh = model.mesh
+        tip = cfg.trim.tip_node or max(mesh.node_names, key=lambda n: abs(mesh.node_xyz[mesh.node_names[n], 0]))
+        payload = cfg.masses.get(cfg.trim.payload_mass) if cfg.trim.payload_mass else None
+        return {
+            "payload_kg": float(payload.mass_kg) if payload is not None else 0.0,
+            "alpha_deg": result.alpha_deg,
+            "flap_deg": result.flap_deg,
+            "thrust_per_engine_N": float(result.trim.thrust.mean()),
+            "tip_deflection_m": tip_deflection(system, result.trim, mesh.node_xyz, mesh.node_names[tip]),
+            "residual": result.residual,
+            "power_W": result.power_W,
+        }
