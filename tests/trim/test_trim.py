@@ -92,3 +92,28 @@ def test_flexible_wing_bends_up_more_with_payload(flexible):
     # THEORY §7.3 prototype (0 kg): tip rise 2.42 m above the centre = 2.117 m dihedral height + 0.30 m deflection
     assert tips[0] + 2.1171 == pytest.approx(2.42, abs=0.05)
     assert 8.0 < tips[-1] < 13.0
+
+
+@pytest.mark.parametrize(
+    "overrides, code, message",
+    [
+        (["flight.speed=0"], 2, "flight.speed"),
+        (["flight.air_density=0"], 2, "flight.air_density"),
+        (["flight.speed=2.0"], 1, "infeasible trim"),
+        (["masses.payload.mass_kg=20000"], 1, "infeasible trim"),
+        (["trim.max_thrust_per_engine_N=30"], 1, "more than trim.max_thrust_per_engine_N"),
+        (["trim.flap_channel=delta_x"], 2, "trim.flap_channel"),
+        (["modes.n_modes=30", "trim.max_iterations=1", "trim.gravity_steps=[1.0]"], 1, "did not converge"),
+    ],
+)
+def test_bad_trim_inputs_fail_cleanly(tmp_path, overrides, code, message):
+    from typer.testing import CliRunner
+
+    from vfapipe.cli import app
+
+    args = ["trim", "--config", str(CONFIGS / "flying_wing.yaml"), "--out", str(tmp_path), "--json"]
+    for override in overrides:
+        args += ["--set", override]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == code, result.stderr
+    assert message in result.stderr and "Traceback" not in result.stderr

@@ -410,6 +410,14 @@ class TrimConfig:
     )
     payload_mass: str | None = option("Name of the lumped mass reported as the payload.", "payload")
     noncirculatory: bool = option("Velocity-level non-circulatory strip terms (THEORY §4.4).", True)
+    max_alpha_deg: float = option(
+        "Largest root angle of attack accepted (attached flow, linear lift); beyond it the trim is infeasible.",
+        15.0,
+        unit="deg",
+        min=0.0,
+        exclusive_min=True,
+        max=90.0,
+    )
     max_thrust_per_engine_N: float | None = option(
         "Thrust an engine can deliver; a trim needing more is infeasible (exit 1).", None, unit="N", min=0.0
     )

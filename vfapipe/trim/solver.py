@@ -210,6 +210,13 @@ def solve_trim(
     problem = trim_problem(cfg, system)
     settings = cfg.trim
     z = rigid_guess(problem, mass, cfg.flight.gravity) if z_start is None else np.array(z_start, float)
+    alpha_limit = np.deg2rad(settings.max_alpha_deg)
+    if abs(z[-3]) > alpha_limit:
+        raise NumericalFailure(
+            f"infeasible trim: lifting {mass:.1f} kg at {problem.speed:g} m/s needs about "
+            f"{np.rad2deg(z[-3]):.1f} deg of incidence on the rigid aircraft, beyond trim.max_alpha_deg = "
+            f"{settings.max_alpha_deg:g} deg (increase flight.speed or reduce the payload)"
+        )
     history: list[dict] = []
     steps = sorted(set(settings.gravity_steps) | {1.0})
     iterations = 0
@@ -236,6 +243,11 @@ def solve_trim(
     assert result is not None
     q1, q2, lam, theta, delta0, f0 = problem.split(z)
     flaps, thrust = problem.controls(z)
+    if abs(theta) > alpha_limit:
+        raise NumericalFailure(
+            f"infeasible trim: the flexible aircraft needs {np.rad2deg(theta):.2f} deg root incidence, beyond "
+            f"trim.max_alpha_deg = {settings.max_alpha_deg:g} deg (increase flight.speed or reduce the payload)"
+        )
     limit = settings.max_thrust_per_engine_N
     if limit is not None and np.max(np.abs(thrust)) > limit:
         raise NumericalFailure(
