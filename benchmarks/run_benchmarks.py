@@ -254,6 +254,12 @@ def print_report(report: dict) -> None:
         f"   criterion: {crit['description']}: N = {crit['n_modes']}, "
         f"speed-up {crit['speedup']:.1f}x -> {crit['status']}"
     )
+    aero = report["aeroelastic"]
+    print(
+        f"\naeroelastic flying wing, {aero['n_modes']} modes, {aero['n_states']} states: RHS {aero['rhs_ms']:.3f} ms, "
+        f"trim {aero['trim_wall_s']:.2f} s, {aero['open_loop_duration_s']:g}-s open-loop simulation "
+        f"{aero['open_loop_wall_s']:.1f} s ({aero['open_loop_rhs_evaluations']} RHS calls)"
+    )
     stages = report["stages"]
     print("\n2. Stage timings, flying wing  [s wall]")
     for b in stages["build_structural_model"]:
@@ -267,6 +273,38 @@ def print_report(report: dict) -> None:
         f"(gamma1 {g['gamma1_s']:.2f}, gamma2 {g['gamma2_s']:.2f})"
     )
     print(f"\ntotal benchmark wall time {report['total_wall_s']:.1f} s")
+
+
+def aeroelastic_case(quick: bool) -> dict:
+    """Flying wing (shipped config, 120 modes): full-order aeroelastic RHS, trim, open-loop simulation."""
+    from vfapipe.aero.model import build_aeroelastic_system, input_mixing
+    from vfapipe.campaigns.open_loop import simulate_full, smooth_pulse
+    from vfapipe.trim.solver import solve_trim
+
+    cfg = flying_wing(50 if quick else 120)
+    model = build_structural_model(cfg)
+    system = build_aeroelastic_system(cfg, model)
+    trim_s, result = wall_time(lambda: solve_trim(cfg, system, model.mass_properties.mass))
+    trim = result.trim
+    rhs = time_per_call(lambda: system.rhs(trim.state, trim.flaps, trim.thrust))
+    g_delta, g_thrust, _ = input_mixing(cfg, system.flap_names, list(system.engines.names))
+    pulse = smooth_pulse(np.deg2rad(2.0))
+    duration = 2.0 if quick else 25.0
+    t_eval = np.linspace(0.0, duration, 11)
+    sim_s, history = wall_time(
+        lambda: simulate_full(
+            system, trim, g_delta, g_thrust, lambda t: np.array([pulse(t), 0, 0, 0, 0, 0]), duration, t_eval
+        )
+    )
+    return {
+        "n_modes": int(model.modes.n_modes),
+        "n_states": int(system.size),
+        "rhs_ms": rhs.median_s * 1e3,
+        "trim_wall_s": trim_s,
+        "open_loop_duration_s": duration,
+        "open_loop_wall_s": sim_s,
+        "open_loop_rhs_evaluations": int(history.n_rhs),
+    }
 
 
 def run(quick: bool) -> dict:
@@ -291,7 +329,9 @@ def run(quick: bool) -> dict:
         built[gamma_modes] if gamma_modes in built else build_structural_model(flying_wing(gamma_modes))
     )
     gamma = timed_gamma_assembly(gamma_model)
+    aero = aeroelastic_case(quick)
     return {
+        "aeroelastic": aero,
         "quadratic_terms": cases,
         "criterion": speedup_criterion(cases, full_set=not quick),
         "stages": {"build_structural_model": builds, "gamma_assembly": gamma},

@@ -1,1 +1,1 @@
-"""campaigns package."""
+"""Closed- and open-loop campaigns (seed Section IV)."""
