@@ -43,6 +43,11 @@ structure:
         cl0: 0.0
         cd0: 0.0
         cm0: 0.0
+aerodynamics:
+  # the 2-state-Jones reference (32.656 m/s, 22.071 rad/s) includes the Theodorsen apparent mass; with it the
+  # flutter speed matches to 0.02 %; without it (the seed's eq. (9a) form) to -1.5 % / +3.6 % in frequency
+  noncirculatory: true
+  apparent_mass: true
 flight:
   speed: 30.0
   air_density: 0.0889

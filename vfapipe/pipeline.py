@@ -164,7 +164,7 @@ def stage_trim(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = 
     from vfapipe.trim.solver import solve_trim, tip_deflection
 
     def compute(model: StructuralModel):
-        system = build_aeroelastic_system(cfg, model, noncirculatory=cfg.trim.noncirculatory)
+        system = build_aeroelastic_system(cfg, model)
         result = solve_trim(cfg, system, model.mass_properties.mass, log=log)
         mesh = model.mesh
         tip_name = cfg.trim.tip_node or max(

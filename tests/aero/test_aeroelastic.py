@@ -85,7 +85,7 @@ Case = tuple[ModelConfig, AeroelasticSystem, BeamMesh]
 
 def build_case(cfg: ModelConfig) -> Case:
     model = build_structural_model(cfg)
-    return cfg, build_aeroelastic_system(cfg, model), model.mesh
+    return cfg, build_aeroelastic_system(cfg, model, added_mass=False), model.mesh  # loop reference has none
 
 
 @pytest.fixture(scope="module")

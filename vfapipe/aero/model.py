@@ -323,14 +323,19 @@ class AeroelasticSystem:
 def build_aeroelastic_system(
     cfg: ModelConfig,
     model: StructuralModel,
-    noncirculatory: bool = True,
-    added_mass: bool = False,
+    noncirculatory: bool | None = None,
+    added_mass: bool | None = None,
 ) -> AeroelasticSystem:
     """Assemble the aeroelastic system of a configuration and its structural model (THEORY §5).
 
     Gravity, air density and the clamped-wing speed come from ``cfg.flight``; point loads from ``cfg.loads``.
-    ``added_mass`` adds the Theodorsen apparent mass (I + M_a) q̇1 = ... (THEORY §4.4 [U5]; off in the seed).
+    ``noncirculatory`` / ``added_mass`` default to ``cfg.aerodynamics``; ``added_mass`` adds the Theodorsen
+    apparent mass (I + M_a) q̇1 = ... (THEORY §4.4 [U5]; off in the seed).
     """
+    if noncirculatory is None:
+        noncirculatory = cfg.aerodynamics.noncirculatory
+    if added_mass is None:
+        added_mass = cfg.aerodynamics.apparent_mass
     structure = build_structural_system(
         model.mesh, model.modes, gravity=cfg.flight.gravity, loads=PointLoads.from_config(cfg, model.mesh)
     )

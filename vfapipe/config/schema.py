@@ -337,6 +337,7 @@ class ModelConfig:
     integrator: IntegratorConfig = option("Time integrator.", default_factory=lambda: IntegratorConfig())
     vibration: VibrationConfig = option("Free-vibration case.", default_factory=lambda: VibrationConfig())
     trim: TrimConfig = option("Trim solver.", default_factory=lambda: TrimConfig())
+    aerodynamics: AerodynamicsConfig = option("Strip-theory options.", default_factory=lambda: AerodynamicsConfig())
 
 
 # --------------------------------------------------------------------------------------
@@ -409,7 +410,6 @@ class TrimConfig:
         "Node whose vertical deflection is reported as the tip deflection (default: the farthest named node).", None
     )
     payload_mass: str | None = option("Name of the lumped mass reported as the payload.", "payload")
-    noncirculatory: bool = option("Velocity-level non-circulatory strip terms (THEORY §4.4).", True)
     max_alpha_deg: float = option(
         "Largest root angle of attack accepted (attached flow, linear lift); beyond it the trim is infeasible.",
         15.0,
@@ -420,4 +420,16 @@ class TrimConfig:
     )
     max_thrust_per_engine_N: float | None = option(
         "Thrust an engine can deliver; a trim needing more is infeasible (exit 1).", None, unit="N", min=0.0
+    )
+
+
+@dataclass(frozen=True)
+class AerodynamicsConfig:
+    """Strip-theory model options (THEORY §4.4, [U5])."""
+
+    noncirculatory: bool = option(
+        "Velocity-level non-circulatory (Theodorsen) lift and pitch-damping terms (fit the form of eq. (9a)).", True
+    )
+    apparent_mass: bool = option(
+        "Acceleration-level apparent mass, (I + M_a) dq1/dt = ... (not in the seed's eq. (9a)).", False
     )

@@ -113,8 +113,11 @@ def normal_modes(mesh: BeamMesh, fe: FEModel, n_modes: int) -> NormalModes:
     if n_modes <= n_rigid:
         raise ModalAnalysisError(f"n_modes must exceed the {n_rigid} rigid-body modes of a free structure")
     if n_rigid:
-        scale = abs(omega_sq[n_rigid])
-        n_zero = int(np.sum(np.abs(omega_sq) < 1e-8 * scale))
+        # zero test: relative to the first elastic eigenvalue, but never below the round-off floor of the
+        # pencil (eps x largest eigenvalue: stiff axial members leave |omega^2| ~ 1e-7 on the rigid modes)
+        floor = 1e4 * np.finfo(float).eps * float(np.max(np.abs(omega_sq)))
+        threshold = max(1e-8 * abs(omega_sq[n_rigid]), floor)
+        n_zero = int(np.sum(np.abs(omega_sq) < threshold))
         if n_zero != n_rigid:
             raise ModalAnalysisError(
                 f"the free structure has {n_zero} zero-frequency modes instead of 6: "

@@ -15,24 +15,34 @@ y forward, z up): a rigid mode with zero angular velocity is a translation along
 y forward, z vertical), otherwise a rotation about the dominant axis of its angular velocity (x pitch rate,
 y roll rate, z yaw rate). This names the constructed rigid modes of THEORY §2.2 in any order.
 
-Identification criteria (:func:`identify_flight_modes`); each picks at most one eigenpair and depends only on
-that eigenpair's own eigenvalue and content, never on how many modes there are:
+Eigenvectors. LAPACK's eigenvectors are unreliable inside clusters of (nearly) equal eigenvalues, and S_A has
+many: the Jones lag states of strips with equal chord decay at exactly −β_k V∞/b in every combination that
+produces no generalised force, and ψ3 (and, without gravity, ψ1, ψ2 and the forward speed) give exact zeros.
+:func:`eigen_decomposition` checks every pair and rebuilds the inaccurate or degenerate ones.
+
+Identification criteria (:func:`identify_flight_modes`). Each name picks at most one eigenpair by a test on
+that pair's own eigenvalue and content, never on how many modes there are. In a very flexible aircraft the
+flight modes carry much elastic and lag content, so the rigid threshold is low and each mode is recognised by
+its *dominant rigid q1 component* (the largest of the six):
 
 * a pair is *oscillatory* if |Im λ| > ``oscillatory_tol`` (1 + |λ|); one member of each pair (Im λ > 0) is used;
-* ``heading``: among the neutral roots |λ| ≤ ``zero_tol``, the one with the largest heading (ψ3) fraction
-  (it must exceed ½): the exact zero of ψ3, on which no state depends;
-* flight-mode *candidates*: non-neutral roots (|λ| > ``zero_tol``) whose rigid content (six rigid q1 plus the
-  three ψ) is at least ``min_rigid_fraction``; a candidate is *longitudinal* if (forward, vertical, pitch rate,
-  pitch) outweigh (lateral, roll rate, yaw rate, roll, heading), else *lateral*;
-* ``phugoid``: oscillatory longitudinal candidate with (forward + pitch) > (vertical + pitch rate); the one of
-  lowest frequency |Im λ|;
-* ``short_period``: longitudinal candidate (oscillatory or real) with (vertical + pitch rate) > (forward +
-  pitch) and, if a phugoid was found, |λ| above the phugoid's; the one with the largest (vertical + pitch rate);
-* ``dutch_roll``: oscillatory lateral candidate with the largest (lateral + roll rate + yaw rate) fraction;
-* ``spiral``: real lateral candidate whose attitude content (roll + heading) exceeds its rate content (lateral +
-  roll rate + yaw rate); the one with the smallest |λ|;
-* ``roll``: real lateral candidate, other than the spiral, whose roll rate is its largest rigid component; the
-  one with the largest roll-rate fraction.
+  roots with |λ| ≤ ``zero_tol`` are *neutral*;
+* ``heading``: the neutral root with the largest heading (ψ3) fraction, which must exceed ½ (the exact zero of
+  ψ3, on which no state depends);
+* *candidates*: non-neutral roots whose rigid content (six rigid q1 plus the three ψ) is at least
+  ``min_rigid_fraction``; *longitudinal* if (forward, vertical, pitch rate, pitch) outweigh (lateral, roll
+  rate, yaw rate, roll, heading), else *lateral*;
+* ``phugoid``: oscillatory longitudinal candidate, dominant component forward, (forward + pitch) > (vertical +
+  pitch rate); the one of lowest frequency |Im λ|;
+* ``short_period``: longitudinal candidate (oscillatory or real), dominant component vertical or pitch rate,
+  (vertical + pitch rate) > forward, |λ| above the phugoid's (if any); the one with the largest (vertical +
+  pitch rate);
+* ``dutch_roll``: oscillatory lateral candidate, dominant component lateral (sideslip) or yaw rate; the one with
+  the largest (lateral + roll rate + yaw rate);
+* ``spiral``: real lateral candidate whose attitude content (roll + heading) exceeds its rate content (lateral
+  + roll rate + yaw rate); the one with the smallest |λ|;
+* ``roll``: lateral candidate other than the two above, dominant component roll rate; real roots first (the
+  classical subsidence), else the oscillatory roll–bending root; then the largest roll-rate fraction.
 """
 
 from __future__ import annotations
@@ -40,7 +50,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 from vfapipe.aero.unsteady import jones_coefficients
 from vfapipe.trim.perturbation import PerturbationModel, total_mass
@@ -59,6 +72,7 @@ LATERAL: tuple[str, ...] = ("lateral", "roll_rate", "yaw_rate", "roll", "heading
 _TRANSLATION_BY_AXIS = ("lateral", "forward", "vertical")
 _ROTATION_BY_AXIS = ("pitch_rate", "roll_rate", "yaw_rate")
 _PURE_TRANSLATION = 1e-8
+_INVERSE_ITERATION_SHIFT = 1e-10
 
 
 def rigid_mode_labels(model: PerturbationModel) -> list[str]:
@@ -139,6 +153,69 @@ def modal_content(eigenvectors: ArrayLike, model: PerturbationModel) -> ModalCon
     return ModalContent(fractions / fractions.sum(axis=1, keepdims=True))
 
 
+def _relative_residual(A: FloatArray, lam: ComplexArray, vectors: ComplexArray) -> FloatArray:
+    """|A v − λ v| / (|A|_F |v|) per column."""
+    return np.linalg.norm(A @ vectors - vectors * lam, axis=0) / (
+        np.linalg.norm(A) * np.linalg.norm(vectors, axis=0)
+    )
+
+
+def _null_space(A: FloatArray, mu: complex, dimension: int) -> ComplexArray:
+    """The ``dimension`` right singular vectors of A − μI of smallest singular value (n, dimension), localised by
+    column-pivoted QR: each vector is 1 on one pivot coordinate and 0 on the others (a canonical basis)."""
+    shift = mu if mu.imag != 0.0 else mu.real
+    _, _, vh = np.linalg.svd(A - shift * np.eye(A.shape[0]))
+    basis = vh[-dimension:].conj().T
+    _, _, pivots = scipy.linalg.qr(basis.T, mode="economic", pivoting=True)
+    return basis @ np.linalg.inv(basis[pivots[:dimension], :])
+
+
+def _inverse_iteration(A: FloatArray, mu: complex, start: ComplexArray, steps: int = 2) -> ComplexArray:
+    """Eigenvector of the simple eigenvalue μ by inverse iteration from ``start`` (n,)."""
+    shift = mu + _INVERSE_ITERATION_SHIFT * (1.0 + abs(mu))
+    lu = scipy.linalg.lu_factor(A - shift * np.eye(A.shape[0]))
+    vector = start.astype(complex)
+    for _ in range(steps):
+        vector = scipy.linalg.lu_solve(lu, vector)
+        vector /= np.linalg.norm(vector)
+    return vector
+
+
+def eigen_decomposition(
+    S_A: ArrayLike, weights: ArrayLike | None = None, cluster_tol: float = 1e-9, residual_tol: float = 1e-10
+) -> tuple[ComplexArray, ComplexArray]:
+    """Eigenvalues (n,) and unit eigenvectors (n, n) (columns) of S_A, robust to multiple eigenvalues.
+
+    Eigenvalues closer than ``cluster_tol`` (1 + |λ|) form a group. A group of m > 1 gets the canonical
+    (QR-localised) basis of the null space of S_A − μI (μ = group mean, m smallest singular vectors), so that
+    e.g. the heading zero is exactly e_ψ3; a single pair whose residual |S_A v − λ v|/(|S_A|_F |v|) exceeds
+    ``residual_tol`` is refined by inverse iteration (null space if that fails). The work is done in the
+    coordinates ``weights`` ⊙ q ((n,), e.g. :func:`content_weights`; default 1), which fixes what
+    "localised" means; the vectors returned are in the original coordinates.
+    """
+    A = np.asarray(S_A, dtype=float)
+    scale = np.ones(A.shape[0]) if weights is None else np.asarray(weights, dtype=float)
+    A_w = scale[:, None] * A / scale[None, :]
+    lam, vectors = np.linalg.eig(A_w)
+    lam, vectors = lam.astype(complex), vectors.astype(complex)
+    residual = _relative_residual(A_w, lam, vectors)
+    close = np.abs(lam[:, None] - lam[None, :]) <= cluster_tol * (1.0 + np.abs(lam[:, None]))
+    n_groups, group = connected_components(csr_matrix(close), directed=False)
+    for g in range(n_groups):  # only degenerate or inaccurate groups need work
+        members = np.flatnonzero(group == g)
+        if members.size == 1:
+            k = members[0]
+            if residual[k] <= residual_tol:
+                continue
+            refined = _inverse_iteration(A_w, lam[k], vectors[:, k])
+            if _relative_residual(A_w, lam[k : k + 1], refined[:, None])[0] <= residual_tol:
+                vectors[:, k] = refined
+                continue
+        vectors[:, members] = _null_space(A_w, complex(lam[members].mean()), members.size)
+    vectors = vectors / scale[:, None]
+    return lam, vectors / np.linalg.norm(vectors, axis=0)
+
+
 @dataclass(frozen=True)
 class FlightMode:
     """One identified mode: ``eigenvalue`` = [Re λ, Im λ ≥ 0] [1/s]; ``index`` into the eigenvalues given;
@@ -173,11 +250,12 @@ def identify_flight_modes(
     model: PerturbationModel,
     zero_tol: float = 1e-6,
     oscillatory_tol: float = 1e-6,
-    min_rigid_fraction: float = 0.5,
+    min_rigid_fraction: float = 0.25,
 ) -> dict[str, FlightMode]:
     """Name phugoid, short period, Dutch roll, spiral, roll and heading among the eigenpairs (criteria in the
     module docstring). ``eigenvalues`` (n,), ``eigenvectors`` (N_q, n) (columns, as from ``np.linalg.eig``).
-    Modes that are not found are absent from the returned dict."""
+    Modes that are not found are absent from the returned dict. Use eigenvectors from
+    :func:`eigen_decomposition` (or :func:`flight_mode_analysis`), not raw LAPACK ones."""
     lam = np.asarray(eigenvalues, dtype=complex)
     content = modal_content(eigenvectors, model)
     magnitude = np.abs(lam)
@@ -193,30 +271,34 @@ def identify_flight_modes(
     candidate = representative & ~neutral & (content.rigid >= min_rigid_fraction)
     longitudinal = candidate & (content.longitudinal >= content.lateral)
     lateral = candidate & ~longitudinal
+    dominant = np.array(RIGID_NAMES)[np.argmax(content.fractions[:, : len(RIGID_NAMES)], axis=1)]
+
     speed_pitch = content.total(("forward", "pitch"))
     heave_pitch_rate = content.total(("vertical", "pitch_rate"))
-    phugoid = _pick(longitudinal & oscillatory & (speed_pitch > heave_pitch_rate), np.abs(lam.imag), largest=False)
-    if phugoid is not None:
-        found["phugoid"] = phugoid
+    phugoid = _pick(
+        longitudinal & oscillatory & (dominant == "forward") & (speed_pitch > heave_pitch_rate),
+        np.abs(lam.imag),
+        largest=False,
+    )
     faster = magnitude > (magnitude[phugoid] if phugoid is not None else 0.0)
-    short_period = _pick(longitudinal & (heave_pitch_rate > speed_pitch) & faster, heave_pitch_rate)
-    if short_period is not None:
-        found["short_period"] = short_period
+    short_period = _pick(
+        longitudinal & np.isin(dominant, ("vertical", "pitch_rate")) & (heave_pitch_rate > content["forward"])
+        & faster,
+        heave_pitch_rate,
+    )
 
     lateral_rates = content.total(("lateral", "roll_rate", "yaw_rate"))
-    dutch_roll = _pick(lateral & oscillatory, lateral_rates)
-    if dutch_roll is not None:
-        found["dutch_roll"] = dutch_roll
-    real_lateral = lateral & ~oscillatory
-    spiral = _pick(real_lateral & (content.total(("roll", "heading")) > lateral_rates), magnitude, largest=False)
-    if spiral is not None:
-        found["spiral"] = spiral
-    roll_dominated = (content["roll_rate"] >= content["lateral"]) & (content["roll_rate"] >= content["yaw_rate"])
-    not_spiral = np.arange(lam.size) != (spiral if spiral is not None else -1)
-    roll = _pick(real_lateral & roll_dominated & not_spiral, content["roll_rate"])
-    if roll is not None:
-        found["roll"] = roll
+    dutch_roll = _pick(lateral & oscillatory & np.isin(dominant, ("lateral", "yaw_rate")), lateral_rates)
+    spiral = _pick(
+        lateral & ~oscillatory & (content.total(("roll", "heading")) > lateral_rates), magnitude, largest=False
+    )
+    taken = np.isin(np.arange(lam.size), [k for k in (dutch_roll, spiral) if k is not None])
+    real_first = content["roll_rate"] + np.where(oscillatory, 0.0, 1.0)
+    roll = _pick(lateral & (dominant == "roll_rate") & ~taken, real_first)
 
+    named = {"phugoid": phugoid, "short_period": short_period, "dutch_roll": dutch_roll, "spiral": spiral,
+             "roll": roll}
+    found.update({name: k for name, k in named.items() if k is not None})
     return {
         name: FlightMode(
             name=name,
@@ -228,3 +310,12 @@ def identify_flight_modes(
         )
         for name, k in found.items()
     }
+
+
+def flight_mode_analysis(
+    S_A: ArrayLike, model: PerturbationModel, **criteria: float
+) -> tuple[ComplexArray, ComplexArray, dict[str, FlightMode]]:
+    """(eigenvalues, eigenvectors, named flight modes) of S_A: :func:`eigen_decomposition` in the content
+    weights of ``model``, then :func:`identify_flight_modes` (``criteria``: its tolerances)."""
+    lam, vectors = eigen_decomposition(S_A, content_weights(model))
+    return lam, vectors, identify_flight_modes(lam, vectors, model, **criteria)

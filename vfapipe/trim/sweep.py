@@ -75,7 +75,7 @@ def trim_point(config_path: str, overrides: list[str]) -> dict[str, Any]:
     with threadpool_limits(1, "blas"):
         cfg = load_config(config_path, overrides)
         model = build_structural_model(cfg)
-        system = build_aeroelastic_system(cfg, model, noncirculatory=cfg.trim.noncirculatory)
+        system = build_aeroelastic_system(cfg, model)
         result = solve_trim(cfg, system, model.mass_properties.mass)
         mesh = model.mesh
         tip = cfg.trim.tip_node or max(mesh.node_names, key=lambda n: abs(mesh.node_xyz[mesh.node_names[n], 0]))
