@@ -276,6 +276,94 @@ def trim_cmd(
     _emit_json(payload | {"artefact": str(result.artefact.path), "recomputed": result.recomputed}, json_)
 
 
+def _parse_sweep(text: str) -> tuple[str, np.ndarray]:
+    """'name=START:STOP:STEP' (STOP inclusive) -> (name, values)."""
+    try:
+        name, spec = text.split("=", 1)
+        start, stop, step = (float(v) for v in spec.split(":"))
+    except ValueError:
+        raise ConfigError("--sweep", f"cannot read '{text}'", "write e.g. --sweep speed=20:40:2") from None
+    if step <= 0 or stop < start:
+        raise ConfigError("--sweep", f"empty range in '{text}'", "use START <= STOP and STEP > 0")
+    values = np.arange(start, stop + 0.5 * step, step)
+    return name.strip(), values
+
+
+@app.command("stability")
+@command
+def stability_cmd(
+    config: ConfigOpt,
+    set_: SetOpt = None,
+    out: OutOpt = None,
+    json_: JsonOpt = False,
+    force: ForceOpt = False,
+    sweep: Annotated[
+        str | None, typer.Option("--sweep", help="speed=START:STOP:STEP (clamped or free) or payload=... (free).")
+    ] = None,
+    about: Annotated[
+        str, typer.Option("--about", help="Clamped wings: linearise about the 'undeformed' or 'static' state.")
+    ] = "undeformed",
+    jobs: Annotated[int, typer.Option("--jobs", help="Parallel workers for free-aircraft sweeps (joblib).")] = 2,
+) -> None:
+    """Linear stability: eigenvalues and flight modes at trim, or flutter/divergence of a clamped wing."""
+    from vfapipe.pipeline import case_directory
+
+    cfg = _load(config, set_)
+    out_dir = case_directory(cfg, out)
+    if about not in ("undeformed", "static"):
+        raise ConfigError("--about", f"unknown value '{about}'", "use undeformed or static")
+    if cfg.structure.boundary.kind == "clamped":
+        _clamped_stability(cfg, out_dir, sweep, about, json_, force)
+    else:
+        _free_stability(cfg, config, set_ or [], out_dir, sweep, json_, force, jobs)
+
+
+def _clamped_stability(cfg, out_dir: Path, sweep: str | None, about: str, json_: bool, force: bool) -> None:
+    from vfapipe.aero.model import build_aeroelastic_system
+    from vfapipe.aero.stability import eigen_analysis
+    from vfapipe.campaigns.flutter import flutter_sweep, state_matrix_about
+    from vfapipe.io.artefacts import save_json_sidecar
+    from vfapipe.pipeline import stage_modes
+
+    model, _ = stage_modes(cfg, out_dir, force=force, log=_log)
+    system = build_aeroelastic_system(cfg, model)
+    start = time.perf_counter()
+    if sweep is None:
+        a_at, _, _ = state_matrix_about(system, about)  # type: ignore[arg-type]
+        eig = eigen_analysis(a_at(cfg.flight.speed))
+        payload = {"eigenvalues": [[float(z.real), float(z.imag)] for z in eig], "speed_m_s": cfg.flight.speed}
+        console.print(_table(f"{cfg.name}: eigenvalues at {cfg.flight.speed:g} m/s",
+                             [("largest real part [1/s]", f"{eig.real.max():.4g}"), ("states", str(eig.size))]))
+    else:
+        name, values = _parse_sweep(sweep)
+        if name != "speed":
+            raise ConfigError("--sweep", f"a clamped wing sweeps 'speed', not '{name}'", "use --sweep speed=...")
+        result = flutter_sweep(system, values, about=about).result  # type: ignore[arg-type]
+        payload = {
+            "flutter_speed_m_s": result.flutter_speed,
+            "flutter_frequency_rad_s": result.flutter_frequency,
+            "divergence_speed_m_s": result.divergence_speed,
+            "about": about,
+            "speeds_m_s": result.speeds.tolist(),
+            "max_oscillatory_growth_1_s": result.oscillatory_growth.tolist(),
+        }
+        rows = [
+            ("flutter speed [m/s]", f"{result.flutter_speed:.4f}"),
+            ("flutter frequency [rad/s]", f"{result.flutter_frequency:.4f}"),
+            ("divergence speed [m/s]", f"{result.divergence_speed:.4f}"),
+            ("linearised about", about),
+        ]
+        console.print(_table(f"{cfg.name}: flutter sweep", rows))
+    payload = {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in payload.items()}
+    payload["wall_time_s"] = time.perf_counter() - start
+    save_json_sidecar(out_dir / "stability.json", payload)
+    _emit_json(payload, json_)
+
+
+def _free_stability(cfg, config_path, overrides, out_dir, sweep, json_, force, jobs) -> None:
+    raise ConfigError("structure.boundary.kind", "free-aircraft stability is not available yet")
+
+
 @app.command("report")
 @command
 def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_: JsonOpt = False) -> None:
