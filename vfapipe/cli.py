@@ -361,7 +361,44 @@ def _clamped_stability(cfg, out_dir: Path, sweep: str | None, about: str, json_:
 
 
 def _free_stability(cfg, config_path, overrides, out_dir, sweep, json_, force, jobs) -> None:
-    raise ConfigError("structure.boundary.kind", "free-aircraft stability is not available yet")
+    from vfapipe.campaigns.flight_stability import (
+        SWEEP_KEYS,
+        instability_onset,
+        stability_of,
+        stability_point,
+    )
+    from vfapipe.io.artefacts import save_json_sidecar
+    from vfapipe.pipeline import stage_modes
+    from vfapipe.trim.sweep import run_sweep
+
+    start = time.perf_counter()
+    if sweep is None:
+        model, _ = stage_modes(cfg, out_dir, force=force, log=_log)
+        payload = stability_of(cfg, model, log=None)
+        rows = [(f"{name} [1/s]", f"{re:+.4f} {im:+.4f}i") for name, (re, im) in payload["flight_modes"].items()]
+        rows.append(("largest real part [1/s]", f"{payload['max_real_part']:.4g}"))
+        console.print(_table(f"{cfg.name}: flight modes at trim", rows))
+    else:
+        name, values = _parse_sweep(sweep)
+        if name not in SWEEP_KEYS:
+            raise ConfigError("--sweep", f"unknown sweep parameter '{name}'", f"use one of {sorted(SWEEP_KEYS)}")
+        points = [[*overrides, f"{SWEEP_KEYS[name]}={float(v)!r}"] for v in values]
+        results = run_sweep(stability_point, config_path, points, out_dir / "sweeps" / f"stability_{name}", jobs)
+        phugoid = np.array([r["flight_modes"].get("phugoid", [np.nan, np.nan])[0] for r in results])
+        onset = instability_onset(values, phugoid)
+        payload = {
+            "sweep": name,
+            "values": values.tolist(),
+            "points": results,
+            "phugoid": [r["flight_modes"].get("phugoid") for r in results],
+            f"phugoid_unstable_above_{name}": onset,
+        }
+        rows = [(f"{name} = {v:g}", f"phugoid {p[0]:+.4f} {p[1]:+.4f}i") for v, p in zip(values, payload["phugoid"], strict=True)]
+        rows.append((f"phugoid unstable above {name}", "never" if onset is None else f"{onset:.2f}"))
+        console.print(_table(f"{cfg.name}: stability sweep", rows))
+    payload["wall_time_s"] = time.perf_counter() - start
+    save_json_sidecar(out_dir / "stability.json", payload)
+    _emit_json(payload, json_)
 
 
 @app.command("report")

@@ -39,8 +39,9 @@ its *dominant rigid q1 component* (the largest of the six):
   pitch rate);
 * ``dutch_roll``: oscillatory lateral candidate, dominant component lateral (sideslip) or yaw rate; the one with
   the largest (lateral + roll rate + yaw rate);
-* ``spiral``: real lateral candidate whose attitude content (roll + heading) exceeds its rate content (lateral
-  + roll rate + yaw rate); the one with the smallest |λ|;
+* ``spiral``: the slowest (smallest |λ|) lateral candidate other than the Dutch roll, dominant component not
+  the roll rate, real or with |Im λ| < |Re λ| (with lag and bending coupling the spiral can merge with another
+  slow root into a heavily damped pair);
 * ``roll``: lateral candidate other than the two above, dominant component roll rate; real roots first (the
   classical subsidence), else the oscillatory roll–bending root; then the largest roll-rate fraction.
 """
@@ -289,9 +290,9 @@ def identify_flight_modes(
 
     lateral_rates = content.total(("lateral", "roll_rate", "yaw_rate"))
     dutch_roll = _pick(lateral & oscillatory & np.isin(dominant, ("lateral", "yaw_rate")), lateral_rates)
-    spiral = _pick(
-        lateral & ~oscillatory & (content.total(("roll", "heading")) > lateral_rates), magnitude, largest=False
-    )
+    slow_aperiodic = ~oscillatory | (np.abs(lam.imag) < np.abs(lam.real))
+    not_dutch_roll = np.arange(lam.size) != (dutch_roll if dutch_roll is not None else -1)
+    spiral = _pick(lateral & slow_aperiodic & not_dutch_roll , magnitude, largest=False)
     taken = np.isin(np.arange(lam.size), [k for k in (dutch_roll, spiral) if k is not None])
     real_first = content["roll_rate"] + np.where(oscillatory, 0.0, 1.0)
     roll = _pick(lateral & (dominant == "roll_rate") & ~taken, real_first)
