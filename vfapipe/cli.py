@@ -401,6 +401,51 @@ def _free_stability(cfg, config_path, overrides, out_dir, sweep, json_, force, j
     _emit_json(payload, json_)
 
 
+@app.command("reduce")
+@command
+def reduce_cmd(
+    config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_: JsonOpt = False, force: ForceOpt = False
+) -> None:
+    """Quadratic model around trim, balanced truncation and nonlinear ROMs (rom.h5)."""
+    from vfapipe.pipeline import case_directory, stage_reduce
+
+    cfg = _load(config, set_)
+    start = time.perf_counter()
+    _, _, _, result = stage_reduce(cfg, case_directory(cfg, out), force=force, log=_log)
+    art = result.artefact
+    a = art.attrs
+    poles = art["full_poles"]
+    unstable = poles[poles.real >= -cfg.reduction.unstable_margin]
+    rows = [
+        ("full-order states", str(a["n_full_states"])),
+        ("ROM sizes", ", ".join(str(n) for n in a["rom_sizes"])),
+        ("modes kept exactly (Re >= -margin)", str(a["n_unstable"])),
+        ("first Hankel singular values", ", ".join(f"{v:.3g}" for v in art["hankel_singular_values"][:6])),
+    ]
+    for size, errors in a["bode_errors"].items():
+        for pair, e in errors.items():
+            rows.append((f"ROM {size} {pair} below {cfg.reduction.bode_max_frequency_rad_s:g} rad/s",
+                         f"{e['max_magnitude_error_db']:.3f} dB, {e['max_phase_error_deg']:.2f} deg"))
+    rows += _stage_rows(result, start)
+    console.print(_table(f"{cfg.name}: reduced-order models", rows))
+    payload = {
+        "n_full_states": a["n_full_states"],
+        "rom_sizes": a["rom_sizes"],
+        "hankel_singular_values": art["hankel_singular_values"][:60].tolist(),
+        "unstable_poles": [[float(z.real), float(z.imag)] for z in unstable],
+        "bode_max_error_db_below_1_rad_s": {
+            size: max(e["max_magnitude_error_db"] for e in errors.values()) for size, errors in a["bode_errors"].items()
+        },
+        "bode_max_phase_error_deg_below_1_rad_s": {
+            size: max(e["max_phase_error_deg"] for e in errors.values()) for size, errors in a["bode_errors"].items()
+        },
+        "bode_errors": a["bode_errors"],
+        "artefact": str(art.path),
+        "recomputed": result.recomputed,
+    }
+    _emit_json(payload, json_)
+
+
 @app.command("report")
 @command
 def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_: JsonOpt = False) -> None:

@@ -214,3 +214,78 @@ def trim_state_from_artefact(artefact: Artefact):
         pitch=float(artefact["pitch"]),
         residual=float(artefact.attrs["residual"]),
     )
+
+
+REDUCE_SECTIONS = TRIM_SECTIONS + ("aerodynamics", "reduction")
+
+
+def perturbation_model_at_trim(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):
+    """(structural model, aeroelastic system, perturbation model, trim artefact) from the cached trim stage."""
+    from vfapipe.aero.model import build_aeroelastic_system, input_mixing
+    from vfapipe.trim.perturbation import PerturbationModel
+
+    model, trim_result = stage_trim(cfg, out_dir, force=force, log=log)
+    system = build_aeroelastic_system(cfg, model)
+    g_delta, g_thrust, names = input_mixing(cfg, system.flap_names, list(system.engines.names))
+    trim = trim_state_from_artefact(trim_result.artefact)
+    return model, system, PerturbationModel(system, trim, g_delta, g_thrust, names), trim_result
+
+
+def stage_reduce(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):
+    """Linear model at trim, balanced ROMs and reduced quadratic tensors (``rom.h5``)."""
+    from vfapipe.rom.model import bode_errors, reduce
+
+    model, system, perturbation, trim_result = perturbation_model_at_trim(cfg, out_dir, force, log)
+    settings = cfg.reduction
+    sizes = sorted(set(settings.sizes))
+    provenance = Provenance.make(
+        "reduce", config_section_dict(cfg, *REDUCE_SECTIONS), {"trim.h5": trim_result.artefact.path}
+    )
+
+    def compute():
+        red = reduce(
+            perturbation, sizes, settings.unstable_margin, settings.polarisation_step, settings.frequency_limit_rad_s
+        )
+        omegas = np.logspace(-2, np.log10(settings.bode_max_frequency_rad_s), 100)
+        lin = red.linear
+        datasets = {
+            "S_A": Dataset(lin.S_A, "SI", "(Nq, Nq) linear state matrix at trim (eq. (13))"),
+            "S_B": Dataset(lin.S_B, "SI", "(Nq, 6) input matrix, Table 2 channels"),
+            "S_C": Dataset(lin.S_C, "SI", "(10, Nq) outputs of Table 3"),
+            "hankel_singular_values": Dataset(red.hankel_singular_values, "", "stable part, descending"),
+            "full_poles": Dataset(red.full_poles, "1/s", "eigenvalues of S_A"),
+        }
+        attrs = {
+            "rom_sizes": sizes,
+            "n_full_states": int(lin.n_states),
+            "n_unstable": int(red.n_unstable),
+            "input_names": lin.input_names,
+            "output_names": lin.output_names,
+            "bode_errors": {},
+        }
+        for size, rom in red.roms.items():
+            group = f"rom_{size}"
+            datasets[f"{group}/A"] = Dataset(rom.A_r, "SI", "(Ns, Ns) S_rA")
+            datasets[f"{group}/B"] = Dataset(rom.B_r, "SI", "(Ns, 6) S_rB")
+            datasets[f"{group}/C"] = Dataset(rom.C_r, "SI", "(10, Ns) S_rC")
+            datasets[f"{group}/Q"] = Dataset(rom.Q_r, "SI", "(Ns, Ns, Ns) Q_r of eq. (18), symmetric in j, k")
+            datasets[f"{group}/R"] = Dataset(rom.R, "", "(Ns, Nq) projection s = R q")
+            datasets[f"{group}/R_pinv"] = Dataset(rom.R_pinv, "", "(Nq, Ns) q ~ R_pinv s, R R_pinv = I")
+            datasets[f"{group}/poles"] = Dataset(red.balanced[size].poles, "1/s", "eigenvalues of S_rA")
+            attrs["bode_errors"][str(size)] = bode_errors(lin, rom, omegas)
+        return datasets, attrs
+
+    artefact, recomputed = run_stage("reduce", out_dir / "rom.h5", provenance, compute, force=force, log=log)
+    return model, system, perturbation, StageResult(artefact, recomputed)
+
+
+def rom_from_artefact(artefact: Artefact, size: int):
+    from vfapipe.rom.quadratic import QuadraticROM
+
+    g = f"rom_{size}"
+    if f"{g}/A" not in artefact.datasets:
+        raise ConfigError("--rom-size", f"no ROM of size {size} in {artefact.path}",
+                          f"use one of {artefact.attrs['rom_sizes']} or add it to reduction.sizes")
+    d = artefact.datasets
+    return QuadraticROM(A_r=d[f"{g}/A"], B_r=d[f"{g}/B"], C_r=d[f"{g}/C"], Q_r=d[f"{g}/Q"], R=d[f"{g}/R"],
+                        R_pinv=d[f"{g}/R_pinv"])

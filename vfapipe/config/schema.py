@@ -338,6 +338,7 @@ class ModelConfig:
     vibration: VibrationConfig = option("Free-vibration case.", default_factory=lambda: VibrationConfig())
     trim: TrimConfig = option("Trim solver.", default_factory=lambda: TrimConfig())
     aerodynamics: AerodynamicsConfig = option("Strip-theory options.", default_factory=lambda: AerodynamicsConfig())
+    reduction: ReductionConfig = option("Model reduction.", default_factory=lambda: ReductionConfig())
 
 
 # --------------------------------------------------------------------------------------
@@ -432,4 +433,34 @@ class AerodynamicsConfig:
     )
     apparent_mass: bool = option(
         "Acceleration-level apparent mass, (I + M_a) dq1/dt = ... (not in the seed's eq. (9a)).", False
+    )
+
+
+@dataclass(frozen=True)
+class ReductionConfig:
+    """Quadratic model around trim and balanced nonlinear ROMs (seed eqs. (12)–(18); `vfa reduce`)."""
+
+    sizes: list[int] = option("ROM sizes (total states, unstable ones included).", default_factory=lambda: [15, 50], min=1)
+    unstable_margin: float = option(
+        "Modes with Re(lambda) >= -margin are kept exactly (phugoid, heading zero).", 1e-3, unit="1/s", min=0.0
+    )
+    frequency_limit_rad_s: float | None = option(
+        "Balance frequency-limited gramians over |omega| <= this value (null: classical infinite-band balancing).",
+        2.0,
+        unit="rad/s",
+        min=0.0,
+        exclusive_min=True,
+    )
+    polarisation_step: float = option(
+        "Relative step of the polarisation that computes the reduced quadratic tensor (eq. (18)).",
+        1e-3,
+        min=0.0,
+        exclusive_min=True,
+    )
+    bode_max_frequency_rad_s: float = option(
+        "Upper end of the band where ROM Bode errors are reported (seed Fig. 4: 1 rad/s).",
+        1.0,
+        unit="rad/s",
+        min=0.0,
+        exclusive_min=True,
     )

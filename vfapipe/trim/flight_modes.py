@@ -55,6 +55,7 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
+from threadpoolctl import threadpool_limits
 
 from vfapipe.aero.unsteady import jones_coefficients
 from vfapipe.trim.perturbation import PerturbationModel, total_mass
@@ -192,9 +193,16 @@ def eigen_decomposition(
     e.g. the heading zero is exactly e_ψ3; a single pair whose residual |S_A v − λ v|/(|S_A|_F |v|) exceeds
     ``residual_tol`` is refined by inverse iteration (null space if that fails). The work is done in the
     coordinates ``weights`` ⊙ q ((n,), e.g. :func:`content_weights`; default 1), which fixes what
-    "localised" means; the vectors returned are in the original coordinates.
+    "localised" means; the vectors returned are in the original coordinates. Runs single-threaded: the many
+    small LAPACK calls are 20 times slower with a contended BLAS thread pool.
     """
-    A = np.asarray(S_A, dtype=float)
+    with threadpool_limits(1, "blas"):
+        return _eigen_decomposition(np.asarray(S_A, dtype=float), weights, cluster_tol, residual_tol)
+
+
+def _eigen_decomposition(
+    A: FloatArray, weights: ArrayLike | None, cluster_tol: float, residual_tol: float
+) -> tuple[ComplexArray, ComplexArray]:
     scale = np.ones(A.shape[0]) if weights is None else np.asarray(weights, dtype=float)
     A_w = scale[:, None] * A / scale[None, :]
     lam, vectors = np.linalg.eig(A_w)
@@ -292,7 +300,7 @@ def identify_flight_modes(
     dutch_roll = _pick(lateral & oscillatory & np.isin(dominant, ("lateral", "yaw_rate")), lateral_rates)
     slow_aperiodic = ~oscillatory | (np.abs(lam.imag) < np.abs(lam.real))
     not_dutch_roll = np.arange(lam.size) != (dutch_roll if dutch_roll is not None else -1)
-    spiral = _pick(lateral & slow_aperiodic & not_dutch_roll , magnitude, largest=False)
+    spiral = _pick(lateral & slow_aperiodic & not_dutch_roll & (dominant != "roll_rate"), magnitude, largest=False)
     taken = np.isin(np.arange(lam.size), [k for k in (dutch_roll, spiral) if k is not None])
     real_first = content["roll_rate"] + np.where(oscillatory, 0.0, 1.0)
     roll = _pick(lateral & (dominant == "roll_rate") & ~taken, real_first)

@@ -1,0 +1,112 @@
+"""Quadratic model around trim and its balanced nonlinear ROMs (seed eqs. (12)–(18); THEORY §7–§8).
+
+From the exact model relative to trim, q' = f(q, u) (:class:`~vfapipe.trim.perturbation.PerturbationModel`):
+  S_A = df/dq, S_B = df/du (central differences at trim), S_C = Table 3 outputs (linear);
+  Q(x, y) = 1/2 d^2 f/dq^2 [x, y] at u = 0, never formed: the reduced tensor of eq. (18) is polarised
+  directly along the columns of R^dagger (4 Ns (Ns+1)/2 evaluations of f).
+Dropping the q–u cross terms is exactly the seed's "control acts only linearly"; gravity and all other
+terms are kept to second order (cubic and higher terms — e.g. V_inf lambda q1, the trigonometry of the
+Euler angles, the strain-integration exponentials — are truncated).
+Balanced truncation keeps every mode with Re >= -eps exactly (the unstable phugoid and the heading
+zero) and ranks the stable part by Hankel singular values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vfapipe.rom.balanced import BalancedROM, balanced_truncation, balancing_factors, bode
+from vfapipe.rom.frequency_limited import frequency_limited_factors
+from vfapipe.rom.quadratic import QuadraticROM, reduced_quadratic_tensor
+from vfapipe.trim.perturbation import PerturbationModel
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """Full-order linear model at trim: S_A (Nq, Nq), S_B (Nq, 6), S_C (10, Nq)."""
+
+    S_A: np.ndarray
+    S_B: np.ndarray
+    S_C: np.ndarray
+    input_names: list[str]
+    output_names: list[str]
+
+    @property
+    def n_states(self) -> int:
+        return self.S_A.shape[0]
+
+
+def linear_model(perturbation: PerturbationModel) -> LinearModel:
+    """eq. (13) without Q and eq. (14) at trim."""
+    S_A, S_B = perturbation.linearise()
+    return LinearModel(S_A, S_B, perturbation.outputs_matrix(), list(perturbation.input_names),
+                       list(perturbation.output_names))
+
+
+@dataclass(frozen=True)
+class Reduction:
+    linear: LinearModel
+    roms: dict[int, QuadraticROM]
+    balanced: dict[int, BalancedROM]
+    hankel_singular_values: np.ndarray
+    n_unstable: int
+    full_poles: np.ndarray
+
+
+def reduce(
+    perturbation: PerturbationModel,
+    sizes: list[int],
+    eps: float = 1e-3,
+    step: float = 1e-3,
+    frequency_limit: float | None = None,
+) -> Reduction:
+    """Balanced nonlinear ROMs of the given sizes (THEORY §8; eq. (18) by polarisation).
+
+    ``frequency_limit`` [rad/s]: balance frequency-limited gramians (|omega| <= limit) instead of the
+    infinite-band ones (:mod:`vfapipe.rom.frequency_limited`).
+    """
+    linear = linear_model(perturbation)
+    gramians = None
+    if frequency_limit is not None:
+        gramians = frequency_limited_factors(linear.S_A, linear.S_B, linear.S_C, frequency_limit, eps)
+    factors = balancing_factors(linear.S_A, linear.S_B, linear.S_C, eps, gramian_factors=gramians)
+    scales = perturbation.state_scales()
+
+    def f(q: np.ndarray) -> np.ndarray:
+        return perturbation.rhs(q)
+
+    roms, balanced = {}, {}
+    for size in sizes:
+        rom = balanced_truncation(linear.S_A, linear.S_B, linear.S_C, size, eps, factors=factors)
+        q_r = reduced_quadratic_tensor(f, rom.R, rom.R_pinv, h=step, scale=scales)
+        roms[size] = QuadraticROM.from_balanced(rom, q_r)
+        balanced[size] = rom
+    return Reduction(
+        linear=linear,
+        roms=roms,
+        balanced=balanced,
+        hankel_singular_values=factors.hankel_singular_values,
+        n_unstable=factors.n_unstable,
+        full_poles=np.linalg.eigvals(linear.S_A),
+    )
+
+
+BODE_PAIRS = (("delta_s", "v3"), ("delta_a", "omega3"))
+"""Seed Fig. 4: v3/delta_s (longitudinal) and omega3/delta_a (lateral)."""
+
+
+def bode_errors(linear: LinearModel, rom: QuadraticROM, omegas: np.ndarray) -> dict[str, dict[str, float]]:
+    """Max |magnitude error| [dB] and |phase error| [deg] of the ROM vs the full linear model over ``omegas``."""
+    out = {}
+    for channel, output in BODE_PAIRS:
+        i, o = linear.input_names.index(channel), linear.output_names.index(output)
+        mag_full, phase_full = bode(linear.S_A, linear.S_B, linear.S_C, omegas, i, o)
+        mag_rom, phase_rom = bode(rom.A_r, rom.B_r, rom.C_r, omegas, i, o)
+        dphase = (phase_rom - phase_full + 180.0) % 360.0 - 180.0
+        out[f"{output}/{channel}"] = {
+            "max_magnitude_error_db": float(np.max(np.abs(mag_rom - mag_full))),
+            "max_phase_error_deg": float(np.max(np.abs(dphase))),
+        }
+    return out
