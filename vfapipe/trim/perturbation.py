@@ -168,7 +168,10 @@ class PerturbationModel:
         return y
 
     def from_full(self, y: ArrayLike) -> FloatArray:
-        """q (..., N_q) of a full state y (..., size); ψ from T_r = T0 T0eᵀ (THEORY §9.2); r0 is dropped."""
+        """q (..., N_q) of a full state y (..., size); ψ from T_r = T0 T0eᵀ (THEORY §9.2); r0 is dropped.
+
+        ψ1, ψ3 ∈ (−π, π], ψ2 ∈ [−π/2, π/2]: along a turning trajectory unwrap ψ3 (``np.unwrap``) before feeding
+        a reduced state, which would otherwise jump by 2π (no state depends on ψ3)."""
         y = np.asarray(y, dtype=float)
         layout = self.system.structure.layout
         trim = np.asarray(self.trim.state, dtype=float)
