@@ -446,6 +446,67 @@ def reduce_cmd(
     _emit_json(payload, json_)
 
 
+@app.command("simulate")
+@command
+def simulate_cmd(
+    config: ConfigOpt,
+    set_: SetOpt = None,
+    out: OutOpt = None,
+    json_: JsonOpt = False,
+    force: ForceOpt = False,
+    model: Annotated[str, typer.Option("--model", help="full, full-linear, rom or rom-linear.")] = "full",
+    rom_size: Annotated[int | None, typer.Option("--rom-size", help="ROM size (default: the smallest).")] = None,
+    input_: Annotated[str, typer.Option("--input", help="Input channel (delta_s or ds, delta_a or da, ...).")] = "ds",
+    amplitude_deg: Annotated[
+        float | None, typer.Option("--amplitude-deg", help="Peak of the 1-cos pulse for flap channels [deg].")
+    ] = None,
+    amplitude_n: Annotated[
+        float | None, typer.Option("--amplitude-n", help="Peak of the 1-cos pulse for thrust channels [N].")
+    ] = None,
+    compare: Annotated[bool, typer.Option("--compare", help="NRMSE against the full nonlinear model.")] = False,
+) -> None:
+    """Open-loop response to a 1-cos input pulse; writes simulations/<model>_<input>_<amplitude>.h5."""
+    from vfapipe.campaigns.rom_validation import CHANNEL_ALIASES, nrmse
+    from vfapipe.pipeline import case_directory, stage_simulation
+
+    cfg = _load(config, set_)
+    out_dir = case_directory(cfg, out)
+    channel = CHANNEL_ALIASES.get(input_.lower(), input_)
+    if channel.startswith("F_"):
+        if amplitude_n is None:
+            raise ConfigError("--amplitude-n", f"thrust channel '{channel}' needs --amplitude-n (N)")
+        amplitude = float(amplitude_n)
+    else:
+        if amplitude_deg is None:
+            raise ConfigError("--amplitude-deg", f"flap channel '{channel}' needs --amplitude-deg (deg)")
+        amplitude = float(np.deg2rad(amplitude_deg))
+    start = time.perf_counter()
+    result = stage_simulation(cfg, out_dir, model, rom_size, channel, amplitude, force=force, log=_log)
+    art = result.artefact
+    names = art.attrs["output_names"]
+    outputs = art["outputs"]
+    payload = {
+        "model": model,
+        "rom_size": art.attrs["rom_size"] or None,
+        "input": channel,
+        "amplitude": amplitude,
+        "status": art.attrs["status"],
+        "peak_outputs": {n: float(np.nanmax(np.abs(outputs[:, k]))) for k, n in enumerate(names)},
+        "artefact": str(art.path),
+    }
+    rows = [("status", art.attrs["status"])] + [
+        (f"peak |{n}|", f"{v:.4g}") for n, v in payload["peak_outputs"].items()
+    ]
+    if compare:
+        reference = stage_simulation(cfg, out_dir, "full", None, channel, amplitude, force=False, log=_log).artefact
+        errors = nrmse(outputs, reference["outputs"])
+        payload["nrmse"] = {n: (None if not np.isfinite(e) else float(e)) for n, e in zip(names, errors, strict=True)}
+        rows += [(f"NRMSE {n} vs full", "-" if not np.isfinite(e) else f"{e:.3e}") for n, e in zip(names, errors, strict=True)]
+    rows += _stage_rows(result, start)
+    console.print(_table(f"{cfg.name}: open-loop {model} response to {channel}", rows))
+    _emit_json(payload, json_)
+
+
 @app.command("report")
 @command
 def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_: JsonOpt = False) -> None:

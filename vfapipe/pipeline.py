@@ -237,15 +237,16 @@ def stage_reduce(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log 
 
     model, system, perturbation, trim_result = perturbation_model_at_trim(cfg, out_dir, force, log)
     settings = cfg.reduction
-    sizes = sorted(set(settings.sizes))
+    specs = sorted({(spec.size, spec.frequency_limit_rad_s) for spec in settings.roms})
+    sizes = [size for size, _ in specs]
+    if len(set(sizes)) != len(sizes):
+        raise ConfigError("reduction.roms", "two ROMs have the same size", "give each ROM a distinct size")
     provenance = Provenance.make(
         "reduce", config_section_dict(cfg, *REDUCE_SECTIONS), {"trim.h5": trim_result.artefact.path}
     )
 
     def compute():
-        red = reduce(
-            perturbation, sizes, settings.unstable_margin, settings.polarisation_step, settings.frequency_limit_rad_s
-        )
+        red = reduce(perturbation, specs, settings.unstable_margin, settings.polarisation_step)
         omegas = np.logspace(-2, np.log10(settings.bode_max_frequency_rad_s), 100)
         lin = red.linear
         datasets = {
@@ -262,6 +263,7 @@ def stage_reduce(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log 
             "input_names": lin.input_names,
             "output_names": lin.output_names,
             "bode_errors": {},
+            "frequency_limits_rad_s": {str(size): band for size, band in specs},
         }
         for size, rom in red.roms.items():
             group = f"rom_{size}"
@@ -289,3 +291,54 @@ def rom_from_artefact(artefact: Artefact, size: int):
     d = artefact.datasets
     return QuadraticROM(A_r=d[f"{g}/A"], B_r=d[f"{g}/B"], C_r=d[f"{g}/C"], Q_r=d[f"{g}/Q"], R=d[f"{g}/R"],
                         R_pinv=d[f"{g}/R_pinv"])
+
+
+def stage_simulation(
+    cfg: ModelConfig,
+    out_dir: Path,
+    model_name: str,
+    rom_size: int | None,
+    channel: str,
+    amplitude: float,
+    force: bool = False,
+    log: Log = print,
+) -> StageResult:
+    """Open-loop response of one model to a 1-cos pulse on one input channel (``simulations/*.h5``)."""
+    from vfapipe.campaigns.rom_validation import MODELS, input_history, simulate
+
+    if model_name not in MODELS:
+        raise ConfigError("--model", f"unknown model '{model_name}'", f"use one of {', '.join(MODELS)}")
+    _, _, perturbation, rom_result = stage_reduce(cfg, out_dir, force=False, log=log)
+    art = rom_result.artefact
+    names = list(art.attrs["input_names"])
+    if channel not in names:
+        raise ConfigError("--input", f"unknown input channel '{channel}'", f"use one of {', '.join(names)}")
+    uses_rom = model_name.startswith("rom")
+    size = rom_size if rom_size is not None else min(art.attrs["rom_sizes"])
+    rom = rom_from_artefact(art, size) if uses_rom else None
+    sim = cfg.simulation
+    tag = f"{model_name}{'_' + str(size) if uses_rom else ''}_{channel}_{amplitude:.6g}"
+    provenance = Provenance.make(
+        "simulate",
+        {"simulation": config_section_dict(cfg, "simulation"), "model": model_name, "size": size if uses_rom else None,
+         "channel": channel, "amplitude": amplitude},
+        {"rom.h5": art.path},
+    )
+
+    def compute():
+        t_eval = np.arange(0.0, sim.duration_s + 0.5 * sim.output_dt_s, sim.output_dt_s)
+        u = input_history(names.index(channel), amplitude, len(names), sim.pulse_start_s, sim.pulse_duration_s)
+        response = simulate(model_name, perturbation, (art["S_A"], art["S_B"], art["S_C"]), rom, u, t_eval)
+        datasets = {
+            "t": Dataset(response.t, "s", "(T,) output times"),
+            "outputs": Dataset(response.outputs, "Table 3 units", "(T, 10) outputs relative to trim (Table 3)"),
+            "inputs": Dataset(response.inputs, "Table 2 units", "(T, 6) input increments (Table 2)"),
+        }
+        attrs = {"model": model_name, "status": response.status, "channel": channel, "amplitude": amplitude,
+                 "output_names": list(art.attrs["output_names"]), "rom_size": size if uses_rom else 0}
+        return datasets, attrs
+
+    artefact, recomputed = run_stage(
+        f"simulate {tag}", out_dir / "simulations" / f"{tag}.h5", provenance, compute, force=force, log=log
+    )
+    return StageResult(artefact, recomputed)

@@ -82,7 +82,7 @@ def _default_text(fld: dataclasses.Field[Any]) -> str:
     value = fld.default if fld.default_factory is dataclasses.MISSING else fld.default_factory()
     if dataclasses.is_dataclass(value):
         return f"see {_link(type(value))}"
-    return f"`{json.dumps(value)}`"
+    return f"`{json.dumps(value, default=lambda v: dataclasses.asdict(v) if dataclasses.is_dataclass(v) else str(v))}`"
 
 
 def _cell(text: str) -> str:

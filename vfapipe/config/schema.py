@@ -339,6 +339,7 @@ class ModelConfig:
     trim: TrimConfig = option("Trim solver.", default_factory=lambda: TrimConfig())
     aerodynamics: AerodynamicsConfig = option("Strip-theory options.", default_factory=lambda: AerodynamicsConfig())
     reduction: ReductionConfig = option("Model reduction.", default_factory=lambda: ReductionConfig())
+    simulation: SimulationConfig = option("Open-loop simulations.", default_factory=lambda: SimulationConfig())
 
 
 # --------------------------------------------------------------------------------------
@@ -437,19 +438,31 @@ class AerodynamicsConfig:
 
 
 @dataclass(frozen=True)
-class ReductionConfig:
-    """Quadratic model around trim and balanced nonlinear ROMs (seed eqs. (12)–(18); `vfa reduce`)."""
+class RomSpec:
+    """One reduced-order model: its size and the band its balancing targets."""
 
-    sizes: list[int] = option("ROM sizes (total states, unstable ones included).", default_factory=lambda: [15, 50], min=1)
-    unstable_margin: float = option(
-        "Modes with Re(lambda) >= -margin are kept exactly (phugoid, heading zero).", 1e-3, unit="1/s", min=0.0
-    )
+    size: int = option("Total ROM states (the unstable/marginal ones included).", min=1)
     frequency_limit_rad_s: float | None = option(
-        "Balance frequency-limited gramians over |omega| <= this value (null: classical infinite-band balancing).",
-        2.0,
+        "Balance with the controllability gramian limited to |omega| <= this value (stability-preserving "
+        "one-sided frequency-limited balancing); null: classical infinite-band balanced truncation.",
+        None,
         unit="rad/s",
         min=0.0,
         exclusive_min=True,
+    )
+
+
+@dataclass(frozen=True)
+class ReductionConfig:
+    """Quadratic model around trim and balanced nonlinear ROMs (seed eqs. (12)–(18); `vfa reduce`)."""
+
+    roms: list[RomSpec] = option(
+        "ROMs to build. Default: the seed's 15-state control model balanced over the flight-dynamics band "
+        "(|omega| <= 2 rad/s) and its 50-state simulation model balanced over all frequencies.",
+        default_factory=lambda: [RomSpec(15, 2.0), RomSpec(50, None)],
+    )
+    unstable_margin: float = option(
+        "Modes with Re(lambda) >= -margin are kept exactly (phugoid, heading zero).", 1e-3, unit="1/s", min=0.0
     )
     polarisation_step: float = option(
         "Relative step of the polarisation that computes the reduced quadratic tensor (eq. (18)).",
@@ -464,3 +477,13 @@ class ReductionConfig:
         min=0.0,
         exclusive_min=True,
     )
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Open-loop simulations of `vfa simulate` (seed Figs. 6–8)."""
+
+    duration_s: float = option("Simulated time.", 25.0, unit="s", min=0.0, exclusive_min=True)
+    output_dt_s: float = option("Output sampling interval.", 0.05, unit="s", min=0.0, exclusive_min=True)
+    pulse_start_s: float = option("Start of the 1-cos input pulse (seed Fig. 6 stand-in, [U14]).", 1.0, unit="s", min=0.0)
+    pulse_duration_s: float = option("Length of the 1-cos input pulse.", 4.0, unit="s", min=0.0, exclusive_min=True)

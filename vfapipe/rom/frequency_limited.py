@@ -24,14 +24,24 @@ def band_operator(A: np.ndarray, omega_b: float) -> np.ndarray:
 
 
 def frequency_limited_factors(
-    A: np.ndarray, B: np.ndarray, C: np.ndarray, omega_b: float, eps: float = 1e-3
+    A: np.ndarray, B: np.ndarray, C: np.ndarray, omega_b: float, eps: float = 1e-3, side: str = "controllability"
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Gramian factors (L_c, L_o) of the stable part of (A, B, C) limited to |omega| <= omega_b, in the
-    coordinates of ``split_unstable(A, eps).A_s`` (pass them to ``balancing_factors(gramian_factors=...)``)."""
+    """Gramian factors (L_c, L_o) of the stable part of (A, B, C), in the coordinates of
+    ``split_unstable(A, eps).A_s`` (pass them to ``balancing_factors(gramian_factors=...)``).
+
+    Only one gramian is band-limited (``side`` = "controllability" or "observability"); the other is the
+    true infinite-band one.  That keeps the ROM stable: in balanced coordinates the true gramian still
+    solves its Lyapunov equation, whose leading block then proves the truncated A_r stable.  Limiting both
+    (plain frequency-limited balancing) gave spurious unstable ROM poles on the flying wing.
+    """
     split = split_unstable(A, eps)
     B_s, C_s = split.Pi_s @ B, C @ split.S_s
     P, Q = stable_gramians(split.A_s, B_s, C_s)
     S = band_operator(split.A_s, omega_b)
-    P_w = S @ P + P @ S.T
-    Q_w = S.T @ Q + Q @ S
-    return gramian_factor(0.5 * (P_w + P_w.T)), gramian_factor(0.5 * (Q_w + Q_w.T))
+    if side == "controllability":
+        P = S @ P + P @ S.T
+    elif side == "observability":
+        Q = S.T @ Q + Q @ S
+    else:
+        raise ValueError("side must be 'controllability' or 'observability'")
+    return gramian_factor(0.5 * (P + P.T)), gramian_factor(0.5 * (Q + Q.T))

@@ -57,38 +57,40 @@ class Reduction:
 
 def reduce(
     perturbation: PerturbationModel,
-    sizes: list[int],
+    specs: list[tuple[int, float | None]],
     eps: float = 1e-3,
     step: float = 1e-3,
-    frequency_limit: float | None = None,
 ) -> Reduction:
-    """Balanced nonlinear ROMs of the given sizes (THEORY §8; eq. (18) by polarisation).
+    """Balanced nonlinear ROMs (THEORY §8; eq. (18) by polarisation).
 
-    ``frequency_limit`` [rad/s]: balance frequency-limited gramians (|omega| <= limit) instead of the
-    infinite-band ones (:mod:`vfapipe.rom.frequency_limited`).
+    ``specs``: (size, frequency limit [rad/s] or None) per ROM; a limit balances the band-limited
+    controllability gramian against the true observability one (:mod:`vfapipe.rom.frequency_limited`).
     """
     linear = linear_model(perturbation)
-    gramians = None
-    if frequency_limit is not None:
-        gramians = frequency_limited_factors(linear.S_A, linear.S_B, linear.S_C, frequency_limit, eps)
-    factors = balancing_factors(linear.S_A, linear.S_B, linear.S_C, eps, gramian_factors=gramians)
     scales = perturbation.state_scales()
+    factors_by_band = {}
 
     def f(q: np.ndarray) -> np.ndarray:
         return perturbation.rhs(q)
 
     roms, balanced = {}, {}
-    for size in sizes:
-        rom = balanced_truncation(linear.S_A, linear.S_B, linear.S_C, size, eps, factors=factors)
+    for size, band in specs:
+        if band not in factors_by_band:
+            gramians = None
+            if band is not None:
+                gramians = frequency_limited_factors(linear.S_A, linear.S_B, linear.S_C, band, eps)
+            factors_by_band[band] = balancing_factors(linear.S_A, linear.S_B, linear.S_C, eps, gramian_factors=gramians)
+        rom = balanced_truncation(linear.S_A, linear.S_B, linear.S_C, size, eps, factors=factors_by_band[band])
         q_r = reduced_quadratic_tensor(f, rom.R, rom.R_pinv, h=step, scale=scales)
         roms[size] = QuadraticROM.from_balanced(rom, q_r)
         balanced[size] = rom
+    classical = factors_by_band.get(None) or balancing_factors(linear.S_A, linear.S_B, linear.S_C, eps)
     return Reduction(
         linear=linear,
         roms=roms,
         balanced=balanced,
-        hankel_singular_values=factors.hankel_singular_values,
-        n_unstable=factors.n_unstable,
+        hankel_singular_values=classical.hankel_singular_values,
+        n_unstable=classical.n_unstable,
         full_poles=np.linalg.eigvals(linear.S_A),
     )
 

@@ -138,6 +138,10 @@ def normal_modes(mesh: BeamMesh, fe: FEModel, n_modes: int) -> NormalModes:
     m_small = basis.T @ m_red @ basis
     w2, rot = scipy.linalg.eigh(0.5 * (k_small + k_small.T), 0.5 * (m_small + m_small.T))
     elastic = basis @ rot
+    # deterministic signs (eigenvectors are defined up to sign; BLAS threading can flip them):
+    # the largest-magnitude component of every elastic mode is positive
+    pivot = np.argmax(np.abs(elastic), axis=0)
+    elastic = elastic * np.sign(elastic[pivot, np.arange(elastic.shape[1])])
     shapes_red = np.concatenate([rigid_red, elastic], axis=1)
     omega = np.concatenate([np.zeros(n_rigid), np.sqrt(np.maximum(w2, 0.0))])
     return NormalModes(omega=omega, shapes=t @ shapes_red, n_rigid=n_rigid, fe_omega_squared=omega_sq)
