@@ -33,8 +33,20 @@ test-fast: $(STAMP)
 
 paper: $(STAMP)
 	$(BIN)/vfa build-model --config $(CONFIG) --out $(OUT)
-	$(BIN)/vfa assemble --config $(CONFIG) --out $(OUT)
+	$(BIN)/vfa trim --config $(CONFIG) --out $(OUT)
+	$(BIN)/vfa stability --config $(CONFIG) --out $(OUT) --sweep payload=0:225:25
+	$(BIN)/vfa reduce --config $(CONFIG) --out $(OUT)
+	for m in full full-linear; do \
+	  $(BIN)/vfa simulate --config $(CONFIG) --out $(OUT) --model $$m --input ds --amplitude-deg 2 --compare; \
+	  $(BIN)/vfa simulate --config $(CONFIG) --out $(OUT) --model $$m --input da --amplitude-deg 10 --compare; done
+	for n in 15 50; do for m in rom rom-linear; do \
+	  $(BIN)/vfa simulate --config $(CONFIG) --out $(OUT) --model $$m --rom-size $$n --input ds --amplitude-deg 2 --compare; \
+	  $(BIN)/vfa simulate --config $(CONFIG) --out $(OUT) --model $$m --rom-size $$n --input da --amplitude-deg 10 --compare; \
+	done; done
+	$(BIN)/vfa build-model --config configs/hale_wing.yaml --out results/hale_wing
+	$(BIN)/vfa stability --config configs/hale_wing.yaml --out results/hale_wing --sweep speed=20:40:2
 	$(BIN)/vfa report --config $(CONFIG) --out $(OUT)
+	$(BIN)/vfa report --config configs/hale_wing.yaml --out results/hale_wing
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_benchmarks.py --out results/benchmarks.json

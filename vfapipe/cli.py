@@ -304,6 +304,9 @@ def stability_cmd(
         str, typer.Option("--about", help="Clamped wings: linearise about the 'undeformed' or 'static' state.")
     ] = "undeformed",
     jobs: Annotated[int, typer.Option("--jobs", help="Parallel workers for free-aircraft sweeps (joblib).")] = 2,
+    dask_scheduler: Annotated[
+        str | None, typer.Option("--dask-scheduler", help="Run the sweep on a dask.distributed cluster (address).")
+    ] = None,
 ) -> None:
     """Linear stability: eigenvalues and flight modes at trim, or flutter/divergence of a clamped wing."""
     from vfapipe.pipeline import case_directory
@@ -315,7 +318,7 @@ def stability_cmd(
     if cfg.structure.boundary.kind == "clamped":
         _clamped_stability(cfg, out_dir, sweep, about, json_, force)
     else:
-        _free_stability(cfg, config, set_ or [], out_dir, sweep, json_, force, jobs)
+        _free_stability(cfg, config, set_ or [], out_dir, sweep, json_, force, jobs, dask_scheduler)
 
 
 def _clamped_stability(cfg, out_dir: Path, sweep: str | None, about: str, json_: bool, force: bool) -> None:
@@ -360,7 +363,7 @@ def _clamped_stability(cfg, out_dir: Path, sweep: str | None, about: str, json_:
     _emit_json(payload, json_)
 
 
-def _free_stability(cfg, config_path, overrides, out_dir, sweep, json_, force, jobs) -> None:
+def _free_stability(cfg, config_path, overrides, out_dir, sweep, json_, force, jobs, dask_scheduler=None) -> None:
     from vfapipe.campaigns.flight_stability import (
         SWEEP_KEYS,
         instability_onset,
@@ -383,7 +386,17 @@ def _free_stability(cfg, config_path, overrides, out_dir, sweep, json_, force, j
         if name not in SWEEP_KEYS:
             raise ConfigError("--sweep", f"unknown sweep parameter '{name}'", f"use one of {sorted(SWEEP_KEYS)}")
         points = [[*overrides, f"{SWEEP_KEYS[name]}={float(v)!r}"] for v in values]
-        results = run_sweep(stability_point, config_path, points, out_dir / "sweeps" / f"stability_{name}", jobs)
+        backend = None
+        if dask_scheduler is not None:
+            from vfapipe.trim.sweep import dask_backend
+
+            try:
+                dask_backend(dask_scheduler)
+            except Exception as error:
+                raise ConfigError("--dask-scheduler", f"cannot use the dask scheduler: {error}") from None
+            backend = "dask"
+        sweep_dir = out_dir / "sweeps" / f"stability_{name}"
+        results = run_sweep(stability_point, config_path, points, sweep_dir, jobs, backend=backend)
         phugoid = np.array([r["flight_modes"].get("phugoid", [np.nan, np.nan])[0] for r in results])
         onset = instability_onset(values, phugoid)
         payload = {
@@ -513,7 +526,14 @@ def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_
     """Figures from the artefacts present in the case directory (figures/*.png)."""
     from vfapipe.io.artefacts import ArtefactInvalid, read_artefact
     from vfapipe.pipeline import case_directory
-    from vfapipe.reports.figures import plot_frequencies, plot_mode_shapes
+    from vfapipe.reports.figures import (
+        plot_bode,
+        plot_frequencies,
+        plot_mode_shapes,
+        plot_poles,
+        plot_responses,
+        plot_stability_sweep,
+    )
 
     cfg = _load(config, set_)
     out_dir = case_directory(cfg, out)
@@ -526,6 +546,29 @@ def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_
         raise ConfigError("--out", f"no valid modes.h5 in {out_dir} ({error.reason})", "run `vfa build-model` first") from None
     written.append(plot_frequencies(modes, figures / "frequencies.png"))
     written.append(plot_mode_shapes(modes, figures / "mode_shapes.png"))
+    try:
+        rom = read_artefact(out_dir / "rom.h5")
+        written.append(plot_bode(rom, figures / "bode.png"))
+        written.append(plot_poles(rom, figures / "poles.png"))
+    except ArtefactInvalid:
+        pass
+    simulations = {}
+    for path in sorted((out_dir / "simulations").glob("*.h5")):
+        try:
+            art = read_artefact(path)
+        except ArtefactInvalid:
+            continue
+        simulations.setdefault((art.attrs["channel"], art.attrs["amplitude"]), []).append(art)
+    for (channel, amplitude), arts in simulations.items():
+        arts.sort(key=lambda a: (a.attrs["model"] != "full", a.attrs["model"], a.attrs["rom_size"]))
+        channels = ("v2", "v3", "psi1", "M2") if channel in ("delta_s", "F_s") else ("v2", "v3", "omega3", "psi2")
+        name = f"response_{channel}_{np.rad2deg(amplitude) if channel.startswith('delta') else amplitude:.3g}.png"
+        written.append(plot_responses(arts, figures / name, channels))
+    sweep_file = out_dir / "stability.json"
+    if sweep_file.exists():
+        sweep = json.loads(sweep_file.read_text())
+        if "sweep" in sweep and "phugoid" in sweep:
+            written.append(plot_stability_sweep(sweep, figures / f"stability_{sweep['sweep']}.png"))
     console.print(_table(f"{cfg.name}: report", [("figure", str(p)) for p in written]))
     _emit_json({"figures": [str(p) for p in written]}, json_)
 

@@ -56,3 +56,98 @@ def plot_mode_shapes(modes: Artefact, path: Path, n_shapes: int = 6, scale: floa
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_bode(rom_artefact: Artefact, path: Path) -> Path:
+    """Seed Fig. 4: v3/delta_s and omega3/delta_a of the full linear model and the ROMs."""
+    from vfapipe.rom.balanced import bode
+    from vfapipe.rom.model import BODE_PAIRS
+
+    art = rom_artefact
+    inputs, outputs = list(art.attrs["input_names"]), list(art.attrs["output_names"])
+    omegas = np.logspace(-2, 1, 300)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    systems = [("full linear", art["S_A"], art["S_B"], art["S_C"], "k-")]
+    for k, size in enumerate(art.attrs["rom_sizes"]):
+        g = f"rom_{size}"
+        systems.append((f"ROM {size}", art[f"{g}/A"], art[f"{g}/B"], art[f"{g}/C"], f"C{k}--"))
+    for col, (channel, output) in enumerate(BODE_PAIRS):
+        i, o = inputs.index(channel), outputs.index(output)
+        for label, a, b, c, style in systems:
+            mag, phase = bode(a, b, c, omegas, i, o)
+            axes[0, col].semilogx(omegas, mag, style, label=label)
+            axes[1, col].semilogx(omegas, phase, style, label=label)
+        axes[0, col].set_title(f"{output} / {channel}")
+        axes[0, col].set_ylabel("magnitude [dB]")
+        axes[1, col].set_ylabel("phase [deg]")
+        axes[1, col].set_xlabel("frequency [rad/s]")
+        for ax in axes[:, col]:
+            ax.axvline(1.0, color="0.7", lw=0.8)
+            ax.grid(True, which="both", alpha=0.3)
+    axes[0, 0].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_poles(rom_artefact: Artefact, path: Path) -> Path:
+    """Seed Fig. 5: poles near the origin of the full linear model and the ROMs."""
+    art = rom_artefact
+    fig, ax = plt.subplots(figsize=(6, 5))
+    full = art["full_poles"]
+    ax.plot(full.real, full.imag, "kx", ms=7, label="full linear")
+    for k, size in enumerate(art.attrs["rom_sizes"]):
+        poles = art[f"rom_{size}/poles"]
+        ax.plot(poles.real, poles.imag, "o", mfc="none", color=f"C{k}", label=f"ROM {size}")
+    ax.set_xlim(-3.5, 0.5)
+    ax.set_ylim(-3.5, 3.5)
+    ax.axvline(0.0, color="0.6", lw=0.8)
+    ax.set_xlabel("Re [1/s]")
+    ax.set_ylabel("Im [rad/s]")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_responses(simulations: list[Artefact], path: Path, channels: tuple[str, ...]) -> Path:
+    """Seed Figs. 7–8: time histories of selected Table 3 outputs for every model of one input case."""
+    fig, axes = plt.subplots(len(channels), 1, figsize=(8, 2.0 * len(channels)), sharex=True, squeeze=False)
+    for k, art in enumerate(simulations):
+        names = list(art.attrs["output_names"])
+        label = art.attrs["model"] + (f" {art.attrs['rom_size']}" if art.attrs["rom_size"] else "")
+        style = "k-" if art.attrs["model"] == "full" else f"C{k}--"
+        for ax, channel in zip(axes[:, 0], channels, strict=True):
+            ax.plot(art["t"], art["outputs"][:, names.index(channel)], style, label=label, lw=1.2)
+            ax.set_ylabel(channel)
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8, ncol=3)
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_stability_sweep(sweep: dict, path: Path) -> Path:
+    """Phugoid eigenvalue vs the swept parameter (payload or speed)."""
+    values = np.array(sweep["values"])
+    phugoid = np.array([p if p is not None else [np.nan, np.nan] for p in sweep["phugoid"]])
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
+    axes[0].plot(values, phugoid[:, 0], "o-")
+    axes[0].axhline(0.0, color="0.5", lw=0.8)
+    axes[0].set_xlabel(sweep["sweep"])
+    axes[0].set_ylabel("phugoid Re [1/s]")
+    axes[1].plot(phugoid[:, 0], phugoid[:, 1], "o-")
+    axes[1].axvline(0.0, color="0.5", lw=0.8)
+    axes[1].set_xlabel("Re [1/s]")
+    axes[1].set_ylabel("Im [rad/s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -53,14 +53,35 @@ def run_sweep(
     points: Sequence[Sequence[str]],
     directory: str | Path | None = None,
     n_jobs: int = 2,
+    backend: str | None = None,
 ) -> list[dict[str, Any]]:
-    """Evaluate ``function(config_path, overrides)`` at every point (in parallel), resuming from ``directory``."""
+    """Evaluate ``function(config_path, overrides)`` at every point (in parallel), resuming from ``directory``.
+
+    ``backend``: a joblib backend name ("loky" default, "threading", or "dask" once a
+    ``distributed.Client`` is connected — see :func:`dask_backend`); None keeps joblib's active one.
+    """
     path = Path(directory) if directory is not None else None
     if path is not None:
         path.mkdir(parents=True, exist_ok=True)
     config = str(config_path)
-    jobs = (joblib.delayed(_cached_point)(function, config, list(p), path) for p in points)
-    return list(joblib.Parallel(n_jobs=n_jobs)(jobs))
+    jobs = [joblib.delayed(_cached_point)(function, config, list(p), path) for p in points]
+    if backend is None:
+        return list(joblib.Parallel(n_jobs=n_jobs)(jobs))
+    with joblib.parallel_config(backend=backend, n_jobs=n_jobs):
+        return list(joblib.Parallel()(jobs))
+
+
+def dask_backend(scheduler_address: str):
+    """Connect to a dask.distributed scheduler so that ``backend="dask"`` runs the sweep on its workers.
+
+    Needs the optional extra ``pip install vfapipe[dask]``; the calling script needs the usual
+    ``if __name__ == "__main__":`` guard.
+    """
+    try:
+        from distributed import Client
+    except ImportError as error:  # pragma: no cover - optional dependency
+        raise RuntimeError("dask.distributed is not installed: pip install 'vfapipe[dask]'") from error
+    return Client(scheduler_address)
 
 
 def trim_point(config_path: str, overrides: list[str]) -> dict[str, Any]:
