@@ -260,6 +260,10 @@ def print_report(report: dict) -> None:
         f"trim {aero['trim_wall_s']:.2f} s, {aero['open_loop_duration_s']:g}-s open-loop simulation "
         f"{aero['open_loop_wall_s']:.1f} s ({aero['open_loop_rhs_evaluations']} RHS calls)"
     )
+    rom = report["rom"]
+    print(f"reduce ({rom['n_modes']} modes): {rom['reduce_wall_s']:.1f} s; " + "; ".join(
+        f"ROM {r['size']}: RHS {r['rhs_us']:.1f} us, eq. (19) re-linearisation {r['relinearise_ms']:.3f} ms"
+        for r in rom["roms"]))
     stages = report["stages"]
     print("\n2. Stage timings, flying wing  [s wall]")
     for b in stages["build_structural_model"]:
@@ -307,6 +311,35 @@ def aeroelastic_case(quick: bool) -> dict:
     }
 
 
+def rom_case(quick: bool) -> dict:
+    """`vfa reduce` on the flying wing (wall time), ROM right-hand sides and eq. (19) re-linearisations."""
+    import tempfile
+    from pathlib import Path
+
+    from vfapipe.pipeline import stage_reduce
+    from vfapipe.rom.discrete import relinearised_discrete_model
+
+    cfg = flying_wing(50 if quick else 120)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        from vfapipe.pipeline import stage_trim
+
+        stage_trim(cfg, out, log=lambda m: None)
+        reduce_s, (_, _, _, result) = wall_time(lambda: stage_reduce(cfg, out, log=lambda m: None))
+        from vfapipe.pipeline import rom_from_artefact
+
+        record = {"n_modes": int(cfg.modes.n_modes), "reduce_wall_s": reduce_s, "roms": []}
+        rng = np.random.default_rng(SEED)
+        for size in result.artefact.attrs["rom_sizes"]:
+            rom = rom_from_artefact(result.artefact, size)
+            s = 1e-2 * rng.normal(size=size)
+            u = np.zeros(rom.B_r.shape[1])
+            rhs = time_per_call(lambda rom=rom, s=s, u=u: rom.rhs(s, u))
+            disc = time_per_call(lambda rom=rom, s=s: relinearised_discrete_model(rom, s, 0.2))
+            record["roms"].append({"size": int(size), "rhs_us": rhs.median_s * 1e6, "relinearise_ms": disc.median_s * 1e3})
+    return record
+
+
 def run(quick: bool) -> dict:
     start = time.perf_counter()
     rng = np.random.default_rng(SEED)
@@ -330,8 +363,10 @@ def run(quick: bool) -> dict:
     )
     gamma = timed_gamma_assembly(gamma_model)
     aero = aeroelastic_case(quick)
+    rom = rom_case(quick)
     return {
         "aeroelastic": aero,
+        "rom": rom,
         "quadratic_terms": cases,
         "criterion": speedup_criterion(cases, full_set=not quick),
         "stages": {"build_structural_model": builds, "gamma_assembly": gamma},
