@@ -432,3 +432,24 @@ def test_torque_free_rigid_block_is_euler_equations(rigid_wing):
     frames = quat_to_matrix(quat_normalise(sol.y[:, lay.quat]))
     cg_inertial = np.einsum("tij,tj->ti", frames, x0[:, :3] + np.cross(x0[:, 3:], arm))
     assert np.max(np.abs(cg_inertial - cg_velocity)) < 1e-9 * np.linalg.norm(cg_velocity)
+
+
+@pytest.mark.slow
+def test_energy_drift_over_100_periods_of_the_first_elastic_mode():
+    """Issue 3: unforced, undamped free flying wing (12 modes), DOP853 rtol = atol = 1e-12, 100 periods of
+    the first elastic mode (535 s): drift of 1/2(|q1|^2 + |q2|^2) below 1e-6 (measured 1.4e-11)."""
+    from vfapipe.structure.solvers import integrate
+
+    model = build_structural_model(shipped("flying_wing", "modes.n_modes=12"))
+    system = build_structural_system(model.mesh, model.modes, 0.0)
+    period = 2 * np.pi / model.modes.omega[6]
+    rng = np.random.default_rng(0)
+    y0 = system.initial_state(q1=np.r_[np.zeros(6), 3 * rng.normal(size=6)], q2=3 * rng.normal(size=6))
+    t_eval = np.linspace(0.0, 100 * period, 201)
+    history = integrate(lambda t, y: system.rhs(y), y0, 100 * period, t_eval, rtol=1e-12, atol=1e-12)
+    assert history.success
+    energy = np.array([system.energy(y) for y in history.y])
+    assert np.max(np.abs(energy - energy[0])) / energy[0] < 1e-6
+    # the motion is nonlinear: the rigid-body modes (zero in the linear solution) are excited
+    rigid = history.y[:, system.layout.q1][:, :6]
+    assert np.max(np.abs(rigid)) > 1e-2 * np.linalg.norm(y0)
