@@ -139,8 +139,7 @@ def build_model(
     r = model.modes.n_rigid
     for k, w in enumerate(model.modes.omega[r : r + 8], start=r + 1):
         rows.append((f"mode {k}", f"{w:.4f} rad/s  ({w / (2 * np.pi):.4f} Hz)"))
-    rows.append(("artefact", str(result.artefact.path)))
-    rows.append(("wall time [s]", f"{elapsed:.2f}" + ("" if result.recomputed else " (cached)")))
+    rows += _stage_rows(result, start)
     table = _table(f"{cfg.name}: structural model", rows)
     console.print(table)
     _emit_json(
@@ -171,9 +170,7 @@ def assemble_cmd(
         ("modes", str(model.modes.n_modes)),
         ("|Gamma1| max", f"{abs(tensors['gamma1']).max():.4g}"),
         ("|Gamma2| max", f"{abs(tensors['gamma2']).max():.4g}"),
-        ("artefact", str(result.artefact.path)),
-        ("wall time [s]", f"{elapsed:.2f}" + ("" if result.recomputed else " (cached)")),
-    ]
+    ] + _stage_rows(result, start)
     table = _table(f"{cfg.name}: intrinsic coupling tensors", rows)
     console.print(table)
     _emit_json(
