@@ -308,6 +308,8 @@ def stage_simulation(
 
     if model_name not in MODELS:
         raise ConfigError("--model", f"unknown model '{model_name}'", f"use one of {', '.join(MODELS)}")
+    if channel not in cfg.inputs:  # checked before any stage runs
+        raise ConfigError("--input", f"unknown input channel '{channel}'", f"use one of {', '.join(cfg.inputs)}")
     _, _, perturbation, rom_result = stage_reduce(cfg, out_dir, force=False, log=log)
     art = rom_result.artefact
     names = list(art.attrs["input_names"])
