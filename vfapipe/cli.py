@@ -525,6 +525,7 @@ def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_
     from vfapipe.pipeline import case_directory
     from vfapipe.reports.figures import (
         plot_bode,
+        plot_flutter_sweep,
         plot_frequencies,
         plot_mode_shapes,
         plot_poles,
@@ -566,6 +567,8 @@ def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_
         sweep = json.loads(sweep_file.read_text())
         if "sweep" in sweep and "phugoid" in sweep:
             written.append(plot_stability_sweep(sweep, figures / f"stability_{sweep['sweep']}.png"))
+        elif "max_oscillatory_growth_1_s" in sweep:
+            written.append(plot_flutter_sweep(sweep, figures / "flutter_sweep.png"))
     console.print(_table(f"{cfg.name}: report", [("figure", str(p)) for p in written]))
     _emit_json({"figures": [str(p) for p in written]}, json_)
 

@@ -57,3 +57,22 @@ def test_bad_sweep_argument_is_a_usage_error(tmp_path):
         app, ["stability", "--config", str(CONFIGS / "hale_wing.yaml"), "--out", str(tmp_path), "--sweep", "speed=a:b"]
     )
     assert result.exit_code == 2 and "--sweep" in result.stderr
+
+
+def test_report_draws_the_modes_and_the_flutter_sweep(tmp_path):
+    stability(tmp_path, "--sweep", "speed=24:36:4")
+    result = CliRunner().invoke(
+        app, ["report", "--config", str(CONFIGS / "hale_wing.yaml"), "--out", str(tmp_path), "--json"]
+    )
+    assert result.exit_code == 0, result.stderr
+    figures = json.loads(result.stdout.strip().splitlines()[-1])["figures"]
+    names = {p.split("/")[-1] for p in figures}
+    assert {"frequencies.png", "mode_shapes.png", "flutter_sweep.png"} <= names
+    for path in figures:
+        with open(path, "rb") as fh:
+            assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_report_without_artefacts_is_a_clear_error(tmp_path):
+    result = CliRunner().invoke(app, ["report", "--config", str(CONFIGS / "hale_wing.yaml"), "--out", str(tmp_path)])
+    assert result.exit_code == 2 and "vfa build-model" in result.stderr

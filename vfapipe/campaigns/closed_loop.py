@@ -1,0 +1,235 @@
+"""Closed-loop disturbance rejection of the full nonlinear aircraft with the re-linearising MPC (seed Section
+IV.C.1–2, Figs. 9–11; THEORY §9.1–§9.3, [U15]).
+
+The disturbance is an initial condition: the trim state plus a multiple of the unstable phugoid eigenvector
+(and, for Fig. 11, of the first symmetric elastic eigenvector) of the full linear model S_A. The plant is the
+full-order nonlinear model (:meth:`~vfapipe.aero.model.AeroelasticSystem.rhs`) integrated over each control
+interval Δt with the input held constant (ZOH); the controller receives the full-state feedback
+s_T = R q(TΔt) (eq. (16)) and regulates to trim (zero references).
+
+Array conventions: T samples t_k = kΔt, k = 0..n_steps; 10 outputs of seed Table 3 (``OUTPUT_NAMES``); 6 inputs
+of seed Table 2 (increments w.r.t. trim, rad and N per engine).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vfapipe.config.schema import IntegratorConfig
+from vfapipe.control.mpc import MPCWeights, RelinearisingMPC
+from vfapipe.rom.discrete import relinearised_discrete_model
+from vfapipe.rom.quadratic import QuadraticROM
+from vfapipe.structure.solvers import integrate
+from vfapipe.trim.perturbation import OUTPUT_NAMES, PerturbationModel
+
+FloatArray = NDArray[np.float64]
+Controller = Literal["nonlinear", "linear", "open"]
+
+V2 = OUTPUT_NAMES.index("v2")  # forward velocity change at the centre [m/s] (Table 3)
+M2 = OUTPUT_NAMES.index("M2")  # symmetric root bending moment [kNm] (Table 3)
+SYMMETRIC_OUTPUTS = tuple(OUTPUT_NAMES.index(name) for name in ("M2", "v2", "v3", "omega1", "psi1"))
+ANTISYMMETRIC_OUTPUTS = tuple(OUTPUT_NAMES.index(name) for name in ("M1", "v1", "omega2", "omega3", "psi2"))
+
+VELOCITY_PER_Q11 = 0.6
+"""Forward-velocity change per unit q11(0) [m/s]: seed Section IV.C.2, q11(0) = 2.0 <-> 1.2 m/s ([U15])."""
+
+PLANT_INTEGRATOR = IntegratorConfig(method="DOP853", rtol=1e-7, atol=1e-9)
+
+
+# ---------------------------------------------------------------------------------------------- initial states
+def _mode_with_real_output(vector: np.ndarray, output_row: FloatArray) -> FloatArray:
+    """Real part of the complex eigenvector ``vector`` (N_q,) after the phase rotation that makes the output
+    ``output_row @ vector`` real and positive, i.e. the modal state at the instant that output peaks."""
+    phase = np.angle(output_row @ vector)
+    return np.real(vector * np.exp(-1j * phase))
+
+
+def phugoid_mode(S_A: FloatArray, S_C: FloatArray) -> tuple[complex, FloatArray]:
+    """(eigenvalue, real shape (N_q,)) of the phugoid: the oscillatory eigenpair of S_A (N_q, N_q) with the
+    largest real part (unstable at the 227 kg trim, THEORY §7.3). The shape is the real part of the
+    eigenvector rotated so that its v2 output is real positive, normalised to v2 = S_C[v2] · shape = 1 m/s."""
+    eigenvalues, eigenvectors = np.linalg.eig(S_A)
+    oscillatory = np.flatnonzero(eigenvalues.imag > 1e-6)
+    index = oscillatory[np.argmax(eigenvalues.real[oscillatory])]
+    shape = _mode_with_real_output(eigenvectors[:, index], S_C[V2])
+    return complex(eigenvalues[index]), shape / (S_C[V2] @ shape)
+
+
+def symmetric_elastic_mode(S_A: FloatArray, S_C: FloatArray) -> tuple[complex, FloatArray]:
+    """(eigenvalue, real shape (N_q,)) of the first symmetric bending mode of S_A (Fig. 11, [U15]).
+
+    Chosen as the lowest-frequency oscillatory eigenpair other than the phugoid whose antisymmetric outputs
+    (M1, v1, ω2, ω3, ψ2) vanish (< 1e-6 of the symmetric ones) — at the 227 kg trim the coupled short-period /
+    first-bending pair near −2.7 ± 2.6i, whose outputs are dominated by the root moment M2. Real part with the
+    phase making M2 real positive, normalised to M2 = 1 kNm.
+    """
+    phugoid_eigenvalue, _ = phugoid_mode(S_A, S_C)
+    eigenvalues, eigenvectors = np.linalg.eig(S_A)
+    outputs = S_C @ eigenvectors  # (10, N_q)
+    symmetric = np.linalg.norm(outputs[list(SYMMETRIC_OUTPUTS)], axis=0)
+    antisymmetric = np.linalg.norm(outputs[list(ANTISYMMETRIC_OUTPUTS)], axis=0)
+    candidates = np.flatnonzero(
+        (eigenvalues.imag > 1e-6)
+        & (np.abs(eigenvalues - phugoid_eigenvalue) > 1e-8)
+        & (antisymmetric < 1e-6 * symmetric)
+    )
+    if candidates.size == 0:
+        raise ValueError("S_A has no symmetric oscillatory eigenpair besides the phugoid")
+    index = candidates[np.argmin(eigenvalues.imag[candidates])]
+    shape = _mode_with_real_output(eigenvectors[:, index], S_C[M2])
+    return complex(eigenvalues[index]), shape / (S_C[M2] @ shape)
+
+
+def phugoid_initial_condition(perturbation: PerturbationModel, S_A: FloatArray, q11: float) -> FloatArray:
+    """Perturbation state q0 (N_q,) of the seed's disturbance "q11(0)" ([U15]); S_A (N_q, N_q) at trim.
+
+    The real phugoid shape of :func:`phugoid_mode` scaled so that the initial forward-velocity change is
+    v2(0) = S_C[v2] q0 = 0.6 q11 m/s (seed: q11(0) = 2 <-> 1.2 m/s). The phase choice (v2 real) makes v2(0) the
+    peak of the linear phugoid's v2 oscillation over its first cycle up to the slow growth.
+    """
+    _, shape = phugoid_mode(S_A, perturbation.outputs_matrix())
+    return VELOCITY_PER_Q11 * q11 * shape
+
+
+def combined_initial_condition(
+    perturbation: PerturbationModel, S_A: FloatArray, v2: float, M2_knm: float
+) -> FloatArray:
+    """q0 (N_q,) for Fig. 11: phugoid shape with v2 output ``v2`` [m/s] plus the first symmetric bending shape
+    (:func:`symmetric_elastic_mode`) with M2 output ``M2_knm`` [kNm] ([U15]).
+
+    Each shape is normalised on its own output (phugoid: v2 = 1 m/s, bending: M2 = 1 kNm); the cross outputs
+    (the phugoid's M2, the bending mode's v2) are added, so S_C q0 equals (v2, M2) only approximately.
+    """
+    S_C = perturbation.outputs_matrix()
+    _, phugoid = phugoid_mode(S_A, S_C)
+    _, bending = symmetric_elastic_mode(S_A, S_C)
+    return v2 * phugoid + M2_knm * bending
+
+
+# ---------------------------------------------------------------------------------------------- closed loop
+@dataclass(frozen=True, eq=False)
+class ClosedLoopResult:
+    """Sampled closed-loop response.
+
+    ``t`` (T,) [s]; ``outputs`` (T, 10) y = S_C q of the full nonlinear state (Table 3 units); ``inputs``
+    (T, 6) the command computed at t_k and held over [t_k, t_k + Δt) (Table 2 units; the last row is the
+    command at the final sample); ``status`` "completed" or "diverged" (then the arrays stop at the last
+    finite sample); ``controller``; ``n_rhs`` plant RHS evaluations; ``wall_time_s``.
+    """
+
+    t: FloatArray
+    outputs: FloatArray
+    inputs: FloatArray
+    status: str
+    controller: str
+    n_rhs: int
+    wall_time_s: float
+
+    @property
+    def v2(self) -> FloatArray:
+        """Forward-velocity change at the centre (T,) [m/s]."""
+        return self.outputs[:, V2]
+
+
+def mpc_controller(
+    rom: QuadraticROM, dt: float, H: int, weights: MPCWeights, update: bool
+) -> RelinearisingMPC:
+    """MPC of eq. (21) on the ROM: internal model (S̄_rA, S̄_rB) of eq. (20) re-linearised at s_T every step
+    (``update=True``, nonlinear MPC) or frozen at trim s = 0 (``update=False``, linear MPC; THEORY §9.3)."""
+    return RelinearisingMPC(
+        lambda s: relinearised_discrete_model(rom, s, dt), rom.C_r, weights, H, update=update
+    )
+
+
+def closed_loop(
+    perturbation: PerturbationModel,
+    rom: QuadraticROM,
+    q0: FloatArray,
+    controller: Controller,
+    duration: float = 25.0,
+    dt: float = 0.2,
+    H: int = 15,
+    weights: MPCWeights | None = None,
+    integrator: IntegratorConfig | None = None,
+) -> ClosedLoopResult:
+    """Full nonlinear plant from the perturbation state q0 (N_q,) under ``controller`` (seed Section IV.C.2).
+
+    "nonlinear": MPC re-linearised at every step; "linear": MPC on the trim model; "open": u = 0. At t_k the
+    controller sees s_k = R from_full(y(t_k)) (eq. (16)) and returns u_k; the plant is integrated over
+    [t_k, t_k + Δt] with flaps = δ_e + G_δ u_k and thrust = F_e + G_F u_k (DOP853, rtol 1e-7). A state that
+    becomes non-finite or with |v2| > V∞ ends the run with status "diverged".
+    """
+    if controller not in ("nonlinear", "linear", "open"):
+        raise ValueError(f"controller must be 'nonlinear', 'linear' or 'open', got {controller!r}")
+    settings = integrator or PLANT_INTEGRATOR
+    mpc = (
+        None
+        if controller == "open"
+        else mpc_controller(rom, dt, H, weights or MPCWeights.paper(), update=controller == "nonlinear")
+    )
+    S_C = perturbation.outputs_matrix()
+    speed_limit = abs(perturbation.trim_speed)
+    system = perturbation.system
+    n_steps = int(round(duration / dt))
+    n_inputs = perturbation.n_inputs
+    started = time.perf_counter()
+    state = perturbation.to_full(np.asarray(q0, dtype=float))
+    times, outputs, inputs = [], [], []
+    status, n_rhs = "completed", 0
+    for k in range(n_steps + 1):
+        q = perturbation.from_full(state)
+        y = S_C @ q
+        if not (np.all(np.isfinite(q)) and abs(y[V2]) <= speed_limit):
+            status = "diverged"
+            break
+        u = np.zeros(n_inputs) if mpc is None else mpc.step(rom.R @ q)
+        times.append(k * dt)
+        outputs.append(y)
+        inputs.append(u)
+        if k == n_steps:
+            break
+        flaps, thrust = perturbation.inputs_to_full(u)
+        history = integrate(
+            lambda _t, x, flaps=flaps, thrust=thrust: system.rhs(x, flaps, thrust),
+            state,
+            dt,
+            np.array([dt]),
+            method=settings.method,
+            rtol=settings.rtol,
+            atol=settings.atol,
+            max_step=settings.max_step_s,
+            fixed_step=settings.fixed_step_s,
+        )
+        n_rhs += history.n_rhs
+        if not history.success or history.y.shape[0] == 0:
+            status = "diverged"
+            break
+        state = history.y[-1]
+    return ClosedLoopResult(
+        t=np.array(times),
+        outputs=np.array(outputs).reshape(-1, S_C.shape[0]),
+        inputs=np.array(inputs).reshape(-1, n_inputs),
+        status=status,
+        controller=controller,
+        n_rhs=n_rhs,
+        wall_time_s=time.perf_counter() - started,
+    )
+
+
+def is_stable(result: ClosedLoopResult) -> bool:
+    """Seed stability criterion (Section IV.C.2): "decreasing oscillation amplitudes in the last half" of the run.
+
+    Implemented as: the run completed (no divergence) and the peak |v2| over the last quarter of the samples is
+    below the peak |v2| over the third quarter.
+    """
+    if result.status != "completed":
+        return False
+    n = result.v2.size
+    third_quarter = np.abs(result.v2[n // 2 : (3 * n) // 4])
+    last_quarter = np.abs(result.v2[(3 * n) // 4 :])
+    return bool(third_quarter.size and last_quarter.size and last_quarter.max() < third_quarter.max())
