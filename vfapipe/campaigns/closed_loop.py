@@ -99,16 +99,16 @@ def phugoid_initial_condition(perturbation: PerturbationModel, S_A: FloatArray, 
 def combined_initial_condition(
     perturbation: PerturbationModel, S_A: FloatArray, v2: float, M2_knm: float
 ) -> FloatArray:
-    """q0 (N_q,) for Fig. 11: phugoid shape with v2 output ``v2`` [m/s] plus the first symmetric bending shape
-    (:func:`symmetric_elastic_mode`) with M2 output ``M2_knm`` [kNm] ([U15]).
-
-    Each shape is normalised on its own output (phugoid: v2 = 1 m/s, bending: M2 = 1 kNm); the cross outputs
-    (the phugoid's M2, the bending mode's v2) are added, so S_C q0 equals (v2, M2) only approximately.
+    """q0 (N_q,) for Fig. 11: a phugoid shape plus a first-symmetric-bending shape (:func:`phugoid_mode`,
+    :func:`symmetric_elastic_mode`) with amplitudes solved from the 2×2 system S_C[(v2, M2)] q0 = (v2, M2_knm)
+    [m/s, kNm], so that the initial forward velocity and root bending moment are exactly the given ones ([U15]).
     """
     S_C = perturbation.outputs_matrix()
     _, phugoid = phugoid_mode(S_A, S_C)
     _, bending = symmetric_elastic_mode(S_A, S_C)
-    return v2 * phugoid + M2_knm * bending
+    shapes = np.column_stack([phugoid, bending])  # (N_q, 2)
+    amplitudes = np.linalg.solve(S_C[[V2, M2]] @ shapes, np.array([v2, M2_knm]))
+    return shapes @ amplitudes
 
 
 # ---------------------------------------------------------------------------------------------- closed loop
@@ -221,15 +221,16 @@ def closed_loop(
     )
 
 
-def is_stable(result: ClosedLoopResult) -> bool:
+def is_stable(result: ClosedLoopResult, settled_fraction: float = 1e-3) -> bool:
     """Seed stability criterion (Section IV.C.2): "decreasing oscillation amplitudes in the last half" of the run.
 
-    Implemented as: the run completed (no divergence) and the peak |v2| over the last quarter of the samples is
-    below the peak |v2| over the third quarter.
+    Implemented on v2 as: the run completed (no divergence) and the peak |v2| over the last quarter of the
+    samples is below the peak |v2| over the third quarter, or below ``settled_fraction`` of the peak |v2| of the
+    whole run (regulated to trim: the comparison would then be between integration-noise levels).
     """
-    if result.status != "completed":
+    if result.status != "completed" or result.v2.size < 4:
         return False
     n = result.v2.size
-    third_quarter = np.abs(result.v2[n // 2 : (3 * n) // 4])
-    last_quarter = np.abs(result.v2[(3 * n) // 4 :])
-    return bool(third_quarter.size and last_quarter.size and last_quarter.max() < third_quarter.max())
+    magnitude = np.abs(result.v2)
+    third_quarter, last_quarter = magnitude[n // 2 : (3 * n) // 4].max(), magnitude[(3 * n) // 4 :].max()
+    return bool(last_quarter < third_quarter or last_quarter < settled_fraction * magnitude.max())
