@@ -21,12 +21,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vfapipe.aero.model import AeroelasticSystem, input_mixing
+from vfapipe.aero.model import AeroelasticSystem, input_mixing, steady_lag_states
 from vfapipe.config.errors import ConfigError
 from vfapipe.config.schema import ModelConfig
 from vfapipe.errors import NumericalFailure
 from vfapipe.structure.rotations import elementary_rotation, matrix_to_quat
 from vfapipe.structure.solvers import newton
+from vfapipe.trim.perturbation import rigid_translation_modal, undeformed_node_frames
 from vfapipe.trim.state import TrimState
 
 Log = Callable[[str], None]
@@ -131,7 +132,6 @@ def rigid_guess(problem: TrimProblem, mass: float, gravity: float) -> np.ndarray
     """Rigid-aircraft first guess (THEORY §6 step 1): lift = weight, thrust = profile drag."""
     system = problem.system
     strips = system.strips
-    structure = system.structure
     rho, v = system.rho, problem.speed
     dynamic_pressure = 0.5 * rho * v**2
     # lift-carrying strips: those whose lift normal has a vertical component in body axes
@@ -142,34 +142,23 @@ def rigid_guess(problem: TrimProblem, mass: float, gravity: float) -> np.ndarray
     thrust_per_unit = float(np.sum(problem.thrust_shape))
     z = np.zeros(problem.size)
     t0e = elementary_rotation("x", alpha)
-    velocity = t0e.T @ (v * E_FORWARD)  # body axes
-    node_frames = structure_node_frames(structure)
-    local = np.einsum("nji,j->ni", node_frames, velocity)
-    momentum = structure.basis.momentum.reshape(problem.n_modes, -1, 6)
-    z[: problem.n_modes] = np.einsum("mni,ni->m", momentum[..., :3], local)
+    z[: problem.n_modes] = rigid_translation_modal(system, t0e.T @ (v * E_FORWARD))
     z[-3] = alpha
     z[-1] = drag / thrust_per_unit if thrust_per_unit else 0.0
     # steady lag states for that motion
     y = problem.state(z)
     loads_w = _strip_upwash(system, y)
-    lam = np.outer(loads_w, 1.0 / np.array([0.0455, 0.3])) * (strips.chord[:, None] / 2) / v
+    lam = steady_lag_states(strips, loads_w, v)
     n, ne = problem.n_modes, problem.n_elastic
     z[n + ne : n + ne + problem.n_lag] = lam.reshape(-1)
     return z
-
-
-def structure_node_frames(structure) -> np.ndarray:
-    """Undeformed node frames (Nn,3,3) from the topology (frame jumps accumulated from the root)."""
-    shape = structure.shape(np.zeros(structure.layout.n_elastic), np.eye(3), np.zeros(3))
-    return shape.frames
 
 
 def _vertical_normal_fraction(system: AeroelasticSystem) -> np.ndarray:
     """|n_body . z| per strip for the undeformed shape (1 on a flat wing, cos(dihedral) on a dihedral panel)."""
     topology = system.structure.topology
     # element frames in body axes: node frame of the parent times the frame jump
-    shape = system.structure.shape(np.zeros(system.structure.layout.n_elastic), np.eye(3), np.zeros(3))
-    elem_frames = shape.frames[topology.elem_parent] @ topology.frame_jump
+    elem_frames = undeformed_node_frames(system)[topology.elem_parent] @ topology.frame_jump
     normal_body = np.einsum("sij,sj->si", elem_frames[system.strips.element], system.strips.normal)
     return np.abs(normal_body[:, 2])
 
