@@ -161,32 +161,15 @@ TRIM_SECTIONS = ("structure", "masses", "loads", "engines", "flight", "inputs", 
 def stage_trim(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):
     """Straight level trim (``trim.h5``): trim state, controls, deformed shape, power balance."""
     from vfapipe.aero.model import build_aeroelastic_system
-    from vfapipe.trim.solver import solve_trim, tip_deflection
+    from vfapipe.trim.solver import solve_trim, trim_summary
 
     def compute(model: StructuralModel):
         system = build_aeroelastic_system(cfg, model)
         result = solve_trim(cfg, system, model.mass_properties.mass, log=log)
-        mesh = model.mesh
-        tip_name = cfg.trim.tip_node or max(
-            mesh.node_names, key=lambda n: np.linalg.norm(mesh.node_xyz[mesh.node_names[n]] - mesh.node_xyz[0])
-        )
-        if tip_name not in mesh.node_names:
-            raise ConfigError("trim.tip_node", f"unknown node '{tip_name}'", f"use one of {sorted(mesh.node_names)}")
         structure = system.structure
         _, q2, t0, r0 = structure.split(result.trim.state[: system.n_structural])
         shape = structure.shape(q2, t0, r0)
-        payload = cfg.masses.get(cfg.trim.payload_mass) if cfg.trim.payload_mass else None
-        attrs = {
-            "alpha_deg": result.alpha_deg,
-            "flap_deg": result.flap_deg,
-            "thrust_per_engine_N": float(np.mean(result.trim.thrust)),
-            "tip_node": tip_name,
-            "tip_deflection_m": tip_deflection(system, result.trim, mesh.node_xyz, mesh.node_names[tip_name]),
-            "residual": result.residual,
-            "iterations": result.iterations,
-            "payload_kg": float(payload.mass_kg) if payload is not None else 0.0,
-            "mass_kg": float(model.mass_properties.mass),
-            "power_W": result.power_W,
+        attrs = trim_summary(cfg, model, system, result) | {
             "history": result.history,
             "flap_names": list(system.flap_names),
             "engine_names": list(system.engines.names),

@@ -24,7 +24,7 @@ from vfapipe.config.schema import IntegratorConfig
 from vfapipe.control.mpc import MPCWeights, RelinearisingMPC
 from vfapipe.rom.discrete import relinearised_discrete_model
 from vfapipe.rom.quadratic import QuadraticROM
-from vfapipe.structure.solvers import integrate
+from vfapipe.structure.solvers import integrate_with
 from vfapipe.trim.perturbation import OUTPUT_NAMES, PerturbationModel
 
 FloatArray = NDArray[np.float64]
@@ -194,16 +194,8 @@ def closed_loop(
         if k == n_steps:
             break
         flaps, thrust = perturbation.inputs_to_full(u)
-        history = integrate(
-            lambda _t, x, flaps=flaps, thrust=thrust: system.rhs(x, flaps, thrust),
-            state,
-            dt,
-            np.array([dt]),
-            method=settings.method,
-            rtol=settings.rtol,
-            atol=settings.atol,
-            max_step=settings.max_step_s,
-            fixed_step=settings.fixed_step_s,
+        history = integrate_with(
+            settings, lambda _t, x, flaps=flaps, thrust=thrust: system.rhs(x, flaps, thrust), state, dt, np.array([dt])
         )
         n_rhs += history.n_rhs
         if not history.success or history.y.shape[0] == 0:

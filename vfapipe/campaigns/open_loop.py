@@ -8,7 +8,7 @@ import numpy as np
 
 from vfapipe.aero.model import AeroelasticSystem
 from vfapipe.config.schema import IntegratorConfig
-from vfapipe.structure.solvers import TimeHistory, integrate
+from vfapipe.structure.solvers import TimeHistory, integrate_with
 from vfapipe.trim.state import TrimState
 
 InputHistory = Callable[[float], np.ndarray]  # t -> u (n_inputs,), increments w.r.t. trim (Table 2 units)
@@ -43,14 +43,4 @@ def simulate_full(
         u = inputs(t)
         return system.rhs(y, trim.flaps + g_delta @ u, trim.thrust + g_thrust @ u)
 
-    return integrate(
-        rhs,
-        trim.state.copy() if y0 is None else y0,
-        t_end,
-        t_eval,
-        method=settings.method,
-        rtol=settings.rtol,
-        atol=settings.atol,
-        max_step=settings.max_step_s,
-        fixed_step=settings.fixed_step_s,
-    )
+    return integrate_with(settings, rhs, trim.state.copy() if y0 is None else y0, t_end, t_eval)

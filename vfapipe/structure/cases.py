@@ -18,7 +18,7 @@ from vfapipe.io.artefacts import Dataset
 from vfapipe.structure.dynamics import PointLoads, StructuralSystem, build_structural_system
 from vfapipe.structure.model import StructuralModel
 from vfapipe.structure.rotations import log_so3
-from vfapipe.structure.solvers import StaticSolution, TimeHistory, integrate, solve_static
+from vfapipe.structure.solvers import StaticSolution, TimeHistory, integrate_with, solve_static
 
 Log = Callable[[str], None]
 
@@ -111,18 +111,7 @@ def run_vibration(cfg: ModelConfig, model: StructuralModel, log: Log | None = No
     load = 0.0 if vib.release_from_static else 1.0
     t_eval = np.arange(0.0, vib.duration_s + 0.5 * vib.output_dt_s, vib.output_dt_s)
     t_eval = t_eval[t_eval <= vib.duration_s]
-    integ = cfg.integrator
-    history = integrate(
-        lambda t, y: system.rhs(y, load_factor=load),
-        y0,
-        vib.duration_s,
-        t_eval,
-        method=integ.method,
-        rtol=integ.rtol,
-        atol=integ.atol,
-        max_step=integ.max_step_s,
-        fixed_step=integ.fixed_step_s,
-    )
+    history = integrate_with(cfg.integrator, lambda t, y: system.rhs(y, load_factor=load), y0, vib.duration_s, t_eval)
     energy = np.array([system.energy(y) for y in history.y])
     names = sorted(model.mesh.node_names, key=model.mesh.node_names.get)
     idx = np.array([model.mesh.node_names[n] for n in names])

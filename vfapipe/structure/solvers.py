@@ -213,3 +213,20 @@ def integrate(
     )
     message = "diverged" if sol.status == 1 else ("completed" if sol.success else sol.message)
     return TimeHistory(sol.t, sol.y.T, sol.status == 0, message, counter[0])
+
+
+def integrate_with(
+    settings, rhs: Callable[[float, np.ndarray], np.ndarray], y0: np.ndarray, t_end: float, t_eval: np.ndarray
+) -> TimeHistory:
+    """:func:`integrate` with the method and tolerances of an :class:`~vfapipe.config.schema.IntegratorConfig`."""
+    return integrate(
+        rhs,
+        y0,
+        t_end,
+        t_eval,
+        method=settings.method,
+        rtol=settings.rtol,
+        atol=settings.atol,
+        max_step=settings.max_step_s,
+        fixed_step=settings.fixed_step_s,
+    )

@@ -264,3 +264,28 @@ def tip_deflection(system: AeroelasticSystem, trim: TrimState, undeformed_xyz: n
     positions = structure.shape(q2, t0, r0).positions
     undeformed = t0 @ (undeformed_xyz[node] - undeformed_xyz[0])
     return float(positions[node, 2] - positions[0, 2] - undeformed[2])
+
+
+def trim_summary(cfg: ModelConfig, model, system: AeroelasticSystem, result: TrimResult) -> dict:
+    """Key figures of a trim (the `vfa trim` JSON fields), shared by the trim stage and the sweeps.
+
+    The tip node is ``trim.tip_node`` or, by default, the named node farthest from the root.
+    """
+    mesh = model.mesh
+    names = mesh.node_names
+    tip = cfg.trim.tip_node or max(names, key=lambda n: np.linalg.norm(mesh.node_xyz[names[n]] - mesh.node_xyz[0]))
+    if tip not in names:
+        raise ConfigError("trim.tip_node", f"unknown node '{tip}'", f"use one of {sorted(names)}")
+    payload = cfg.masses.get(cfg.trim.payload_mass) if cfg.trim.payload_mass else None
+    return {
+        "alpha_deg": result.alpha_deg,
+        "flap_deg": result.flap_deg,
+        "thrust_per_engine_N": float(np.mean(result.trim.thrust)),
+        "tip_node": tip,
+        "tip_deflection_m": tip_deflection(system, result.trim, mesh.node_xyz, names[tip]),
+        "residual": result.residual,
+        "iterations": result.iterations,
+        "payload_kg": float(payload.mass_kg) if payload is not None else 0.0,
+        "mass_kg": float(model.mass_properties.mass),
+        "power_W": result.power_W,
+    }

@@ -91,22 +91,10 @@ def trim_point(config_path: str, overrides: list[str]) -> dict[str, Any]:
     from vfapipe.aero.model import build_aeroelastic_system
     from vfapipe.config.loader import load_config
     from vfapipe.structure.model import build_structural_model
-    from vfapipe.trim.solver import solve_trim, tip_deflection
+    from vfapipe.trim.solver import solve_trim, trim_summary
 
     with threadpool_limits(1, "blas"):
         cfg = load_config(config_path, overrides)
         model = build_structural_model(cfg)
         system = build_aeroelastic_system(cfg, model)
-        result = solve_trim(cfg, system, model.mass_properties.mass)
-        mesh = model.mesh
-        tip = cfg.trim.tip_node or max(mesh.node_names, key=lambda n: abs(mesh.node_xyz[mesh.node_names[n], 0]))
-        payload = cfg.masses.get(cfg.trim.payload_mass) if cfg.trim.payload_mass else None
-        return {
-            "payload_kg": float(payload.mass_kg) if payload is not None else 0.0,
-            "alpha_deg": result.alpha_deg,
-            "flap_deg": result.flap_deg,
-            "thrust_per_engine_N": float(result.trim.thrust.mean()),
-            "tip_deflection_m": tip_deflection(system, result.trim, mesh.node_xyz, mesh.node_names[tip]),
-            "residual": result.residual,
-            "power_W": result.power_W,
-        }
+        return trim_summary(cfg, model, system, solve_trim(cfg, system, model.mass_properties.mass))
