@@ -43,8 +43,17 @@ paper: $(STAMP)
 	  $(BIN)/vfa simulate --config $(CONFIG) --out $(OUT) --model $$m --rom-size $$n --input ds --amplitude-deg 2 --compare; \
 	  $(BIN)/vfa simulate --config $(CONFIG) --out $(OUT) --model $$m --rom-size $$n --input da --amplitude-deg 10 --compare; \
 	done; done
+	@echo '== seed Fig. 8 with the state-input coupling kept (reduction.control_coupling, docs/rom_error_budget.md)'
+	$(BIN)/vfa reduce --config $(CONFIG) --out $(OUT)_coupled --set reduction.control_coupling=true
+	$(BIN)/vfa simulate --config $(CONFIG) --out $(OUT)_coupled --set reduction.control_coupling=true \
+	  --model rom --rom-size 15 --input da --amplitude-deg 10 --compare
+	$(BIN)/vfa report --config $(CONFIG) --out $(OUT)_coupled --set reduction.control_coupling=true
 	$(BIN)/vfa build-model --config configs/hale_wing.yaml --out results/hale_wing
 	$(BIN)/vfa stability --config configs/hale_wing.yaml --out results/hale_wing --sweep speed=20:40:2
+	@echo '== vfa disturbance: closed-loop linear vs re-linearising MPC from phugoid disturbances q11(0) (seed Figs. 9-10; tens of minutes on 2 cores, resumable)'
+	$(BIN)/vfa disturbance --config $(CONFIG) --out $(OUT)
+	@echo '== vfa sweep-stability: closed-loop stability over the v2(0) x M2(0) grid (seed Fig. 11; tens of minutes on 2 cores, resumable)'
+	$(BIN)/vfa sweep-stability --config $(CONFIG) --out $(OUT)
 	$(BIN)/vfa report --config $(CONFIG) --out $(OUT)
 	$(BIN)/vfa report --config configs/hale_wing.yaml --out results/hale_wing
 

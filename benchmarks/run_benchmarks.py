@@ -263,7 +263,10 @@ def print_report(report: dict) -> None:
     rom = report["rom"]
     print(f"reduce ({rom['n_modes']} modes): {rom['reduce_wall_s']:.1f} s; " + "; ".join(
         f"ROM {r['size']}: RHS {r['rhs_us']:.1f} us, eq. (19) re-linearisation {r['relinearise_ms']:.3f} ms"
+        f" (with control coupling: N_r {r['coupling_tensor_s']:.1f} s, RHS {r['rhs_coupled_us']:.1f} us,"
+        f" eq. (19) {r['relinearise_coupled_ms']:.3f} ms)"
         for r in rom["roms"]))
+    print(f"perturbation-model RHS {rom['exact_rhs_ms']:.2f} ms; full-quadratic RHS {rom['full_quadratic_rhs_ms']:.2f} ms")
     stages = report["stages"]
     print("\n2. Stage timings, flying wing  [s wall]")
     for b in stages["build_structural_model"]:
@@ -325,18 +328,35 @@ def rom_case(quick: bool) -> dict:
         from vfapipe.pipeline import stage_trim
 
         stage_trim(cfg, out, log=lambda m: None)
-        reduce_s, (_, _, _, result) = wall_time(lambda: stage_reduce(cfg, out, log=lambda m: None))
+        reduce_s, (_, _, perturbation, result) = wall_time(lambda: stage_reduce(cfg, out, log=lambda m: None))
+        from dataclasses import replace
+
         from vfapipe.pipeline import rom_from_artefact
+        from vfapipe.rom.quadratic import full_quadratic_rhs, reduced_input_coupling_tensor
 
         record = {"n_modes": int(cfg.modes.n_modes), "reduce_wall_s": reduce_s, "roms": []}
         rng = np.random.default_rng(SEED)
+        scales = perturbation.state_scales()
         for size in result.artefact.attrs["rom_sizes"]:
             rom = rom_from_artefact(result.artefact, size)
             s = 1e-2 * rng.normal(size=size)
-            u = np.zeros(rom.B_r.shape[1])
+            u = 1e-2 * rng.normal(size=rom.B_r.shape[1])
             rhs = time_per_call(lambda rom=rom, s=s, u=u: rom.rhs(s, u))
             disc = time_per_call(lambda rom=rom, s=s: relinearised_discrete_model(rom, s, 0.2))
-            record["roms"].append({"size": int(size), "rhs_us": rhs.median_s * 1e6, "relinearise_ms": disc.median_s * 1e3})
+            coupling_s, N_r = wall_time(lambda rom=rom: reduced_input_coupling_tensor(
+                perturbation.rhs, rom.R, rom.R_pinv, perturbation.n_inputs, scale=scales))
+            coupled = replace(rom, N_r=N_r)
+            rhs_c = time_per_call(lambda rom=coupled, s=s, u=u: rom.rhs(s, u))
+            disc_c = time_per_call(lambda rom=coupled, s=s, u=u: relinearised_discrete_model(rom, s, 0.2, u))
+            record["roms"].append({"size": int(size), "rhs_us": rhs.median_s * 1e6, "relinearise_ms": disc.median_s * 1e3,
+                                   "coupling_tensor_s": coupling_s, "rhs_coupled_us": rhs_c.median_s * 1e6,
+                                   "relinearise_coupled_ms": disc_c.median_s * 1e3})
+        art = result.artefact
+        q = 1e-3 * scales * rng.normal(size=perturbation.size)
+        u = 1e-2 * rng.normal(size=perturbation.n_inputs)
+        quadratic = full_quadratic_rhs(perturbation.rhs, art["S_A"], art["S_B"], scale=scales)
+        record["exact_rhs_ms"] = time_per_call(lambda: perturbation.rhs(q, u)).median_s * 1e3
+        record["full_quadratic_rhs_ms"] = time_per_call(lambda: quadratic(q, u)).median_s * 1e3
     return record
 
 

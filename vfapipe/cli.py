@@ -464,7 +464,7 @@ def simulate_cmd(
     out: OutOpt = None,
     json_: JsonOpt = False,
     force: ForceOpt = False,
-    model: Annotated[str, typer.Option("--model", help="full, full-linear, rom or rom-linear.")] = "full",
+    model: Annotated[str, typer.Option("--model", help="full, full-linear, full-quadratic, rom or rom-linear.")] = "full",
     rom_size: Annotated[int | None, typer.Option("--rom-size", help="ROM size (default: the smallest).")] = None,
     input_: Annotated[str, typer.Option("--input", help="Input channel (delta_s or ds, delta_a or da, ...).")] = "ds",
     amplitude_deg: Annotated[
@@ -517,6 +517,131 @@ def simulate_cmd(
     _emit_json(payload, json_)
 
 
+ControllersOpt = Annotated[
+    str, typer.Option("--controllers", help="Comma list of MPCs on the full plant: nonlinear, linear (and open).")
+]
+JobsOpt = Annotated[int, typer.Option("--jobs", help="Parallel closed-loop runs (joblib workers).")]
+DaskOpt = Annotated[
+    str | None, typer.Option("--dask-scheduler", help="Run the runs on a dask.distributed cluster (address).")
+]
+
+
+def _sweep_backend(dask_scheduler: str | None) -> str | None:
+    """joblib backend of a sweep: None (loky) or "dask" after connecting to the scheduler."""
+    if dask_scheduler is None:
+        return None
+    from vfapipe.trim.sweep import dask_backend
+
+    try:
+        dask_backend(dask_scheduler)
+    except Exception as error:
+        raise ConfigError("--dask-scheduler", f"cannot use the dask scheduler: {error}") from None
+    return "dask"
+
+
+def _range_text(pair: list) -> str:
+    return "-" if pair[0] is None else f"[{pair[0]:+.2f}, {pair[1]:+.2f}]"
+
+
+@app.command("disturbance")
+@command
+def disturbance_cmd(
+    config: ConfigOpt,
+    set_: SetOpt = None,
+    out: OutOpt = None,
+    json_: JsonOpt = False,
+    force: ForceOpt = False,
+    controllers: ControllersOpt = "nonlinear,linear",
+    jobs: JobsOpt = 2,
+    dask_scheduler: DaskOpt = None,
+) -> None:
+    """Closed-loop phugoid-disturbance rejection, linear vs re-linearising MPC (seed Figs. 9-10;
+    closed_loop/disturbance.h5)."""
+    from vfapipe.campaigns.mpc_campaigns import parse_controllers
+    from vfapipe.pipeline import case_directory, stage_disturbance
+
+    cfg = _load(config, set_)
+    names = parse_controllers(controllers)
+    backend = _sweep_backend(dask_scheduler)
+    start = time.perf_counter()
+    result, computed = stage_disturbance(
+        cfg, config, set_ or [], case_directory(cfg, out), names, jobs, backend, force, _log
+    )
+    art = result.artefact
+    summary = art.attrs["summary"]
+    rows = []
+    for name, runs in summary.items():
+        for run in runs:
+            stable = "stable" if run["stable"] else "unstable"
+            rows.append((f"{name} q11={run['q11']:g}", f"{run['status']}, {stable}, delta_s [deg] "
+                         f"{_range_text(run['delta_s_deg'])}, F_s [N] {_range_text(run['F_s_N'])}"))
+    rows += _stage_rows(result, start)
+    console.print(_table(f"{cfg.name}: closed-loop disturbance rejection", rows))
+    payload = {
+        "q11_amplitudes": art["q11_amplitudes"].tolist(),
+        "controllers": art.attrs["controllers"],
+        "runs": summary,
+        "artefact": str(art.path),
+        "recomputed": result.recomputed,
+        "runs_computed": computed,
+        "wall_time_s": time.perf_counter() - start,
+    }
+    _emit_json(payload, json_)
+
+
+@app.command("sweep-stability")
+@command
+def sweep_stability_cmd(
+    config: ConfigOpt,
+    set_: SetOpt = None,
+    out: OutOpt = None,
+    json_: JsonOpt = False,
+    force: ForceOpt = False,
+    controllers: ControllersOpt = "linear,nonlinear",
+    jobs: JobsOpt = 2,
+    dask_scheduler: DaskOpt = None,
+) -> None:
+    """Closed-loop stability regions over combined v2(0) x M2(0) initial conditions (seed Fig. 11;
+    closed_loop/stability_regions.h5)."""
+    from vfapipe.campaigns.mpc_campaigns import parse_controllers
+    from vfapipe.pipeline import case_directory, stage_stability_regions
+
+    cfg = _load(config, set_)
+    names = parse_controllers(controllers)
+    backend = _sweep_backend(dask_scheduler)
+    start = time.perf_counter()
+    result, computed = stage_stability_regions(
+        cfg, config, set_ or [], case_directory(cfg, out), names, jobs, backend, force, _log
+    )
+    art = result.artefact
+    v2_grid, m2_grid = art["v2_amplitudes_m_s"].tolist(), art["M2_amplitudes_kNm"].tolist()
+    rows = []
+    for name in art.attrs["controllers"]:
+        for m2, row, largest in zip(m2_grid, art.attrs["stable"][name], art.attrs["largest_stable_v2_m_s"][name],
+                                    strict=True):
+            marks = " ".join("S" if ok else "x" for ok in row)
+            rows.append((f"{name} M2(0)={m2:g} kNm", f"{marks}  (largest stable v2(0): "
+                         f"{'none' if largest is None else f'{largest:g} m/s'})"))
+    rows.append(("v2(0) columns [m/s]", " ".join(f"{v:g}" for v in v2_grid)))
+    rows += _stage_rows(result, start)
+    console.print(_table(f"{cfg.name}: closed-loop stability regions (S stable, x unstable)", rows))
+    payload = {
+        "v2_amplitudes_m_s": v2_grid,
+        "M2_amplitudes_kNm": m2_grid,
+        "controllers": art.attrs["controllers"],
+        "stable": art.attrs["stable"],
+        "status": art.attrs["status"],
+        "largest_stable_v2_m_s": art.attrs["largest_stable_v2_m_s"],
+        "peak_flap_deg": art.attrs["peak_flap_deg"],
+        "peak_thrust_N": art.attrs["peak_thrust_N"],
+        "artefact": str(art.path),
+        "recomputed": result.recomputed,
+        "runs_computed": computed,
+        "wall_time_s": time.perf_counter() - start,
+    }
+    _emit_json(payload, json_)
+
+
 @app.command("report")
 @command
 def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_: JsonOpt = False) -> None:
@@ -525,11 +650,14 @@ def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_
     from vfapipe.pipeline import case_directory
     from vfapipe.reports.figures import (
         plot_bode,
+        plot_closed_loop_inputs,
+        plot_closed_loop_responses,
         plot_flutter_sweep,
         plot_frequencies,
         plot_mode_shapes,
         plot_poles,
         plot_responses,
+        plot_stability_regions,
         plot_stability_sweep,
     )
 
@@ -569,6 +697,17 @@ def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_
             written.append(plot_stability_sweep(sweep, figures / f"stability_{sweep['sweep']}.png"))
         elif "max_oscillatory_growth_1_s" in sweep:
             written.append(plot_flutter_sweep(sweep, figures / "flutter_sweep.png"))
+    try:
+        disturbance = read_artefact(out_dir / "closed_loop" / "disturbance.h5")
+        written.append(plot_closed_loop_responses(disturbance, figures / "closed_loop_responses.png"))
+        written.append(plot_closed_loop_inputs(disturbance, figures / "closed_loop_inputs.png"))
+    except ArtefactInvalid:
+        pass
+    try:
+        regions = read_artefact(out_dir / "closed_loop" / "stability_regions.h5")
+        written.append(plot_stability_regions(regions, figures / "stability_regions.png"))
+    except ArtefactInvalid:
+        pass
     console.print(_table(f"{cfg.name}: report", [("figure", str(p)) for p in written]))
     _emit_json({"figures": [str(p) for p in written]}, json_)
 

@@ -229,7 +229,8 @@ def stage_reduce(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log 
     )
 
     def compute():
-        red = reduce(perturbation, specs, settings.unstable_margin, settings.polarisation_step)
+        red = reduce(perturbation, specs, settings.unstable_margin, settings.polarisation_step,
+                     control_coupling=settings.control_coupling)
         omegas = np.logspace(-2, np.log10(settings.bode_max_frequency_rad_s), 100)
         lin = red.linear
         datasets = {
@@ -257,6 +258,8 @@ def stage_reduce(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log 
             datasets[f"{group}/R"] = Dataset(rom.R, "", "(Ns, Nq) projection s = R q")
             datasets[f"{group}/R_pinv"] = Dataset(rom.R_pinv, "", "(Nq, Ns) q ~ R_pinv s, R R_pinv = I")
             datasets[f"{group}/poles"] = Dataset(red.balanced[size].poles, "1/s", "eigenvalues of S_rA")
+            if rom.N_r is not None:
+                datasets[f"{group}/N"] = Dataset(rom.N_r, "SI", "(Ns, Ns, 6) state-input coupling N_r")
             attrs["bode_errors"][str(size)] = bode_errors(lin, rom, omegas)
         return datasets, attrs
 
@@ -273,7 +276,7 @@ def rom_from_artefact(artefact: Artefact, size: int):
                           f"use one of {artefact.attrs['rom_sizes']} or add it to reduction.sizes")
     d = artefact.datasets
     return QuadraticROM(A_r=d[f"{g}/A"], B_r=d[f"{g}/B"], C_r=d[f"{g}/C"], Q_r=d[f"{g}/Q"], R=d[f"{g}/R"],
-                        R_pinv=d[f"{g}/R_pinv"])
+                        R_pinv=d[f"{g}/R_pinv"], N_r=d.get(f"{g}/N"))
 
 
 def stage_simulation(
@@ -313,7 +316,8 @@ def stage_simulation(
     def compute():
         t_eval = np.arange(0.0, sim.duration_s + 0.5 * sim.output_dt_s, sim.output_dt_s)
         u = input_history(names.index(channel), amplitude, len(names), sim.pulse_start_s, sim.pulse_duration_s)
-        response = simulate(model_name, perturbation, (art["S_A"], art["S_B"], art["S_C"]), rom, u, t_eval)
+        response = simulate(model_name, perturbation, (art["S_A"], art["S_B"], art["S_C"]), rom, u, t_eval,
+                            control_coupling=cfg.reduction.control_coupling)
         datasets = {
             "t": Dataset(response.t, "s", "(T,) output times"),
             "outputs": Dataset(response.outputs, "Table 3 units", "(T, 10) outputs relative to trim (Table 3)"),
@@ -327,3 +331,93 @@ def stage_simulation(
         f"simulate {tag}", out_dir / "simulations" / f"{tag}.h5", provenance, compute, force=force, log=log
     )
     return StageResult(artefact, recomputed)
+
+
+def _closed_loop_campaign(
+    stage: str,
+    filename: str,
+    cfg: ModelConfig,
+    config_path: str | Path,
+    overrides: list[str],
+    out_dir: Path,
+    controllers: list[str],
+    points_of: Callable,
+    assemble_artefact: Callable,
+    amplitudes: str,
+    n_jobs: int,
+    backend: str | None,
+    force: bool,
+    log: Log,
+) -> tuple[StageResult, int]:
+    """A closed-loop campaign (seed Section IV.C.2) over cached sweep points, collected in one artefact under
+    ``closed_loop/``; returns (result, number of runs computed now)."""
+    from vfapipe.campaigns.mpc_campaigns import case_from_artefact, check_control, run_points
+
+    check_control(cfg, amplitudes)
+    _, _, perturbation, rom_result = stage_reduce(cfg, out_dir, force=False, log=log)
+    provenance = Provenance.make(
+        stage,
+        {"control": config_section_dict(cfg, "control"), "controllers": controllers},
+        {"rom.h5": rom_result.artefact.path},
+    )
+    computed = [0]
+
+    def compute():
+        points = points_of(cfg.control, controllers)
+        records, computed[0] = run_points(
+            config_path, overrides, out_dir, points, out_dir / "sweeps" / stage, n_jobs, backend, force, log
+        )
+        case = case_from_artefact(perturbation, rom_result.artefact, cfg.control)
+        return assemble_artefact(case, controllers, records)
+
+    artefact, recomputed = run_stage(stage, out_dir / "closed_loop" / filename, provenance, compute, force, log)
+    return StageResult(artefact, recomputed), computed[0]
+
+
+def stage_disturbance(
+    cfg: ModelConfig,
+    config_path: str | Path,
+    overrides: list[str],
+    out_dir: Path,
+    controllers: list[str],
+    n_jobs: int = 2,
+    backend: str | None = None,
+    force: bool = False,
+    log: Log = print,
+) -> tuple[StageResult, int]:
+    """Seed Figs. 9–10: closed-loop runs from every `control.q11_amplitudes` phugoid disturbance under each
+    controller, plus the linear-system reference (``closed_loop/disturbance.h5``; per-run cache in
+    ``sweeps/disturbance/``). Returns (result, number of full-order runs computed now)."""
+    from vfapipe.campaigns.mpc_campaigns import disturbance_artefact, disturbance_points
+
+    return _closed_loop_campaign(
+        "disturbance", "disturbance.h5", cfg, config_path, overrides, out_dir, controllers, disturbance_points,
+        disturbance_artefact, "q11_amplitudes", n_jobs, backend, force, log,
+    )
+
+
+def stage_stability_regions(
+    cfg: ModelConfig,
+    config_path: str | Path,
+    overrides: list[str],
+    out_dir: Path,
+    controllers: list[str],
+    n_jobs: int = 2,
+    backend: str | None = None,
+    force: bool = False,
+    log: Log = print,
+) -> tuple[StageResult, int]:
+    """Seed Fig. 11: stability (:func:`~vfapipe.campaigns.closed_loop.is_stable`) of the closed loop over the
+    (`control.M2_amplitudes_kNm` x `control.v2_amplitudes_m_s`) grid of combined initial conditions for each
+    controller (``closed_loop/stability_regions.h5``; per-run cache in ``sweeps/stability_regions/``)."""
+    from vfapipe.campaigns.mpc_campaigns import stability_artefact, stability_points
+
+    def assemble(case, controllers_, records):
+        return stability_artefact(case.control, controllers_, records, case.perturbation.input_names)
+
+    if not cfg.control.M2_amplitudes_kNm:
+        raise ConfigError("control.M2_amplitudes_kNm", "the list is empty", "give at least one amplitude")
+    return _closed_loop_campaign(
+        "stability_regions", "stability_regions.h5", cfg, config_path, overrides, out_dir, controllers,
+        stability_points, assemble, "v2_amplitudes_m_s", n_jobs, backend, force, log,
+    )

@@ -6,7 +6,10 @@ origin including the unstable phugoid (Figs. 4–5); the full linear model is in
 15-state linear ROM; the nonlinear 15-state ROM follows the full nonlinear response better than the linear one
 (Fig. 7); under an antisymmetric flap input the linear models show no symmetric response while the nonlinear
 ones show the roll–pitch coupling (Fig. 8).  The seed's ranking "50-state nonlinear ROM better than 15-state"
-is NOT reproduced with this strip model (see docs/theory_choices.md): it is printed, not asserted.
+is NOT reproduced with this strip model (error budget in docs/rom_error_budget.md): it is printed, not asserted.
+With the seed's form (control acting linearly) the Fig. 8 coupling is only partly captured (symmetric NRMSE
+~0.16, the model-form error of dropping N(q, u)); with ``reduction.control_coupling`` the 15-state ROM follows it
+to ~0.5 % (test below).
 """
 
 from __future__ import annotations
@@ -90,6 +93,36 @@ def test_reduced_quadratic_tensor_is_the_second_order_term_of_the_full_model(cas
     assert np.all((ratios > 20) & (ratios < 34)), ratios
 
 
+def test_full_quadratic_model_is_the_second_order_expansion_of_the_aircraft(case):
+    """eq. (13) at full order (``--model full-quadratic``): f(q, u) - f2(q, u) is third order in (q, u), with the
+    state-input coupling kept (ratio 27 per factor-3 step) and, without it, second order in u x q (ratio 9)."""
+    from vfapipe.pipeline import perturbation_model_at_trim
+    from vfapipe.rom.quadratic import full_quadratic_rhs
+
+    out, _ = case
+    _, _, model, _ = perturbation_model_at_trim(CONFIG(), out, log=lambda m: None)
+    art = read_artefact(out / "rom.h5")
+    scales = model.state_scales()
+    f0 = model.rhs(np.zeros(model.size))
+    coupled = full_quadratic_rhs(model.rhs, art["S_A"], art["S_B"], scale=scales, control_coupling=True)
+    seed_form = full_quadratic_rhs(model.rhs, art["S_A"], art["S_B"], scale=scales)
+    rng = np.random.default_rng(5)
+    direction = rng.normal(size=model.size) * scales
+    direction /= np.linalg.norm(direction / scales)
+    u_direction = np.array([1.0, 0.5, 0.0, 0.0, -0.8, 0.0])  # rad per unit: flap channels only
+    remainders = {"coupled": [], "seed form": []}
+    for eps in (0.09, 0.03, 0.01):
+        q, u = eps * direction, 0.5 * eps * u_direction
+        exact = model.rhs(q, u) - f0
+        remainders["coupled"].append(np.linalg.norm(exact - coupled(q, u)))
+        remainders["seed form"].append(np.linalg.norm(exact - seed_form(q, u)))
+        assert remainders["coupled"][-1] < 0.05 * np.linalg.norm(coupled(q, u) - art["S_A"] @ q - art["S_B"] @ u)
+    coupled_ratios = np.array(remainders["coupled"][:-1]) / np.array(remainders["coupled"][1:])
+    seed_ratios = np.array(remainders["seed form"][:-1]) / np.array(remainders["seed form"][1:])
+    assert np.all((coupled_ratios > 20) & (coupled_ratios < 34)), coupled_ratios
+    assert np.all((seed_ratios > 7) & (seed_ratios < 11)), seed_ratios
+
+
 def CONFIG():
     from vfapipe.config.loader import load_config
 
@@ -139,3 +172,32 @@ def test_antisymmetric_flap_pulse_couples_into_the_symmetric_response_only_when_
         assert nonlinear["nrmse"][k] < 0.8 * linear["nrmse"][k]
     for k in LATERAL:  # the lateral response is linear-dominated and captured by all models
         assert linear["nrmse"][k] < 0.05 and nonlinear["nrmse"][k] < 0.05
+
+
+@pytest.fixture(scope="module")
+def coupled(tmp_path_factory):
+    """The 15-state ROM with the state-input coupling N_r (reduction.control_coupling), δa = 10 deg."""
+    out = tmp_path_factory.mktemp("fw_rom_coupled")
+    overrides = ["--set", "reduction.control_coupling=true",
+                 "--set", "reduction.roms=[{size: 15, frequency_limit_rad_s: 2.0}]"]
+    invoke(out, "reduce", *overrides)
+    return invoke(out, "simulate", "--model", "rom", "--rom-size", "15", "--input", "da", "--amplitude-deg", "10",
+                  "--compare", *overrides)
+
+
+def test_control_coupling_captures_the_roll_pitch_coupling(coupled, antisymmetric):
+    """Seed Fig. 8 with N(q, u) kept: the symmetric response to δa follows the full model.
+
+    Measured (25 s, δa 10 deg): M2 / v2 / v3 NRMSE 0.0053 / 0.0047 / 0.0315 with coupling against 0.165 / 0.148 /
+    0.176 without; the exact model with the coupling linearised away misses the same 0.165 (model-form error,
+    docs/rom_error_budget.md).
+    """
+    assert coupled["status"] == "completed"
+    print("\nNRMSE vs full nonlinear, δa = 10 deg, 15-state ROM with control coupling:")
+    print("  " + "  ".join(f"{k} {coupled['nrmse'][k]:.4f}" for k in LONGITUDINAL + LATERAL))
+    uncoupled = antisymmetric["rom-15"]["nrmse"]
+    for k in ("M2", "v2"):
+        assert coupled["nrmse"][k] < 0.015 and coupled["nrmse"][k] < 0.1 * uncoupled[k]
+    assert coupled["nrmse"]["v3"] < 0.05 and coupled["nrmse"]["v3"] < 0.3 * uncoupled["v3"]
+    for k in LATERAL:  # the coupling does not spoil the lateral response
+        assert coupled["nrmse"][k] < 0.01

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from vfapipe.config.schema import IntegratorConfig
@@ -118,8 +119,8 @@ class ClosedLoopResult:
 
     ``t`` (T,) [s]; ``outputs`` (T, 10) y = S_C q of the full nonlinear state (Table 3 units); ``inputs``
     (T, 6) the command computed at t_k and held over [t_k, t_k + Δt) (Table 2 units; the last row is the
-    command at the final sample); ``status`` "completed" or "diverged" (then the arrays stop at the last
-    finite sample); ``controller``; ``n_rhs`` plant RHS evaluations; ``wall_time_s``.
+    command at the final sample); ``status`` "completed", "diverged" or "mpc_failed" (then the arrays stop at
+    the last finite sample); ``controller``; ``n_rhs`` plant RHS evaluations; ``wall_time_s``.
     """
 
     t: FloatArray
@@ -162,7 +163,9 @@ def closed_loop(
     "nonlinear": MPC re-linearised at every step; "linear": MPC on the trim model; "open": u = 0. At t_k the
     controller sees s_k = R from_full(y(t_k)) (eq. (16)) and returns u_k; the plant is integrated over
     [t_k, t_k + Δt] with flaps = δ_e + G_δ u_k and thrust = F_e + G_F u_k (DOP853, rtol 1e-7). A state that
-    becomes non-finite or with |v2| > V∞ ends the run with status "diverged".
+    becomes non-finite or with |v2| > V∞ ends the run with status "diverged"; an MPC whose QP cannot be solved
+    (the model re-linearised far from trim gives a numerically indefinite Hessian or non-finite matrices, or the
+    command is non-finite) ends it with status "mpc_failed". Both are results: :func:`is_stable` is False.
     """
     if controller not in ("nonlinear", "linear", "open"):
         raise ValueError(f"controller must be 'nonlinear', 'linear' or 'open', got {controller!r}")
@@ -187,15 +190,28 @@ def closed_loop(
         if not (np.all(np.isfinite(q)) and abs(y[V2]) <= speed_limit):
             status = "diverged"
             break
-        u = np.zeros(n_inputs) if mpc is None else mpc.step(rom.R @ q)
+        try:
+            u = np.zeros(n_inputs) if mpc is None else mpc.step(rom.R @ q)
+        except (np.linalg.LinAlgError, ValueError):  # QP of the model re-linearised far from trim not solvable
+            status = "mpc_failed"
+            break
+        if not np.all(np.isfinite(u)):
+            status = "mpc_failed"
+            break
         times.append(k * dt)
         outputs.append(y)
         inputs.append(u)
         if k == n_steps:
             break
         flaps, thrust = perturbation.inputs_to_full(u)
+        # adaptive methods keep every step (t_eval=None): a run stopped before Δt by the divergence event or a
+        # step-size failure then still returns its samples (with t_eval=[Δt] scipy returns none and y = [])
         history = integrate_with(
-            settings, lambda _t, x, flaps=flaps, thrust=thrust: system.rhs(x, flaps, thrust), state, dt, np.array([dt])
+            settings,
+            lambda _t, x, flaps=flaps, thrust=thrust: system.rhs(x, flaps, thrust),
+            state,
+            dt,
+            np.array([dt]) if settings.method == "rk4" else None,  # type: ignore[arg-type]
         )
         n_rhs += history.n_rhs
         if not history.success or history.y.shape[0] == 0:
@@ -226,3 +242,45 @@ def is_stable(result: ClosedLoopResult, settled_fraction: float = 1e-3) -> bool:
     magnitude = np.abs(result.v2)
     third_quarter, last_quarter = magnitude[n // 2 : (3 * n) // 4].max(), magnitude[(3 * n) // 4 :].max()
     return bool(last_quarter < third_quarter or last_quarter < settled_fraction * magnitude.max())
+
+
+def linear_closed_loop(
+    S_A: FloatArray,
+    S_B: FloatArray,
+    S_C: FloatArray,
+    rom: QuadraticROM,
+    q0: FloatArray,
+    duration: float = 25.0,
+    dt: float = 0.2,
+    H: int = 15,
+    weights: MPCWeights | None = None,
+) -> ClosedLoopResult:
+    """Linear plant (S_A (N_q, N_q), S_B (N_q, 6), S_C (10, N_q) of eq. (13)) under the linear MPC: the seed's
+    normalisation reference for Figs. 9–10 ("both linear system and linear control").
+
+    The ZOH plant step is exact: [[Ā, B̄], [0, I]] = expm(Δt [[S_A, S_B], [0, 0]]), q_{k+1} = Ā q_k + B̄ u_k; the
+    controller is :func:`mpc_controller` with ``update=False`` fed s_k = R q_k, as in :func:`closed_loop`.
+    """
+    n_q, n_u = S_B.shape
+    generator = np.zeros((n_q + n_u, n_q + n_u))
+    generator[:n_q, :n_q], generator[:n_q, n_q:] = S_A, S_B
+    transition = sla.expm(dt * generator)
+    A_bar, B_bar = transition[:n_q, :n_q], transition[:n_q, n_q:]
+    mpc = mpc_controller(rom, dt, H, weights or MPCWeights.paper(), update=False)
+    started = time.perf_counter()
+    n_steps = int(round(duration / dt))
+    q = np.asarray(q0, dtype=float)
+    outputs, inputs = np.empty((n_steps + 1, S_C.shape[0])), np.empty((n_steps + 1, n_u))
+    for k in range(n_steps + 1):
+        outputs[k] = S_C @ q
+        inputs[k] = mpc.step(rom.R @ q)
+        q = A_bar @ q + B_bar @ inputs[k]
+    return ClosedLoopResult(
+        t=dt * np.arange(n_steps + 1),
+        outputs=outputs,
+        inputs=inputs,
+        status="completed",
+        controller="linear_system",
+        n_rhs=0,
+        wall_time_s=time.perf_counter() - started,
+    )

@@ -1,11 +1,13 @@
 """Open-loop responses of the full and reduced models to flap/thrust inputs (seed Figs. 6–8).
 
-Four models of the same aircraft about the same trim, all driven by the same input history u(t)
+Five models of the same aircraft about the same trim, all driven by the same input history u(t)
 (increments of the Table 2 channels) and reported through the Table 3 outputs y = S_C q:
-  full         the full-order nonlinear model (seed Section II), outputs from the exact state relative to trim;
-  full-linear  q' = S_A q + S_B u;
-  rom          s' = (S_rA + Q_r(s)) s + S_rB u   (eq. (17));
-  rom-linear   s' = S_rA s + S_rB u.
+  full            the full-order nonlinear model (seed Section II), outputs from the exact state relative to trim;
+  full-linear     q' = S_A q + S_B u;
+  full-quadratic  q' = S_A q + Q(q, q) + S_B u [+ N(q, u)]   (eq. (13) at full order: the model-form error of the
+                  quadratic truncation, without any projection error);
+  rom             s' = (S_rA + Q_r(s)) s + (S_rB + N_r(s)) u   (eq. (17); N_r only with control coupling);
+  rom-linear      s' = S_rA s + S_rB u.
 Input profile (seed Fig. 6 is not in the text, [U14]): a 1-cos pulse of peak amplitude delta_max.
 """
 
@@ -19,10 +21,10 @@ import scipy.integrate
 
 from vfapipe.aero.model import AeroelasticSystem
 from vfapipe.campaigns.open_loop import simulate_full, smooth_pulse
-from vfapipe.rom.quadratic import QuadraticROM
+from vfapipe.rom.quadratic import QuadraticROM, full_quadratic_rhs
 from vfapipe.trim.perturbation import PerturbationModel
 
-MODELS = ("full", "full-linear", "rom", "rom-linear")
+MODELS = ("full", "full-linear", "full-quadratic", "rom", "rom-linear")
 CHANNEL_ALIASES = {"ds": "delta_s", "dd": "delta_d", "fs": "F_s", "fd": "F_d", "da": "delta_a", "fa": "F_a"}
 
 
@@ -65,8 +67,9 @@ def simulate(
     rom: QuadraticROM | None,
     u: Callable[[float], np.ndarray],
     t_eval: np.ndarray,
+    control_coupling: bool = False,
 ) -> Response:
-    """Response of one model (see the module docstring)."""
+    """Response of one model (see the module docstring); ``control_coupling`` for "full-quadratic"."""
     S_A, S_B, S_C = linear
     inputs = np.array([u(t) for t in t_eval])
     if model == "full":
@@ -80,6 +83,11 @@ def simulate(
         return Response(model, t_eval, states @ S_C.T, inputs, history.message)
     if model == "full-linear":
         states, status = _integrate(lambda t, q: S_A @ q + S_B @ u(t), np.zeros(S_A.shape[0]), t_eval)
+        return Response(model, t_eval, states @ S_C.T, inputs, status)
+    if model == "full-quadratic":
+        quadratic = full_quadratic_rhs(perturbation.rhs, S_A, S_B, scale=perturbation.state_scales(),
+                                       control_coupling=control_coupling)
+        states, status = _integrate(lambda t, q: quadratic(q, u(t)), np.zeros(S_A.shape[0]), t_eval)
         return Response(model, t_eval, states @ S_C.T, inputs, status)
     if rom is None:
         raise ValueError(f"model '{model}' needs a ROM")

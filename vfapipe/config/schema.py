@@ -340,6 +340,9 @@ class ModelConfig:
     aerodynamics: AerodynamicsConfig = option("Strip-theory options.", default_factory=lambda: AerodynamicsConfig())
     reduction: ReductionConfig = option("Model reduction.", default_factory=lambda: ReductionConfig())
     simulation: SimulationConfig = option("Open-loop simulations.", default_factory=lambda: SimulationConfig())
+    control: ControlConfig = option(
+        "Closed-loop MPC campaigns (`vfa disturbance`, `vfa sweep-stability`).", default_factory=lambda: ControlConfig()
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -470,6 +473,13 @@ class ReductionConfig:
         min=0.0,
         exclusive_min=True,
     )
+    control_coupling: bool = option(
+        "Keep the bilinear state-input term N(s) u of eq. (9a) (flap forces scale with the local dynamic "
+        "pressure and incidence) in the ROMs and the full quadratic model. The seed drops it (Section II.D) so "
+        "that the control acts linearly; without it the antisymmetric-flap roll-pitch coupling is missed "
+        "(docs/theory_choices.md, \"control coupling\").",
+        False,
+    )
     bode_max_frequency_rad_s: float = option(
         "Upper end of the band where ROM Bode errors are reported (seed Fig. 4: 1 rad/s).",
         1.0,
@@ -487,3 +497,65 @@ class SimulationConfig:
     output_dt_s: float = option("Output sampling interval.", 0.05, unit="s", min=0.0, exclusive_min=True)
     pulse_start_s: float = option("Start of the 1-cos input pulse (seed Fig. 6 stand-in, [U14]).", 1.0, unit="s", min=0.0)
     pulse_duration_s: float = option("Length of the 1-cos input pulse.", 4.0, unit="s", min=0.0, exclusive_min=True)
+
+
+@dataclass(frozen=True)
+class MPCWeightDiagonals:
+    """Explicit diagonal weights of the MPC cost (seed eq. (21a)); outputs in Table 3 order (M2, v2, v3, omega1,
+    psi1, M1, v1, omega2, omega3, psi2), inputs in Table 2 order (delta_s, delta_d, F_s, F_d, delta_a, F_a)."""
+
+    W1: list[float] = option("Output weights, steps T+1..T+H-1 (10 values).", length=10, min=0.0)
+    W2: list[float] = option(
+        "Input weights (6 values); > 0 keeps the QP Hessian positive definite.", length=6, min=0.0, exclusive_min=True
+    )
+    W3: list[float] = option("Input-rate weights (6 values).", length=6, min=0.0)
+    W4: list[float] = option("Terminal output weights, step T+H (10 values).", length=10, min=0.0)
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """Closed-loop disturbance rejection with the re-linearising MPC (seed Section IV.C.1–2, Figs. 9–11).
+
+    The plant is the full nonlinear model, the MPC's internal model the ROM of size ``rom_size`` built by
+    `vfa reduce` (it must be one of `reduction.roms`). The disturbance is an initial condition ([U15]): a phugoid
+    amplitude q11(0), v2(0) = 0.6 q11(0) m/s (Figs. 9–10), or combined phugoid + first symmetric bending shapes
+    with the given v2(0) and M2(0) (Fig. 11).
+    """
+
+    rom_size: int = option("Size of the ROM used as the MPC internal model (one of `reduction.roms`).", 15, min=1)
+    dt_s: float = option("Control interval = internal-model time step (zero-order hold).", 0.2, unit="s", min=0.0,
+                         exclusive_min=True)
+    horizon_steps: int = option("Prediction horizon H (steps of dt_s).", 15, min=1)
+    duration_s: float = option(
+        "Simulated time of every closed-loop run (seed: 25 s; at least 4 control intervals).", 25.0, unit="s",
+        min=0.0, exclusive_min=True,
+    )
+    weights: Literal["paper"] | MPCWeightDiagonals = option(
+        "MPC weights: 'paper' (seed Section IV.C.1: W1 = 20 diag(1,1,1,1,10,1,1,1,1,10), W2 = diag(1,1,.1,.1,1,.1)/3, "
+        "W3 = 3 diag(20,20,.05,.05,20,.05), W4 = 300 W1) or explicit diagonals.",
+        "paper",
+    )
+    q11_amplitudes: list[float] = option(
+        "Phugoid initial amplitudes q11(0) of `vfa disturbance` (v2(0) = 0.6 q11(0) m/s, [U15]).",
+        default_factory=lambda: [0.2, 0.4, 0.6, 0.8, 1.0, 1.5, 2.0],
+        min=0.0,
+        exclusive_min=True,
+    )
+    v2_amplitudes_m_s: list[float] = option(
+        "Initial forward-velocity changes v2(0) of the `vfa sweep-stability` grid (Fig. 11). The default brackets "
+        "the measured boundaries (nonlinear MPC: between 3 and 5 m/s at M2(0) = 0; linear: beyond 5 m/s).",
+        unit="m/s",
+        default_factory=lambda: [1.0, 3.0, 5.0, 7.0],
+        min=0.0,
+    )
+    M2_amplitudes_kNm: list[float] = option(
+        "Initial root-bending-moment changes M2(0) of the `vfa sweep-stability` grid (Fig. 11). The default "
+        "brackets the measured boundaries at v2(0) = 1 m/s (nonlinear MPC: 15-40 kNm; linear: 40-80 kNm).",
+        unit="kNm",
+        default_factory=lambda: [0.0, 20.0, 40.0, 60.0],
+        min=0.0,
+    )
+    plant_rtol: float = option("Relative tolerance of the plant integration (DOP853).", 1e-7, min=0.0,
+                               exclusive_min=True)
+    plant_atol: float = option("Absolute tolerance of the plant integration (DOP853).", 1e-9, min=0.0,
+                               exclusive_min=True)

@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from vfapipe.io.artefacts import Artefact  # noqa: E402
+from vfapipe.trim.perturbation import OUTPUT_NAMES, OUTPUT_UNITS  # noqa: E402
 
 
 def plot_frequencies(modes: Artefact, path: Path) -> Path:
@@ -122,7 +123,7 @@ def plot_responses(simulations: list[Artefact], path: Path, channels: tuple[str,
         style = "k-" if art.attrs["model"] == "full" else f"C{k}--"
         for ax, channel in zip(axes[:, 0], channels, strict=True):
             ax.plot(art["t"], art["outputs"][:, names.index(channel)], style, label=label, lw=1.2)
-            ax.set_ylabel(channel)
+            ax.set_ylabel(f"{channel} [{OUTPUT_UNITS[OUTPUT_NAMES.index(channel)]}]")
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8, ncol=3)
     axes[-1, 0].set_xlabel("t [s]")
@@ -164,6 +165,87 @@ def plot_flutter_sweep(sweep: dict, path: Path) -> Path:
     ax.set_xlabel("speed [m/s]")
     ax.set_ylabel("max Re of oscillatory roots [1/s]")
     ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _normalised(values: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """values / max|reference| per channel (last axis); channels with a zero reference stay unscaled."""
+    peak = np.nanmax(np.abs(reference), axis=0)
+    return values / np.where(peak > 0.0, peak, 1.0)
+
+
+def _plot_normalised_campaign(art: Artefact, path: Path, group: str, names: list[str], channels: tuple[str, ...],
+                              ylabel: str) -> Path:
+    """Seed Figs. 9–10 layout: one column per MPC on the full plant, one row per channel; each stable run
+    normalised by the peak of the linear-system run (linear plant + linear MPC) at the same q11(0); shades run
+    from dark (smallest q11(0)) to light (largest); dashed black: the linear system (identical for all q11)."""
+    t, amplitudes = art["t"], art["q11_amplitudes"]
+    indices = [names.index(channel) for channel in channels]
+    reference = art[f"linear_system/{group}"][:, :, indices]  # (A, T, n)
+    controllers = [name for name in art.attrs["controllers"] if name != "linear_system"]
+    shades = plt.cm.copper(np.linspace(0.1, 0.9, max(amplitudes.size, 2)))
+    fig, axes = plt.subplots(len(channels), len(controllers), figsize=(4.6 * len(controllers), 1.9 * len(channels)),
+                             sharex=True, squeeze=False)
+    for col, name in enumerate(controllers):
+        values, stable = art[f"{name}/{group}"][:, :, indices], art[f"{name}/stable"]
+        for k in range(amplitudes.size):
+            if not stable[k]:
+                continue
+            scaled = _normalised(values[k], reference[k])
+            for row in range(len(channels)):
+                axes[row, col].plot(t, scaled[:, row], color=shades[k], lw=1.1, label=f"q11(0) = {amplitudes[k]:g}")
+        linear = _normalised(reference[0], reference[0])
+        for row, channel in enumerate(channels):
+            axes[row, col].plot(t, linear[:, row], "k--", lw=1.0, label="linear system" if row == 0 else None)
+            axes[row, col].set_ylabel(f"{channel} {ylabel}")
+            axes[row, col].grid(alpha=0.3)
+        omitted = [f"{a:g}" for a, ok in zip(amplitudes, stable, strict=True) if not ok]
+        axes[0, col].set_title(f"{name} MPC" + (f" (unstable, not shown: q11 = {', '.join(omitted)})" if omitted else ""),
+                               fontsize=9)
+        axes[-1, col].set_xlabel("t [s]")
+    axes[0, 0].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_closed_loop_responses(disturbance: Artefact, path: Path) -> Path:
+    """Seed Fig. 9: normalised v2, v3, ψ1 (centre) and M2 (root) of the closed loop for each q11(0)."""
+    return _plot_normalised_campaign(disturbance, path, "outputs", list(disturbance.attrs["output_names"]),
+                                     ("v2", "v3", "psi1", "M2"), "/ max lin.")
+
+
+def plot_closed_loop_inputs(disturbance: Artefact, path: Path) -> Path:
+    """Seed Fig. 10: normalised longitudinal inputs δs, δd, Fs, Fd of the closed loop for each q11(0)."""
+    return _plot_normalised_campaign(disturbance, path, "inputs", list(disturbance.attrs["input_names"]),
+                                     ("delta_s", "delta_d", "F_s", "F_d"), "/ max lin.")
+
+
+def plot_stability_regions(regions: Artefact, path: Path) -> Path:
+    """Seed Fig. 11: stable (filled) and unstable (open) grid points of the (v2(0), M2(0)) initial conditions,
+    linear MPC black, nonlinear red, with the largest stable v2(0) on each M2(0) row joined by a line."""
+    v2, m2 = regions["v2_amplitudes_m_s"], regions["M2_amplitudes_kNm"]
+    style = {"linear": ("k", "s", -0.12), "nonlinear": ("C3", "o", 0.12), "open": ("C0", "^", 0.0)}
+    spacing = np.min(np.diff(v2)) if v2.size > 1 else 1.0
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for name in regions.attrs["controllers"]:
+        color, marker, shift = style.get(name, ("C2", "d", 0.0))
+        stable = regions[f"{name}/stable"]  # (n_M2, n_v2)
+        V2, M2 = np.meshgrid(v2 + shift * spacing, m2)
+        ax.scatter(V2[stable], M2[stable], marker=marker, color=color, label=f"{name} MPC: stable")
+        ax.scatter(V2[~stable], M2[~stable], marker=marker, facecolors="none", edgecolors=color,
+                   label=f"{name} MPC: unstable")
+        largest = [np.nan if value is None else value for value in regions.attrs["largest_stable_v2_m_s"][name]]
+        ax.plot(np.array(largest, dtype=float) + shift * spacing, m2, "-", color=color, lw=1.2)
+    ax.set_xlabel("initial forward-velocity change v2(0) [m/s]")
+    ax.set_ylabel("initial root bending moment M2(0) [kNm]")
+    ax.set_title("Closed-loop stability regions (last-quarter decay of v2)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -31,14 +31,18 @@ def exponential_integral(A: FloatArray, dt: float, G: FloatArray | None = None) 
     return sla.expm(dt * augmented)[:n, n:]
 
 
-def relinearised_discrete_model(rom: QuadraticROM, s: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
+def relinearised_discrete_model(
+    rom: QuadraticROM, s: FloatArray, dt: float, u: FloatArray | None = None
+) -> tuple[FloatArray, FloatArray]:
     """``(S_bar_A, S_bar_B)`` of eq. (20) at ``s`` (Ns,): shapes (Ns, Ns) and (Ns, m).
 
     ``S_bar_A = I + Phi_1 (S_rA + Q_r(s))``, ``S_bar_B = Phi_1 S_rB`` with ``Phi_1`` built on ``A~(s)``
-    (eq. (19)), from one ``expm`` of size ``2 Ns + m``.
+    (eq. (19)), from one ``expm`` of size ``2 Ns + m``. With the optional state-input coupling ``N_r``,
+    ``S_bar_B = Phi_1 (S_rB + N_r(s))`` and ``A~`` includes ``N_r u`` at the input ``u`` (m,) the model is
+    linearised about (None = 0, the trim input).
     """
     state_matrix = rom.A_r + rom.quadratic_matrix(s)
-    Phi1_blocks = exponential_integral(rom.jacobian(s), dt, np.hstack([state_matrix, rom.B_r]))
+    Phi1_blocks = exponential_integral(rom.jacobian(s, u), dt, np.hstack([state_matrix, rom.input_matrix(s)]))
     n_states = rom.n_states
     return np.eye(n_states) + Phi1_blocks[:, :n_states], Phi1_blocks[:, n_states:]
 

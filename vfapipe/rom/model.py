@@ -4,8 +4,10 @@ From the exact model relative to trim, q' = f(q, u) (:class:`~vfapipe.trim.pertu
   S_A = df/dq, S_B = df/du (central differences at trim), S_C = Table 3 outputs (linear);
   Q(x, y) = 1/2 d^2 f/dq^2 [x, y] at u = 0, never formed: the reduced tensor of eq. (18) is polarised
   directly along the columns of R^dagger (4 Ns (Ns+1)/2 evaluations of f).
-Dropping the q–u cross terms is exactly the seed's "control acts only linearly"; gravity and all other
-terms are kept to second order (cubic and higher terms — e.g. V_inf lambda q1, the trigonometry of the
+Dropping the q–u cross terms is exactly the seed's "control acts only linearly" (default); with
+``control_coupling`` the bilinear term N(q, u) = d^2 f/dq du [q, u] is kept and projected as well
+(N_r of :func:`~vfapipe.rom.quadratic.reduced_input_coupling_tensor`). Gravity and all other terms are kept to
+second order (cubic and higher terms — e.g. V_inf lambda q1, the trigonometry of the
 Euler angles, the strain-integration exponentials — are truncated).
 Balanced truncation keeps every mode with Re >= -eps exactly (the unstable phugoid and the heading
 zero) and ranks the stable part by Hankel singular values.
@@ -19,7 +21,7 @@ import numpy as np
 
 from vfapipe.rom.balanced import BalancedROM, balanced_truncation, balancing_factors, bode
 from vfapipe.rom.frequency_limited import frequency_limited_factors
-from vfapipe.rom.quadratic import QuadraticROM, reduced_quadratic_tensor
+from vfapipe.rom.quadratic import QuadraticROM, reduced_input_coupling_tensor, reduced_quadratic_tensor
 from vfapipe.trim.perturbation import PerturbationModel
 
 
@@ -60,11 +62,13 @@ def reduce(
     specs: list[tuple[int, float | None]],
     eps: float = 1e-3,
     step: float = 1e-3,
+    control_coupling: bool = False,
 ) -> Reduction:
     """Balanced nonlinear ROMs (THEORY §8; eq. (18) by polarisation).
 
     ``specs``: (size, frequency limit [rad/s] or None) per ROM; a limit balances the band-limited
     controllability gramian against the true observability one (:mod:`vfapipe.rom.frequency_limited`).
+    ``control_coupling``: also project the bilinear state-input term (N_r).
     """
     linear = linear_model(perturbation)
     scales = perturbation.state_scales()
@@ -82,7 +86,12 @@ def reduce(
             factors_by_band[band] = balancing_factors(linear.S_A, linear.S_B, linear.S_C, eps, gramian_factors=gramians)
         rom = balanced_truncation(linear.S_A, linear.S_B, linear.S_C, size, eps, factors=factors_by_band[band])
         q_r = reduced_quadratic_tensor(f, rom.R, rom.R_pinv, h=step, scale=scales)
-        roms[size] = QuadraticROM.from_balanced(rom, q_r)
+        n_r = None
+        if control_coupling:
+            n_r = reduced_input_coupling_tensor(
+                perturbation.rhs, rom.R, rom.R_pinv, perturbation.n_inputs, h=step, scale=scales
+            )
+        roms[size] = QuadraticROM.from_balanced(rom, q_r, n_r)
         balanced[size] = rom
     classical = factors_by_band.get(None) or balancing_factors(linear.S_A, linear.S_B, linear.S_C, eps)
     return Reduction(

@@ -98,6 +98,75 @@ def reduced_quadratic_tensor(
     return tensor
 
 
+def reduced_input_coupling_tensor(
+    f_qu: Callable[[FloatArray, FloatArray], FloatArray],
+    R: FloatArray,
+    R_pinv: FloatArray,
+    n_inputs: int,
+    h: float = 1e-3,
+    scale: FloatArray | None = None,
+) -> FloatArray:
+    """Reduced bilinear state-input tensor ``N_r[i, j, m] = R[i, :] @ d^2 f / dq du [R_pinv[:, j], e_m]``;
+    (Ns, Ns, m).
+
+    ``f_qu(q, u)`` is the full right-hand side ((n,), (m,)) -> (n,). Mixed polarisation
+    ``N(x, e) = [f(hx, he) - f(hx, -he) - f(-hx, he) + f(-hx, -he)] / (4 h^2)`` cancels every term that is even
+    in x or in u (constant, linear, Q(q, q), u-u terms); the input step is ``h`` in Table 2 units (rad, N) and
+    each column of ``R_pinv`` is normalised in the scaled coordinates as in :func:`reduced_quadratic_tensor`.
+    ``4 Ns m`` calls of ``f_qu``.
+    """
+    n_states = R.shape[0]
+    scale_vector = np.ones(R_pinv.shape[0]) if scale is None else np.asarray(scale, dtype=float)
+    column_norms = np.linalg.norm(R_pinv / scale_vector[:, None], axis=0)
+    tensor = np.empty((n_states, n_states, n_inputs))
+    for j in range(n_states):
+        x = h * R_pinv[:, j] / column_norms[j]
+        for m in range(n_inputs):
+            e = np.zeros(n_inputs)
+            e[m] = h
+            mixed = f_qu(x, e) - f_qu(x, -e) - f_qu(-x, e) + f_qu(-x, -e)
+            tensor[:, j, m] = R @ mixed * column_norms[j] / (4.0 * h * h)
+    return tensor
+
+
+def full_quadratic_rhs(
+    f_qu: Callable[[FloatArray, FloatArray], FloatArray],
+    S_A: FloatArray,
+    S_B: FloatArray,
+    h: float = 1e-3,
+    scale: FloatArray | None = None,
+    control_coupling: bool = False,
+) -> Callable[[FloatArray, FloatArray], FloatArray]:
+    """The full-order model in the ROM's form, eq. (13): ``(q, u) -> S_A q + Q(q, q) + S_B u [+ N(q, u)]``.
+
+    ``Q(q, q) = [f(h q^) + f(-h q^) - 2 f(0)] / (2 h^2) |q|^2`` along ``q^ = q / |q / scale|`` (exact for the
+    quadratic part, quartic terms leave O(h^2)); the coupling ``N(q, u)`` by the mixed polarisation of
+    :func:`reduced_input_coupling_tensor` along ``q^`` and ``u^ = u / |u|``. ``S_A`` (n, n), ``S_B`` (n, m).
+    It isolates the model-form error of the quadratic truncation from the projection error of a ROM; each call
+    costs 2 (6 with coupling) evaluations of ``f_qu``.
+    """
+    scale_vector = np.ones(S_A.shape[0]) if scale is None else np.asarray(scale, dtype=float)
+    zero_q, zero_u = np.zeros(S_A.shape[0]), np.zeros(S_B.shape[1])
+    f0 = np.asarray(f_qu(zero_q, zero_u), dtype=float)
+
+    def rhs(q: FloatArray, u: FloatArray) -> FloatArray:
+        q, u = np.asarray(q, dtype=float), np.asarray(u, dtype=float)
+        rate = S_A @ q + S_B @ u
+        q_norm = float(np.linalg.norm(q / scale_vector))
+        if q_norm == 0.0:
+            return rate
+        x = h * q / q_norm
+        rate = rate + (f_qu(x, zero_u) + f_qu(-x, zero_u) - 2.0 * f0) * (q_norm * q_norm / (2.0 * h * h))
+        u_norm = float(np.linalg.norm(u))
+        if control_coupling and u_norm > 0.0:
+            e = h * u / u_norm
+            mixed = f_qu(x, e) - f_qu(x, -e) - f_qu(-x, e) + f_qu(-x, -e)
+            rate = rate + mixed * (q_norm * u_norm / (4.0 * h * h))
+        return rate
+
+    return rhs
+
+
 def linear_part(
     f: StateFunction,
     n: int,
@@ -124,10 +193,12 @@ def linear_part(
 
 @dataclass(frozen=True, eq=False)
 class QuadraticROM:
-    """Reduced quadratic model of eq. (17): ``ds/dt = (A_r + Q_r(s)) s + B_r u``, ``y = C_r s``.
+    """Reduced quadratic model of eq. (17): ``ds/dt = (A_r + Q_r(s)) s + (B_r + N_r(s)) u``, ``y = C_r s``.
 
     ``A_r`` (Ns, Ns) = S_rA, ``B_r`` (Ns, m) = S_rB, ``C_r`` (p, Ns) = S_rC, ``Q_r`` (Ns, Ns, Ns) symmetric in
-    its last two indices, ``R`` (Ns, Nq), ``R_pinv`` (Nq, Ns).
+    its last two indices, ``R`` (Ns, Nq), ``R_pinv`` (Nq, Ns). ``N_r`` (Ns, Ns, m), ``[N_r(s)]_im = N_r,ijm s_j``,
+    is the optional state-input coupling (``reduction.control_coupling``); None is the seed's form, where the
+    control acts only linearly.
     """
 
     A_r: FloatArray
@@ -136,11 +207,12 @@ class QuadraticROM:
     Q_r: FloatArray
     R: FloatArray
     R_pinv: FloatArray
+    N_r: FloatArray | None = None
 
     @classmethod
-    def from_balanced(cls, rom: BalancedROM, Q_r: FloatArray) -> QuadraticROM:
-        """Combine a balanced linear ROM with its reduced quadratic tensor."""
-        return cls(A_r=rom.A_r, B_r=rom.B_r, C_r=rom.C_r, Q_r=Q_r, R=rom.R, R_pinv=rom.R_pinv)
+    def from_balanced(cls, rom: BalancedROM, Q_r: FloatArray, N_r: FloatArray | None = None) -> QuadraticROM:
+        """Combine a balanced linear ROM with its reduced quadratic (and optional coupling) tensors."""
+        return cls(A_r=rom.A_r, B_r=rom.B_r, C_r=rom.C_r, Q_r=Q_r, R=rom.R, R_pinv=rom.R_pinv, N_r=N_r)
 
     @property
     def n_states(self) -> int:
@@ -151,13 +223,23 @@ class QuadraticROM:
         """``Q_r(s)`` (Ns, Ns) with ``[Q_r(s)]_ik = Q_r,ijk s_j`` (eq. (17))."""
         return np.einsum("ijk,j->ik", self.Q_r, s)
 
+    def input_matrix(self, s: FloatArray) -> FloatArray:
+        """``B_r + N_r(s)`` (Ns, m): the input matrix at state ``s`` (just ``B_r`` without coupling)."""
+        if self.N_r is None:
+            return self.B_r
+        return self.B_r + np.einsum("ijm,j->im", self.N_r, s)
+
     def rhs(self, s: FloatArray, u: FloatArray) -> FloatArray:
         """``ds/dt`` (Ns,) of eq. (17) for state ``s`` (Ns,) and input ``u`` (m,)."""
-        return self.A_r @ s + np.einsum("ijk,j,k->i", self.Q_r, s, s) + self.B_r @ u
+        return self.A_r @ s + np.einsum("ijk,j,k->i", self.Q_r, s, s) + self.input_matrix(s) @ u
 
-    def jacobian(self, s: FloatArray) -> FloatArray:
-        """``A~(s) = A_r + (Q_r[:, j, :] + Q_r[:, :, j]) s_j`` (Ns, Ns), Jacobian of eq. (17) (eq. (19))."""
-        return self.A_r + np.einsum("ijk,j->ik", self.Q_r, s) + np.einsum("ikj,j->ik", self.Q_r, s)
+    def jacobian(self, s: FloatArray, u: FloatArray | None = None) -> FloatArray:
+        """``A~(s, u) = A_r + (Q_r[:, j, :] + Q_r[:, :, j]) s_j + N_r[:, :, m] u_m`` (Ns, Ns), Jacobian of
+        eq. (17) (eq. (19)); the coupling term needs ``u`` (m,) (None = 0)."""
+        jacobian = self.A_r + np.einsum("ijk,j->ik", self.Q_r, s) + np.einsum("ikj,j->ik", self.Q_r, s)
+        if self.N_r is not None and u is not None:
+            jacobian = jacobian + np.einsum("ijm,m->ij", self.N_r, u)
+        return jacobian
 
     def outputs(self, s: FloatArray) -> FloatArray:
         """``y = C_r s`` (p,) (eq. (17))."""

@@ -1,0 +1,200 @@
+"""`vfa disturbance`, `vfa sweep-stability` and their figures (seed Section IV.C.2, Figs. 9–11) on the shipped
+flying wing, with `--set` overrides that shorten every closed-loop run to 1 s (5 control intervals) so that the
+module runs in about a minute on 2 cores; the 25-s campaigns run in `make paper`.
+
+Physics references: at q11(0) = 0.2 nonlinear effects are small (seed Section IV.C.2), so the full nonlinear plant
+under the linear MPC follows the linear-system reference (linear plant S_A, S_B with an exact ZOH step under the
+same MPC, computed independently of the full-order integration); the combined initial condition of Fig. 11 has
+exactly the requested v2(0), M2(0) ([U15]).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from tests.helpers import CONFIGS
+from vfapipe.campaigns.closed_loop import closed_loop, is_stable, phugoid_initial_condition
+from vfapipe.campaigns.mpc_campaigns import ClosedLoopPoint, largest_stable_v2, split_point_tokens
+from vfapipe.cli import app
+from vfapipe.config.loader import load_config
+from vfapipe.control.mpc import MPCWeights
+from vfapipe.io.artefacts import read_artefact
+from vfapipe.pipeline import rom_from_artefact, stage_reduce
+from vfapipe.trim.perturbation import OUTPUT_NAMES
+
+CONFIG = str(CONFIGS / "flying_wing.yaml")
+SHORT = [
+    "--set", "control.duration_s=1.0",  # 5 control intervals of 0.2 s (the seed runs 25 s)
+    "--set", "control.q11_amplitudes=[0.2]",  # seed: "nonlinear effects are small"
+    "--set", "control.v2_amplitudes_m_s=[0.3,0.6]",  # a 1 x 2 Fig. 11 grid
+    "--set", "control.M2_amplitudes_kNm=[2.0]",
+]
+V2, M2 = OUTPUT_NAMES.index("v2"), OUTPUT_NAMES.index("M2")
+
+runner = CliRunner()
+
+
+def _invoke(*args: str):
+    return runner.invoke(app, list(args), catch_exceptions=False)
+
+
+def _json(result) -> dict:
+    assert result.exit_code == 0, result.output
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def out_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("closed_loop_cli")
+
+
+@pytest.fixture(scope="module")
+def disturbance(out_dir):
+    """JSON of the first (computing) `vfa disturbance` call."""
+    return _json(_invoke("disturbance", "--config", CONFIG, "--out", str(out_dir), *SHORT, "--json"))
+
+
+@pytest.fixture(scope="module")
+def stability(out_dir, disturbance):
+    return _json(_invoke("sweep-stability", "--config", CONFIG, "--out", str(out_dir), *SHORT, "--json"))
+
+
+def test_disturbance_json_contract(disturbance):
+    assert disturbance["q11_amplitudes"] == [0.2]
+    assert disturbance["controllers"] == ["nonlinear", "linear", "linear_system"]
+    assert disturbance["recomputed"] and disturbance["runs_computed"] == 2  # 1 amplitude x 2 full-order MPCs
+    for name in disturbance["controllers"]:
+        (run,) = disturbance["runs"][name]
+        assert run["q11"] == 0.2 and run["status"] == "completed" and isinstance(run["stable"], bool)
+        assert run["v2_0_m_s"] == pytest.approx(0.12, rel=1e-9)  # v2(0) = 0.6 q11(0) m/s ([U15])
+        assert run["final_time_s"] == pytest.approx(1.0)
+        for key in ("delta_s_deg", "delta_d_deg", "F_s_N", "F_d_N"):
+            low, high = run[key]
+            assert low <= high, (name, key)
+        assert set(run["peak_abs"]) == {"v2_m_s", "v3_m_s", "psi1_rad", "M2_kNm"}
+        assert run["peak_abs"]["v2_m_s"] >= 0.12
+
+
+def test_disturbance_artefact_matches_the_json(disturbance):
+    art = read_artefact(disturbance["artefact"])
+    names = list(art.attrs["input_names"])
+    assert art["t"].shape == (6,) and art["nonlinear/outputs"].shape == (1, 6, 10)
+    for name in disturbance["controllers"]:
+        run = disturbance["runs"][name][0]
+        inputs = art[f"{name}/inputs"][0]
+        delta_s = np.degrees(inputs[:, names.index("delta_s")])  # JSON flap ranges in deg, thrust in N
+        assert run["delta_s_deg"] == pytest.approx([delta_s.min(), delta_s.max()], rel=1e-12)
+        F_s = inputs[:, names.index("F_s")]
+        assert run["F_s_N"] == pytest.approx([F_s.min(), F_s.max()], rel=1e-12)
+        peaks = art[f"{name}/input_peaks"][0]
+        assert peaks[names.index("delta_s")] == pytest.approx(np.abs(delta_s).max(), rel=1e-12)
+        assert run["peak_abs"]["M2_kNm"] == pytest.approx(np.abs(art[f"{name}/outputs"][0, :, M2]).max())
+
+
+def test_small_disturbance_follows_the_linear_system(disturbance):
+    """q11(0) = 0.2: linear MPC on the full nonlinear plant vs linear MPC on the linear plant. Measured over
+    the first second: inputs agree to 0.7 % and v2 to 0.1 % of their peaks; the re-linearising MPC's inputs
+    differ from the linear MPC's by ~5 % (nonlinear effects are small but present, seed Section IV.C.2)."""
+    art = read_artefact(disturbance["artefact"])
+    names = list(art.attrs["input_names"])
+    longitudinal = [names.index(n) for n in ("delta_s", "delta_d", "F_s", "F_d")]  # the rest stay ~1e-12
+    linear, reference, nonlinear = (
+        art[f"{name}/inputs"][0][:, longitudinal] for name in ("linear", "linear_system", "nonlinear")
+    )
+    scale = np.abs(reference).max(axis=0)
+    assert np.max(np.abs(linear - reference) / scale) < 0.03
+    assert np.max(np.abs(nonlinear - linear) / scale) < 0.15
+    v2 = {name: art[f"{name}/outputs"][0, :, V2] for name in ("linear", "linear_system", "nonlinear")}
+    assert np.max(np.abs(v2["linear"] - v2["linear_system"])) < 0.01 * np.abs(v2["linear_system"]).max()
+    assert np.max(np.abs(v2["nonlinear"] - v2["linear"])) < 0.03 * np.abs(v2["linear"]).max()
+
+
+def test_disturbance_resumes_from_the_per_run_cache(out_dir, disturbance):
+    """A killed campaign (artefact never written, one run missing) recomputes only the missing run."""
+    points = sorted((out_dir / "sweeps" / "disturbance").glob("*.json"))
+    assert len(points) == 2
+    kept, lost = points
+    kept_mtime = kept.stat().st_mtime_ns
+    (out_dir / "closed_loop" / "disturbance.h5").unlink()
+    lost.unlink()
+    resumed = _json(_invoke("disturbance", "--config", CONFIG, "--out", str(out_dir), *SHORT, "--json"))
+    assert resumed["recomputed"] and resumed["runs_computed"] == 1
+    assert kept.stat().st_mtime_ns == kept_mtime and lost.exists()
+    assert resumed["runs"] == disturbance["runs"]  # deterministic: the recomputed run is identical
+    again = _json(_invoke("disturbance", "--config", CONFIG, "--out", str(out_dir), *SHORT, "--json"))
+    assert not again["recomputed"] and again["runs_computed"] == 0
+
+
+def test_stability_sweep_json_contract(stability):
+    assert stability["v2_amplitudes_m_s"] == [0.3, 0.6] and stability["M2_amplitudes_kNm"] == [2.0]
+    assert stability["controllers"] == ["linear", "nonlinear"] and stability["runs_computed"] == 4
+    for name in stability["controllers"]:
+        stable = np.array(stability["stable"][name])
+        assert stable.shape == (1, 2) and stable.dtype == bool
+        assert np.array(stability["status"][name]).shape == (1, 2)
+        expected = [max((v for v, ok in zip([0.3, 0.6], row, strict=True) if ok), default=None) for row in stable]
+        assert stability["largest_stable_v2_m_s"][name] == expected
+
+
+def test_stability_sweep_starts_from_the_requested_v2_and_M2(stability):
+    art = read_artefact(stability["artefact"])
+    for name in stability["controllers"]:
+        np.testing.assert_allclose(art[f"{name}/v2"][0, :, 0], [0.3, 0.6], rtol=1e-9)
+        np.testing.assert_allclose(art[f"{name}/M2"][0, :, 0], [2.0, 2.0], rtol=1e-9)
+        np.testing.assert_array_equal(art[f"{name}/stable"], np.array(stability["stable"][name]))
+
+
+def test_report_writes_the_closed_loop_figures(out_dir, disturbance, stability):
+    report = _json(_invoke("report", "--config", CONFIG, "--out", str(out_dir), "--json"))
+    for name in ("closed_loop_responses.png", "closed_loop_inputs.png", "stability_regions.png"):
+        path = out_dir / "figures" / name
+        assert str(path) in report["figures"] and path.stat().st_size > 10_000, name
+
+
+@pytest.mark.parametrize(
+    ("args", "field"),
+    [
+        (["--set", "control.horizon_step=3"], "control.horizon_step"),  # unknown key (did you mean ...)
+        (["--set", "control.dt_s=-0.2"], "control.dt_s"),
+        (["--set", "control.horizon_steps=0"], "control.horizon_steps"),
+        (["--set", "control.rom_size=20"], "control.rom_size"),  # not among reduction.roms (15, 50)
+        (["--set", "control.duration_s=0.4"], "control.duration_s"),  # fewer than 3 control intervals
+        (["--set", "control.weights=optimal"], "control.weights"),
+        (["--controllers", "pid"], "--controllers"),
+    ],
+)
+def test_bad_control_input_exits_2_naming_the_field(tmp_path, args, field):
+    result = runner.invoke(app, ["disturbance", "--config", CONFIG, "--out", str(tmp_path), *args])
+    assert result.exit_code == 2, result.output
+    assert field in result.stderr and "Traceback" not in result.output
+    assert not (tmp_path / "rom.h5").exists()  # rejected before any stage runs
+
+
+def test_point_tokens_round_trip_and_stay_out_of_the_config():
+    point = ClosedLoopPoint("nonlinear", v2_m_s=0.3, M2_kNm=2.0)
+    overrides = ["control.duration_s=1.0", "@rom=abc123", *point.tokens()]
+    config_overrides, parsed, digest = split_point_tokens(overrides)
+    assert config_overrides == ["control.duration_s=1.0"] and parsed == point and digest == "abc123"
+    assert split_point_tokens(ClosedLoopPoint("linear", q11=0.2).tokens())[1] == ClosedLoopPoint("linear", q11=0.2)
+
+
+def test_largest_stable_v2_per_M2_row():
+    stable = np.array([[True, True, False], [True, False, True], [False, False, False]])
+    assert largest_stable_v2(stable, [1.0, 3.0, 5.0]) == [3.0, 5.0, None]
+
+
+def test_unsolvable_mpc_is_a_result_not_an_exception(out_dir, disturbance):
+    """A QP whose Hessian is not positive definite (here W2 = -I, no other weight) ends the run with status
+    "mpc_failed" instead of raising (far from trim the re-linearised model can do this, e.g. Fig. 11 grid)."""
+    cfg = load_config(CONFIG, SHORT[1::2])
+    _, _, perturbation, result = stage_reduce(cfg, out_dir, log=lambda message: None)  # cached by `disturbance`
+    rom = rom_from_artefact(result.artefact, cfg.control.rom_size)
+    q0 = phugoid_initial_condition(perturbation, result.artefact["S_A"], 0.2)
+    zero_outputs, zero_inputs = np.zeros((10, 10)), np.zeros((6, 6))
+    indefinite = MPCWeights(W1=zero_outputs, W2=-np.eye(6), W3=zero_inputs, W4=zero_outputs)
+    run = closed_loop(perturbation, rom, q0, "nonlinear", duration=0.6, weights=indefinite)
+    assert run.status == "mpc_failed" and run.t.size == 0 and not is_stable(run)

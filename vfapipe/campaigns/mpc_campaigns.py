@@ -1,0 +1,404 @@
+"""Closed-loop MPC campaigns of seed Section IV.C.2 as cached, parallel sweeps: the q11(0) disturbance campaign
+(Figs. 9–10) and the (v2, M2) stability-region sweep (Fig. 11).
+
+Every full-order closed-loop run (:func:`~vfapipe.campaigns.closed_loop.closed_loop`, 363-state nonlinear plant,
+~1 min per 25-s run) is one point of :func:`vfapipe.trim.sweep.run_sweep`. A point's override list is the user's
+``--set`` overrides followed by point tokens ``@name=value`` (:class:`ClosedLoopPoint`: controller and initial
+condition, plus the content digest of ``rom.h5``), so the per-point JSON cache key changes with any of them and a
+killed campaign resumes where it stopped. The tokens are stripped before the config is loaded.
+
+Units of the records: t [s]; outputs (T, 10) in Table 3 units (kNm, m/s, rad/s, rad); inputs (T, 6) in Table 2
+units (rad for flap channels, N per engine for thrust channels), increments w.r.t. trim.
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vfapipe.campaigns.closed_loop import (
+    M2,
+    V2,
+    ClosedLoopResult,
+    closed_loop,
+    combined_initial_condition,
+    is_stable,
+    linear_closed_loop,
+    phugoid_initial_condition,
+)
+from vfapipe.config.errors import ConfigError
+from vfapipe.config.schema import ControlConfig, IntegratorConfig, ModelConfig
+from vfapipe.control.mpc import MPCWeights
+from vfapipe.io.artefacts import Dataset
+from vfapipe.rom.quadratic import QuadraticROM
+from vfapipe.trim.perturbation import OUTPUT_NAMES, PerturbationModel
+
+FloatArray = NDArray[np.float64]
+Log = Callable[[str], None]
+
+CONTROLLERS = ("nonlinear", "linear", "open")
+LINEAR_SYSTEM = "linear_system"
+"""Label of the reference run: linear plant (S_A, S_B) under the linear MPC (seed Figs. 9–10 normalisation)."""
+POINT_PREFIX = "@"
+RESPONSE_OUTPUTS = ("v2", "v3", "psi1", "M2")  # seed Fig. 9 (velocities and pitch at the centre, root moment)
+LONGITUDINAL_INPUTS = ("delta_s", "delta_d", "F_s", "F_d")  # seed Fig. 10
+
+
+# ---------------------------------------------------------------------------------------------- configuration
+def mpc_weights(control: ControlConfig) -> MPCWeights:
+    """Weights of eq. (21a) from the config: the seed's (:meth:`MPCWeights.paper`) or explicit diagonals."""
+    if control.weights == "paper":
+        return MPCWeights.paper()
+    w = control.weights
+    return MPCWeights(W1=np.diag(w.W1), W2=np.diag(w.W2), W3=np.diag(w.W3), W4=np.diag(w.W4))
+
+
+def plant_integrator(control: ControlConfig) -> IntegratorConfig:
+    """DOP853 with the configured tolerances for the full-order plant."""
+    return IntegratorConfig(method="DOP853", rtol=control.plant_rtol, atol=control.plant_atol)
+
+
+def check_control(cfg: ModelConfig, amplitudes: str) -> None:
+    """Cross-field checks of the `control` section for a campaign over ``amplitudes`` (a ControlConfig list
+    field name); raises ConfigError naming the field."""
+    control = cfg.control
+    sizes = sorted(spec.size for spec in cfg.reduction.roms)
+    if control.rom_size not in sizes:
+        raise ConfigError(
+            "control.rom_size",
+            f"no ROM of size {control.rom_size} is built (reduction.roms has sizes {sizes})",
+            f"use one of {sizes} or add a RomSpec of that size to reduction.roms",
+        )
+    if round(control.duration_s / control.dt_s) < 3:
+        raise ConfigError(
+            "control.duration_s",
+            f"{control.duration_s:g} s is fewer than 3 control intervals of {control.dt_s:g} s",
+            f"use at least {3 * control.dt_s:g} s (the stability criterion compares quarters of the run)",
+        )
+    if not getattr(control, amplitudes):
+        raise ConfigError(f"control.{amplitudes}", "the list is empty", "give at least one amplitude")
+
+
+def parse_controllers(text: str) -> list[str]:
+    """'nonlinear,linear' -> ['nonlinear', 'linear'] (validated, order kept, duplicates removed)."""
+    names = list(dict.fromkeys(name.strip() for name in text.split(",") if name.strip()))
+    unknown = [name for name in names if name not in CONTROLLERS]
+    if not names or unknown:
+        raise ConfigError(
+            "--controllers", f"unknown controller(s) {unknown or [text]}", f"use a comma list of {', '.join(CONTROLLERS)}"
+        )
+    return names
+
+
+# ---------------------------------------------------------------------------------------------- sweep points
+@dataclass(frozen=True)
+class ClosedLoopPoint:
+    """One closed-loop run: ``controller`` and the initial condition, either the phugoid amplitude ``q11``
+    (Figs. 9–10) or the combined v2(0) [m/s], M2(0) [kNm] (Fig. 11) of
+    :func:`~vfapipe.campaigns.closed_loop.combined_initial_condition`."""
+
+    controller: str
+    q11: float | None = None
+    v2_m_s: float | None = None
+    M2_kNm: float | None = None
+
+    def tokens(self) -> list[str]:
+        """Point tokens appended to the sweep overrides (stripped by :func:`split_point_tokens`)."""
+        values = {"controller": self.controller, "q11": self.q11, "v2_m_s": self.v2_m_s, "M2_kNm": self.M2_kNm}
+        return [f"{POINT_PREFIX}{name}={value}" for name, value in values.items() if value is not None]
+
+    def initial_state(self, perturbation: PerturbationModel, S_A: FloatArray) -> FloatArray:
+        """Perturbation state q0 (N_q,) of this point ([U15])."""
+        if self.q11 is not None:
+            return phugoid_initial_condition(perturbation, S_A, self.q11)
+        return combined_initial_condition(perturbation, S_A, float(self.v2_m_s or 0.0), float(self.M2_kNm or 0.0))
+
+
+def split_point_tokens(overrides: Sequence[str]) -> tuple[list[str], ClosedLoopPoint, str]:
+    """(config overrides, point, rom.h5 content digest) of a sweep point's override list."""
+    config_overrides, fields = [], {}
+    for item in overrides:
+        if not item.startswith(POINT_PREFIX):
+            config_overrides.append(item)
+            continue
+        name, _, value = item[len(POINT_PREFIX) :].partition("=")
+        fields[name] = value
+    controller = fields.pop("controller")
+    numbers = {name: float(value) for name, value in fields.items() if name in ("q11", "v2_m_s", "M2_kNm")}
+    return config_overrides, ClosedLoopPoint(controller, **numbers), fields.get("rom", "")
+
+
+def disturbance_points(control: ControlConfig, controllers: Sequence[str]) -> list[ClosedLoopPoint]:
+    """Figs. 9–10: every q11(0) amplitude x controller (controller-major order)."""
+    return [ClosedLoopPoint(name, q11=q11) for name in controllers for q11 in control.q11_amplitudes]
+
+
+def stability_points(control: ControlConfig, controllers: Sequence[str]) -> list[ClosedLoopPoint]:
+    """Fig. 11: the (M2 row, v2 column) grid x controller (controller-major, then row-major order)."""
+    return [
+        ClosedLoopPoint(name, v2_m_s=v2, M2_kNm=m2)
+        for name in controllers
+        for m2 in control.M2_amplitudes_kNm
+        for v2 in control.v2_amplitudes_m_s
+    ]
+
+
+# ---------------------------------------------------------------------------------------------- one run
+@dataclass(frozen=True, eq=False)
+class ClosedLoopCase:
+    """What every run of a campaign shares: the perturbation model at trim, the MPC's ROM, the full linear model
+    (S_A (N_q, N_q), S_B (N_q, 6), S_C (10, N_q)) and the control settings."""
+
+    perturbation: PerturbationModel
+    rom: QuadraticROM
+    S_A: FloatArray
+    S_B: FloatArray
+    S_C: FloatArray
+    control: ControlConfig
+
+    def run(self, point: ClosedLoopPoint) -> ClosedLoopResult:
+        """Full nonlinear plant under the point's controller (:func:`closed_loop`)."""
+        c = self.control
+        q0 = point.initial_state(self.perturbation, self.S_A)
+        return closed_loop(
+            self.perturbation, self.rom, q0, point.controller,  # type: ignore[arg-type]
+            duration=c.duration_s, dt=c.dt_s, H=c.horizon_steps, weights=mpc_weights(c), integrator=plant_integrator(c),
+        )
+
+    def run_linear_system(self, point: ClosedLoopPoint) -> ClosedLoopResult:
+        """Linear plant under the linear MPC from the point's initial condition (:func:`linear_closed_loop`)."""
+        c = self.control
+        q0 = point.initial_state(self.perturbation, self.S_A)
+        return linear_closed_loop(
+            self.S_A, self.S_B, self.S_C, self.rom, q0, c.duration_s, c.dt_s, c.horizon_steps, mpc_weights(c)
+        )
+
+
+def run_record(result: ClosedLoopResult) -> dict[str, Any]:
+    """JSON-able record of one run (the per-point cache content)."""
+    return {
+        "controller": result.controller,
+        "status": result.status,
+        "stable": is_stable(result),
+        "t": result.t.tolist(),
+        "outputs": result.outputs.tolist(),
+        "inputs": result.inputs.tolist(),
+        "n_rhs": int(result.n_rhs),
+        "wall_time_s": float(result.wall_time_s),
+    }
+
+
+@functools.lru_cache(maxsize=2)
+def _case_in_worker(config_path: str, overrides: tuple[str, ...], out_dir: str, rom_digest: str) -> ClosedLoopCase:
+    """The campaign case rebuilt in a sweep worker from the cached stages (once per process and rom.h5)."""
+    from vfapipe.config.loader import load_config
+    from vfapipe.pipeline import stage_reduce
+
+    cfg = load_config(config_path, list(overrides))
+    _, _, perturbation, result = stage_reduce(cfg, Path(out_dir), log=lambda message: None)
+    return case_from_artefact(perturbation, result.artefact, cfg.control)
+
+
+def case_from_artefact(perturbation: PerturbationModel, rom_artefact, control: ControlConfig) -> ClosedLoopCase:
+    """ClosedLoopCase from the perturbation model and the ``rom.h5`` artefact (full linear model and ROMs)."""
+    from vfapipe.pipeline import rom_from_artefact
+
+    return ClosedLoopCase(
+        perturbation=perturbation,
+        rom=rom_from_artefact(rom_artefact, control.rom_size),
+        S_A=rom_artefact["S_A"],
+        S_B=rom_artefact["S_B"],
+        S_C=rom_artefact["S_C"],
+        control=control,
+    )
+
+
+def closed_loop_point(config_path: str, overrides: list[str], out_dir: str) -> dict[str, Any]:
+    """Sweep worker: one closed-loop run from a config path and its override list with point tokens."""
+    from threadpoolctl import threadpool_limits
+
+    config_overrides, point, rom_digest = split_point_tokens(overrides)
+    with threadpool_limits(1, "blas"):
+        case = _case_in_worker(config_path, tuple(config_overrides), out_dir, rom_digest)
+        result = case.run(point)
+    record = run_record(result)
+    sys.stderr.write(
+        f"closed loop {' '.join(point.tokens())}: {result.status}, {'stable' if record['stable'] else 'unstable'},"
+        f" {result.wall_time_s:.0f} s\n"
+    )
+    return record
+
+
+def run_points(
+    config_path: str | Path,
+    overrides: Sequence[str],
+    out_dir: Path,
+    points: Sequence[ClosedLoopPoint],
+    sweep_dir: Path,
+    n_jobs: int = 2,
+    backend: str | None = None,
+    force: bool = False,
+    log: Log = print,
+) -> tuple[list[dict[str, Any]], int]:
+    """Records of every point (cached ones read back, the others run in parallel) and the number computed.
+
+    The point overrides are ``[*overrides, @rom=<rom.h5 content digest>, *point.tokens()]``; ``force`` discards
+    the cached records of these points first.
+    """
+    from vfapipe.io.artefacts import read_content_digest
+    from vfapipe.trim.sweep import point_key, run_sweep
+
+    rom_token = f"{POINT_PREFIX}rom={read_content_digest(out_dir / 'rom.h5')}"
+    point_overrides = [[*overrides, rom_token, *point.tokens()] for point in points]
+    cached_files = [sweep_dir / f"{point_key(str(config_path), p)}.json" for p in point_overrides]
+    if force:
+        for path in cached_files:
+            path.unlink(missing_ok=True)
+    n_cached = sum(path.exists() for path in cached_files)
+    log(f"closed loop: {len(points)} runs, {n_cached} cached, {len(points) - n_cached} to compute on {n_jobs} workers")
+    worker = functools.partial(closed_loop_point, out_dir=str(out_dir))
+    records = run_sweep(worker, config_path, point_overrides, sweep_dir, n_jobs, backend=backend)
+    return records, len(points) - n_cached
+
+
+# ---------------------------------------------------------------------------------------------- assembly
+def padded(records: Sequence[dict[str, Any]], name: str, n_samples: int, width: int) -> FloatArray:
+    """(len(records), n_samples, width) array of the records' ``name`` histories, NaN after a divergence."""
+    stacked = np.full((len(records), n_samples, width), np.nan)
+    for k, record in enumerate(records):
+        values = np.asarray(record[name], dtype=float).reshape(-1, width)
+        stacked[k, : values.shape[0]] = values
+    return stacked
+
+
+def input_ranges(inputs: FloatArray, input_names: Sequence[str]) -> dict[str, list[float]]:
+    """{"delta_s_deg": [min, max], ..., "F_s_N": [min, max], ...} of an (T, 6) input history (NaN-safe);
+    flap channels in deg, thrust channels in N per engine (Table 2, increments w.r.t. trim)."""
+    ranges = {}
+    for k, name in enumerate(input_names):
+        values = inputs[:, k]
+        values = values[np.isfinite(values)]
+        scale, unit = (1.0, "N") if name.startswith("F_") else (np.degrees(1.0), "deg")
+        ranges[f"{name}_{unit}"] = [float(scale * values.min()), float(scale * values.max())] if values.size else [None, None]
+    return ranges
+
+
+def output_peaks(outputs: FloatArray) -> dict[str, float | None]:
+    """Peak |y| of the Fig. 9 outputs of an (T, 10) history: v2, v3 [m/s], psi1 [rad], M2 [kNm]."""
+    units = {"v2": "m_s", "v3": "m_s", "psi1": "rad", "M2": "kNm"}
+    peaks = {}
+    for name in RESPONSE_OUTPUTS:
+        values = np.abs(outputs[:, OUTPUT_NAMES.index(name)])
+        values = values[np.isfinite(values)]
+        peaks[f"{name}_{units[name]}"] = float(values.max()) if values.size else None
+    return peaks
+
+
+def disturbance_artefact(
+    case: ClosedLoopCase, controllers: Sequence[str], records: Sequence[dict[str, Any]]
+) -> tuple[dict[str, Dataset], dict[str, Any]]:
+    """(datasets, attrs) of ``closed_loop/disturbance.h5`` from the records in :func:`disturbance_points` order,
+    plus the linear-system reference runs (computed here: exact ZOH steps, ~0.1 s each)."""
+    control = case.control
+    amplitudes = list(control.q11_amplitudes)
+    n_samples = int(round(control.duration_s / control.dt_s)) + 1
+    input_names = list(case.perturbation.input_names)
+    reference = [run_record(case.run_linear_system(ClosedLoopPoint("linear", q11=q11))) for q11 in amplitudes]
+    runs = {name: list(records[k * len(amplitudes) : (k + 1) * len(amplitudes)]) for k, name in enumerate(controllers)}
+    runs[LINEAR_SYSTEM] = reference
+    datasets: dict[str, Dataset] = {
+        "t": Dataset(control.dt_s * np.arange(n_samples), "s", "(T,) sample times t_k = k dt"),
+        "q11_amplitudes": Dataset(np.array(amplitudes), "", "(A,) phugoid amplitudes q11(0); v2(0) = 0.6 q11(0) m/s"),
+    }
+    summary: dict[str, list[dict[str, Any]]] = {}
+    for name, group in runs.items():
+        outputs = padded(group, "outputs", n_samples, len(OUTPUT_NAMES))
+        inputs = padded(group, "inputs", n_samples, len(input_names))
+        doc = "linear plant + linear MPC" if name == LINEAR_SYSTEM else f"full nonlinear plant, {name} MPC"
+        datasets[f"{name}/outputs"] = Dataset(outputs, "Table 3 units", f"(A, T, 10) outputs, {doc}; NaN after divergence")
+        datasets[f"{name}/inputs"] = Dataset(inputs, "Table 2 units", f"(A, T, 6) input increments (rad, N), {doc}")
+        datasets[f"{name}/stable"] = Dataset(np.array([r["stable"] for r in group]), "", "(A,) is_stable of each run")
+        scale = np.array([1.0 if n.startswith("F_") else np.degrees(1.0) for n in input_names])
+        datasets[f"{name}/input_peaks"] = Dataset(
+            scale * np.nanmax(np.abs(inputs), axis=1), "deg | N", "(A, 6) peak |input|: deg for flaps, N for thrust"
+        )
+        summary[name] = [
+            {
+                "q11": q11,
+                "v2_0_m_s": float(record["outputs"][0][V2]) if record["outputs"] else None,
+                "status": record["status"],
+                "stable": bool(record["stable"]),
+                "final_time_s": float(record["t"][-1]) if record["t"] else 0.0,
+                **{key: value for key, value in input_ranges(inputs[k], input_names).items()
+                   if key.rsplit("_", 1)[0] in LONGITUDINAL_INPUTS},
+                "peak_abs": output_peaks(outputs[k]),
+            }
+            for k, (q11, record) in enumerate(zip(amplitudes, group, strict=True))
+        ]
+    attrs = {
+        "controllers": list(runs),
+        "output_names": list(OUTPUT_NAMES),
+        "input_names": input_names,
+        "status": {name: [r["status"] for r in group] for name, group in runs.items()},
+        "summary": summary,
+        "wall_time_s": {name: [r["wall_time_s"] for r in group] for name, group in runs.items()},
+    }
+    return datasets, attrs
+
+
+def largest_stable_v2(stable: NDArray[np.bool_], v2_amplitudes: Sequence[float]) -> list[float | None]:
+    """Per M2 row of the (n_M2, n_v2) stable map: the largest grid v2(0) whose run is stable (None: none)."""
+    values = np.asarray(v2_amplitudes, dtype=float)
+    return [float(values[row].max()) if row.any() else None for row in np.asarray(stable, dtype=bool)]
+
+
+def stability_artefact(
+    control: ControlConfig, controllers: Sequence[str], records: Sequence[dict[str, Any]], input_names: Sequence[str]
+) -> tuple[dict[str, Dataset], dict[str, Any]]:
+    """(datasets, attrs) of ``closed_loop/stability_regions.h5`` from the records in :func:`stability_points`
+    order: stable maps (n_M2, n_v2) per controller, v2 and M2 histories, peak |flap| [deg] and |thrust| [N]
+    commands, and the largest stable v2 per row."""
+    v2_grid, m2_grid = list(control.v2_amplitudes_m_s), list(control.M2_amplitudes_kNm)
+    shape = (len(m2_grid), len(v2_grid))
+    n_points = shape[0] * shape[1]
+    n_samples = int(round(control.duration_s / control.dt_s)) + 1
+    datasets: dict[str, Dataset] = {
+        "t": Dataset(control.dt_s * np.arange(n_samples), "s", "(T,) sample times"),
+        "v2_amplitudes_m_s": Dataset(np.array(v2_grid), "m/s", "(n_v2,) initial forward-velocity changes v2(0)"),
+        "M2_amplitudes_kNm": Dataset(np.array(m2_grid), "kNm", "(n_M2,) initial root-bending-moment changes M2(0)"),
+    }
+    flap_channels = [k for k, name in enumerate(input_names) if not name.startswith("F_")]
+    thrust_channels = [k for k, name in enumerate(input_names) if name.startswith("F_")]
+    stable_maps, status_maps, boundaries, flap_peaks, thrust_peaks = {}, {}, {}, {}, {}
+    for k, name in enumerate(controllers):
+        group = records[k * n_points : (k + 1) * n_points]
+        outputs = padded(group, "outputs", n_samples, len(OUTPUT_NAMES))
+        stable = np.array([r["stable"] for r in group], dtype=bool).reshape(shape)
+        datasets[f"{name}/stable"] = Dataset(stable, "", "(n_M2, n_v2) is_stable of each run (Fig. 11)")
+        datasets[f"{name}/v2"] = Dataset(outputs[:, :, V2].reshape(*shape, n_samples), "m/s", "(n_M2, n_v2, T) v2")
+        datasets[f"{name}/M2"] = Dataset(outputs[:, :, M2].reshape(*shape, n_samples), "kNm", "(n_M2, n_v2, T) M2")
+        inputs = np.abs(padded(group, "inputs", n_samples, len(input_names)))
+        flap_peak = np.degrees(np.nanmax(inputs[:, :, flap_channels], axis=(1, 2))).reshape(shape)
+        thrust_peak = np.nanmax(inputs[:, :, thrust_channels], axis=(1, 2)).reshape(shape)
+        datasets[f"{name}/peak_flap_deg"] = Dataset(flap_peak, "deg", "(n_M2, n_v2) peak |flap channel command|")
+        datasets[f"{name}/peak_thrust_N"] = Dataset(thrust_peak, "N", "(n_M2, n_v2) peak |thrust channel command|")
+        flap_peaks[name], thrust_peaks[name] = flap_peak.tolist(), thrust_peak.tolist()
+        stable_maps[name] = stable.tolist()
+        status_maps[name] = np.array([r["status"] for r in group]).reshape(shape).tolist()
+        boundaries[name] = largest_stable_v2(stable, v2_grid)
+    attrs = {
+        "controllers": list(controllers),
+        "stable": stable_maps,
+        "status": status_maps,
+        "largest_stable_v2_m_s": boundaries,
+        "peak_flap_deg": flap_peaks,
+        "peak_thrust_N": thrust_peaks,
+    }
+    return datasets, attrs
