@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import functools
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -353,6 +354,11 @@ def disturbance_artefact(
     return datasets, attrs
 
 
+def _finite_or_none(values: FloatArray) -> list:
+    """Nested lists of ``values`` with NaN (a run without samples) as None, for JSON."""
+    return np.where(np.isfinite(values), values, None).tolist()
+
+
 def largest_stable_v2(stable: NDArray[np.bool_], v2_amplitudes: Sequence[float]) -> list[float | None]:
     """Per M2 row of the (n_M2, n_v2) stable map: the largest grid v2(0) whose run is stable (None: none)."""
     values = np.asarray(v2_amplitudes, dtype=float)
@@ -385,11 +391,13 @@ def stability_artefact(
         datasets[f"{name}/v2"] = Dataset(outputs[:, :, V2].reshape(*shape, n_samples), "m/s", "(n_M2, n_v2, T) v2")
         datasets[f"{name}/M2"] = Dataset(outputs[:, :, M2].reshape(*shape, n_samples), "kNm", "(n_M2, n_v2, T) M2")
         inputs = np.abs(padded(group, "inputs", n_samples, len(input_names)))
-        flap_peak = np.degrees(np.nanmax(inputs[:, :, flap_channels], axis=(1, 2))).reshape(shape)
-        thrust_peak = np.nanmax(inputs[:, :, thrust_channels], axis=(1, 2)).reshape(shape)
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN: a run that failed at t = 0
+            flap_peak = np.degrees(np.nanmax(inputs[:, :, flap_channels], axis=(1, 2))).reshape(shape)
+            thrust_peak = np.nanmax(inputs[:, :, thrust_channels], axis=(1, 2)).reshape(shape)
         datasets[f"{name}/peak_flap_deg"] = Dataset(flap_peak, "deg", "(n_M2, n_v2) peak |flap channel command|")
         datasets[f"{name}/peak_thrust_N"] = Dataset(thrust_peak, "N", "(n_M2, n_v2) peak |thrust channel command|")
-        flap_peaks[name], thrust_peaks[name] = flap_peak.tolist(), thrust_peak.tolist()
+        flap_peaks[name], thrust_peaks[name] = _finite_or_none(flap_peak), _finite_or_none(thrust_peak)
         stable_maps[name] = stable.tolist()
         status_maps[name] = np.array([r["status"] for r in group]).reshape(shape).tolist()
         boundaries[name] = largest_stable_v2(stable, v2_grid)
