@@ -691,8 +691,12 @@ def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_
         name = f"response_{channel}_{np.rad2deg(amplitude) if channel.startswith('delta') else amplitude:.3g}.png"
         written.append(plot_responses(arts, figures / name, channels))
     sweep_file = out_dir / "stability.json"
-    if sweep_file.exists():
-        sweep = json.loads(sweep_file.read_text())
+    try:
+        sweep = json.loads(sweep_file.read_text()) if sweep_file.exists() else {}
+    except (OSError, json.JSONDecodeError):
+        _log(f"report: {sweep_file} is not a `vfa stability` result, skipping the stability figure")
+        sweep = {}
+    if isinstance(sweep, dict) and sweep:
         if "sweep" in sweep and "phugoid" in sweep:
             written.append(plot_stability_sweep(sweep, figures / f"stability_{sweep['sweep']}.png"))
         elif "max_oscillatory_growth_1_s" in sweep:
