@@ -273,7 +273,7 @@ def rom_from_artefact(artefact: Artefact, size: int):
     g = f"rom_{size}"
     if f"{g}/A" not in artefact.datasets:
         raise ConfigError("--rom-size", f"no ROM of size {size} in {artefact.path}",
-                          f"use one of {artefact.attrs['rom_sizes']} or add it to reduction.sizes")
+                          f"use one of {artefact.attrs['rom_sizes']} or add a RomSpec of that size to reduction.roms")
     d = artefact.datasets
     return QuadraticROM(A_r=d[f"{g}/A"], B_r=d[f"{g}/B"], C_r=d[f"{g}/C"], Q_r=d[f"{g}/Q"], R=d[f"{g}/R"],
                         R_pinv=d[f"{g}/R_pinv"], N_r=d.get(f"{g}/N"))

@@ -56,6 +56,14 @@ def polarised_bilinear(
     return bilinear[:, 0] if single else bilinear
 
 
+def unit_scaled_columns(R_pinv: FloatArray, scale: FloatArray | None) -> tuple[FloatArray, FloatArray]:
+    """(directions (n, Ns), norms (Ns,)): the columns of ``R_pinv`` normalised to unit norm in the scaled
+    coordinates ``q / scale`` (``scale`` (n,), default ones), so polarisation steps ``h`` are relative."""
+    scale_vector = np.ones(R_pinv.shape[0]) if scale is None else np.asarray(scale, dtype=float)
+    column_norms = np.linalg.norm(R_pinv / scale_vector[:, None], axis=0)
+    return R_pinv / column_norms, column_norms
+
+
 def reduced_quadratic_tensor(
     f: StateFunction,
     R: FloatArray,
@@ -73,9 +81,7 @@ def reduced_quadratic_tensor(
     rescaled, so ``h`` is a relative perturbation size. ``batch_pairs`` pairs are evaluated per batch.
     """
     n_states = R.shape[0]
-    scale_vector = np.ones(R_pinv.shape[0]) if scale is None else np.asarray(scale, dtype=float)
-    column_norms = np.linalg.norm(R_pinv / scale_vector[:, None], axis=0)
-    directions = R_pinv / column_norms
+    directions, column_norms = unit_scaled_columns(R_pinv, scale)
     j_index, k_index = np.triu_indices(n_states)
     reduced_pairs = np.concatenate(
         [
@@ -116,11 +122,10 @@ def reduced_input_coupling_tensor(
     ``4 Ns m`` calls of ``f_qu``.
     """
     n_states = R.shape[0]
-    scale_vector = np.ones(R_pinv.shape[0]) if scale is None else np.asarray(scale, dtype=float)
-    column_norms = np.linalg.norm(R_pinv / scale_vector[:, None], axis=0)
+    directions, column_norms = unit_scaled_columns(R_pinv, scale)
     tensor = np.empty((n_states, n_states, n_inputs))
     for j in range(n_states):
-        x = h * R_pinv[:, j] / column_norms[j]
+        x = h * directions[:, j]
         for m in range(n_inputs):
             e = np.zeros(n_inputs)
             e[m] = h
