@@ -1,5 +1,5 @@
 # Patil–Hodges 72 m flying wing (seed Table 1 and Section IV.A).
-# Sources of every value: ../shared/design/references/patil_hodges_flying_wing.yaml
+# Sources of every value: tests/references/patil_hodges_flying_wing.yaml
 # (AeroBeams create_Helios model, seed Table 1).  Axes: x starboard, y forward, z up.
 name: flying_wing
 description: >

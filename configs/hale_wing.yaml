@@ -1,5 +1,5 @@
 # Patil-Hodges-Cesnik (2001) 16 m HALE wing (one half of the 32 m wing), clamped at the root, 20 km altitude.
-# Sources of every value: ../shared/design/references/phc_hale_wing.yaml (AeroBeams create_SMW and
+# Sources of every value: tests/references/phc_hale_wing.yaml (AeroBeams create_SMW and
 # Aeroelasticity.jl cantilever-stability, identical properties).  Axes: x spanwise (out), y forward, z up.
 name: hale_wing
 description: >

@@ -9,7 +9,7 @@ from vfapipe.config.schema import ModelConfig
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs"
-REFERENCES = REPO.parent / "shared" / "design" / "references"
+REFERENCES = REPO / "tests" / "references"
 
 
 def shipped(name: str, *overrides: str) -> ModelConfig:

@@ -1,6 +1,6 @@
 """`vfa stability --sweep speed=...` on the clamped HALE wing (issue 4 contract).
 
-Reference: shared/design/references/phc_hale_wing.yaml — linear flutter with the 2-state Jones lag model
+Reference: tests/references/phc_hale_wing.yaml — linear flutter with the 2-state Jones lag model
 (computed_here_jones_2state) 32.656 m/s, 22.071 rad/s; PHC2001 quoted 32.21 m/s, 22.61 rad/s; nonlinear flutter
 speed vs tip displacement (digitised PHC, deformation by a tip dead force, gravity off).
 """

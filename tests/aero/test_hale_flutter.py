@@ -1,7 +1,7 @@
 """Clamped Patil–Hodges–Cesnik HALE wing (configs/hale_wing.yaml): in-vacuo frequencies and linear flutter about
 the undeformed state, gravity off (THEORY §11 items 9–10).
 
-Reference values: /work/shared/design/references/phc_hale_wing.yaml —
+Reference values: tests/references/phc_hale_wing.yaml —
 * results.natural_frequencies_rad_s.computed_here_exact (uniform Euler–Bernoulli / St-Venant cantilever):
   flap_1 2.2428, flap_2 14.0555, torsion_1 31.0456, chord_1 31.7183 rad/s;
 * results.linear_flutter.computed_here_jones_2state (R.T. Jones approximation of C(k), full Theodorsen loads

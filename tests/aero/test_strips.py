@@ -1,7 +1,7 @@
 """Tests of strip-theory aerodynamics in intrinsic velocities (vfapipe.aero.strips; THEORY §4, seed eq. (9)).
 
 References: thin-aerofoil steady lift ½ρV²c c_l; Wagner indicial lift 2πα φ(s) and Theodorsen's C(k)
-(/work/shared/design/references/unsteady_aero_functions.yaml, wagner_function.phi_RT_jones and
+(tests/references/unsteady_aero_functions.yaml, wagner_function.phi_RT_jones and
 jones_C_approximation_table); Theodorsen's velocity-level non-circulatory terms L = πρb²Uα̇ at mid-chord and
 M_EA = −πρb³U(½ − a_h)α̇ (Theodorsen 1935, NACA Report 496; Bisplinghoff, Ashley & Halfman §5-6).
 """

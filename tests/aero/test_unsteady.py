@@ -1,6 +1,6 @@
 """Tests of the Theodorsen/Wagner functions (vfapipe.aero.unsteady; THEORY §4.3).
 
-Reference values: /work/shared/design/references/unsteady_aero_functions.yaml (theodorsen_table,
+Reference values: tests/references/unsteady_aero_functions.yaml (theodorsen_table,
 jones_C_approximation_table, wagner_function), trust 'computed_here_exact'; textbook spot checks
 k = 0.1: F = 0.8319, G = −0.1723 and k = 0.5: F = 0.5979, G = −0.1507 (Bisplinghoff, Ashley & Halfman tables).
 """

@@ -3,7 +3,7 @@
 References: Euler–Bernoulli cantilever bending  omega = beta^2 sqrt(EI / (m L^4)) with
 beta_1 L = 1.875104068711961, beta_2 L = 4.694091132974175; St-Venant torsion of a clamped-free
 rod omega_1 = (pi / 2L) sqrt(GJ / I11).  Flying-wing masses: Patil–Hodges definition in
-shared/design/references/patil_hodges_flying_wing.yaml (725.75 kg empty, 952.55 kg with 500 lb).
+tests/references/patil_hodges_flying_wing.yaml (725.75 kg empty, 952.55 kg with 500 lb).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Large static deflections of the clamped cantilever (issue 3 verification).
 
-References (shared/design/references/):
+References (tests/references/):
   cantilever_tip_dead_load_elastica.yaml  — Mattiasson (1981) elastica, exact shooting values;
   cantilever_tip_follower_load.yaml       — follower tip force, exact shooting values.
 Both are for an inextensible, shear-rigid beam; the shipped cantilever has EA L^2/EI = 1e7.

@@ -1,6 +1,6 @@
 """Trim of the Patil–Hodges flying wing vs the published curves (issue 4).
 
-Reference: shared/design/references/patil_hodges_flying_wing.yaml — Patil & Hodges (2006) trim curves
+Reference: tests/references/patil_hodges_flying_wing.yaml — Patil & Hodges (2006) trim curves
 digitised by the AeroBeams authors (trust: digitised_from_figure), flexible and rigid, and the thrust
 per motor (37 N, coarse) / profile-drag estimate 37.35 N.  Tolerances follow the file's suggested checks.
 """
