@@ -35,4 +35,6 @@ loads:
 flight:
   gravity: 0.0
 modes:
-  n_modes: 60
+  # 70 modes: the first axial modes are modes 61-62; with 60 the elastica at PL^2/EI = 10 is 12 % off
+  # (issue 9), with 70 it matches to 1e-4 (tests/structure/test_convergence.py)
+  n_modes: 70

@@ -207,6 +207,7 @@ def static_cmd(
     console.print(_table(f"{cfg.name}: static solution", rows))
     keys = ("converged", "iterations", "residual", "displacements_m", "rotations_rad")
     payload = {k: a[k] for k in keys} | {"n_modes": int(model.modes.n_modes)}
+    payload["warnings"] = _warn(a.get("warnings", []))
     _emit_json(payload | {"artefact": str(result.artefact.path), "recomputed": result.recomputed}, json_)
     if not a["converged"]:
         sys.stderr.write("numerical failure: the static solution did not converge (see the residual history)\n")
@@ -235,6 +236,13 @@ def vibrate_cmd(
     console.print(_table(f"{cfg.name}: free vibration", rows))
     payload = dict(a) | {"artefact": str(result.artefact.path), "recomputed": result.recomputed}
     _emit_json(payload | {"wall_time_s": time.perf_counter() - start}, json_)
+
+
+def _warn(warnings: list[str]) -> list[str]:
+    """Print each warning to stderr (one line each) and return the list for the JSON ``warnings`` field."""
+    for text in warnings:
+        sys.stderr.write(f"warning: {text}\n")
+    return list(warnings)
 
 
 def _stage_rows(result, start: float) -> list[tuple[str, str]]:
@@ -270,6 +278,7 @@ def trim_cmd(
     console.print(_table(f"{cfg.name}: trim", rows))
     keys = ("alpha_deg", "flap_deg", "thrust_per_engine_N", "tip_deflection_m", "residual", "payload_kg", "mass_kg")
     payload = {k: a[k] for k in keys} | {"power_W": power, "iterations": a["iterations"]}
+    payload |= {"n_modes": a.get("n_modes"), "warnings": _warn(a.get("warnings", []))}
     _emit_json(payload | {"artefact": str(result.artefact.path), "recomputed": result.recomputed}, json_)
 
 
@@ -324,6 +333,7 @@ def _clamped_stability(cfg, out_dir: Path, sweep: str | None, about: str, json_:
     from vfapipe.campaigns.flutter import flutter_sweep, state_matrix_about
     from vfapipe.io.artefacts import save_json_sidecar
     from vfapipe.pipeline import stage_modes
+    from vfapipe.structure.convergence import solution_warnings
 
     model, _ = stage_modes(cfg, out_dir, force=force, log=_log)
     system = build_aeroelastic_system(cfg, model)
@@ -355,6 +365,8 @@ def _clamped_stability(cfg, out_dir: Path, sweep: str | None, about: str, json_:
         ]
         console.print(_table(f"{cfg.name}: flutter sweep", rows))
     payload = {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in payload.items()}
+    payload["n_modes"] = int(model.modes.n_modes)
+    payload["warnings"] = _warn(solution_warnings(cfg.modes.n_modes, model, None))
     payload["wall_time_s"] = time.perf_counter() - start
     save_json_sidecar(out_dir / "stability.json", payload)
     _emit_json(payload, json_)
@@ -378,6 +390,7 @@ def _free_stability(cfg, config_path, overrides, out_dir, sweep, json_, force, j
         rows = [(f"{name} [1/s]", f"{re:+.4f} {im:+.4f}i") for name, (re, im) in payload["flight_modes"].items()]
         rows.append(("largest real part [1/s]", f"{payload['max_real_part']:.4g}"))
         console.print(_table(f"{cfg.name}: flight modes at trim", rows))
+        _warn(payload["warnings"])
     else:
         name, values = _parse_sweep(sweep)
         if name not in SWEEP_KEYS:
@@ -402,6 +415,9 @@ def _free_stability(cfg, config_path, overrides, out_dir, sweep, json_, force, j
             "points": results,
             "phugoid": [r["flight_modes"].get("phugoid") for r in results],
             f"phugoid_unstable_above_{name}": onset,
+            "n_modes": results[0].get("n_modes") if results else None,
+            "warnings": _warn([f"{name} = {v:g}: {w}" for v, r in zip(values, results, strict=True)
+                               for w in r.get("warnings", [])]),
         }
         rows = [(f"{name} = {v:g}", f"phugoid {p[0]:+.4f} {p[1]:+.4f}i") for v, p in zip(values, payload["phugoid"], strict=True)]
         rows.append((f"phugoid unstable above {name}", "never" if onset is None else f"{onset:.2f}"))

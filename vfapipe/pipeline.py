@@ -119,11 +119,13 @@ def _structural_case(
 
 def stage_static(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):
     """Nonlinear static solution (``static.h5``); key figures in the artefact attributes."""
-    from vfapipe.structure.cases import run_static, static_datasets
+    from vfapipe.structure.cases import run_static, static_datasets, static_warnings
 
     def compute(model: StructuralModel):
         case = run_static(cfg, model, log=log)
         attrs = {
+            "n_modes": int(model.modes.n_modes),
+            "warnings": static_warnings(cfg, model, case),
             "converged": bool(case.solution.converged),
             "iterations": int(case.solution.iterations),
             "residual": float(case.solution.residual),
@@ -161,6 +163,7 @@ TRIM_SECTIONS = ("structure", "masses", "loads", "engines", "flight", "inputs", 
 def stage_trim(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):
     """Straight level trim (``trim.h5``): trim state, controls, deformed shape, power balance."""
     from vfapipe.aero.model import build_aeroelastic_system
+    from vfapipe.structure.convergence import aeroelastic_load_path, solution_warnings
     from vfapipe.trim.solver import solve_trim, trim_summary
 
     def compute(model: StructuralModel):
@@ -173,6 +176,11 @@ def stage_trim(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = 
             "history": result.history,
             "flap_names": list(system.flap_names),
             "engine_names": list(system.engines.names),
+            "n_modes": int(model.modes.n_modes),
+            "warnings": solution_warnings(
+                cfg.modes.n_modes, model,
+                aeroelastic_load_path(model, system, result.trim.state, result.trim.flaps, result.trim.thrust),
+            ),
         }
         datasets = {
             "state": Dataset(result.trim.state, "SI", "full aeroelastic state [q1 | q2 | quat | r0 | lambda] at trim"),

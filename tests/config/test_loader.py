@@ -130,7 +130,7 @@ def test_cantilever_loads_with_its_values() -> None:
     assert section.inertia_per_length == [0.1, 0.0, 0.0]
     assert cfg.structure.boundary == BoundaryConfig(kind="clamped", node="root")
     assert cfg.loads[0].kind == "dead" and cfg.loads[0].force_N == [0.0, 0.0, 0.0]
-    assert cfg.modes.n_modes == 60
+    assert cfg.modes.n_modes == 70
     assert cfg.flight.air_density == 1.225  # schema default, not in the file
     assert cfg.masses == {} and cfg.inputs == {}
 
@@ -566,7 +566,7 @@ def test_free_structure_needs_flexible_segment() -> None:
 def test_config_section_dict_is_json_and_tracks_changes() -> None:
     cfg = load_config(CANTILEVER)
     plain = config_section_dict(cfg, "structure", "modes")
-    assert list(plain) == ["structure", "modes"] and plain["modes"] == {"n_modes": 60}
+    assert list(plain) == ["structure", "modes"] and plain["modes"] == {"n_modes": 70}
     assert plain["structure"]["sections"]["uniform"]["EA"] == 1.0e9
     text = json.dumps(plain, sort_keys=True)
     assert text == json.dumps(

@@ -18,6 +18,7 @@ SWEEP_KEYS = {"payload": "masses.payload.mass_kg", "speed": "flight.speed"}
 def stability_of(cfg, model, log=None) -> dict[str, Any]:
     """Trim + linearisation + flight modes of one configuration (JSON-able dict)."""
     from vfapipe.aero.model import build_aeroelastic_system, input_mixing
+    from vfapipe.structure.convergence import aeroelastic_load_path, solution_warnings
     from vfapipe.trim.flight_modes import flight_mode_analysis
     from vfapipe.trim.perturbation import PerturbationModel
     from vfapipe.trim.solver import solve_trim
@@ -41,6 +42,11 @@ def stability_of(cfg, model, log=None) -> dict[str, Any]:
         "flight_modes": {name: [float(v) for v in mode.eigenvalue] for name, mode in modes.items()},
         "flight_mode_details": {name: mode.as_dict() for name, mode in modes.items()},
         "max_real_part": float(eigenvalues.real.max()),
+        "n_modes": int(model.modes.n_modes),
+        "warnings": solution_warnings(
+            cfg.modes.n_modes, model, aeroelastic_load_path(model, system, trim.trim.state, trim.trim.flaps,
+                                                            trim.trim.thrust)
+        ),
     }
 
 

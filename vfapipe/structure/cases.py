@@ -71,6 +71,15 @@ def run_static(cfg: ModelConfig, model: StructuralModel, log: Log | None = None)
     return StaticCase(solution, y, displacements, rotations, positions)
 
 
+def static_warnings(cfg: ModelConfig, model: StructuralModel, case: StaticCase) -> list[str]:
+    """Mode-count and load-path warnings of a static solution (:mod:`vfapipe.structure.convergence`)."""
+    from vfapipe.structure.convergence import solution_warnings, structural_load_path
+
+    system = system_from_config(cfg, model)
+    check = structural_load_path(model, system, case.solution.q2, np.eye(3), system.root_position)
+    return solution_warnings(cfg.modes.n_modes, model, check)
+
+
 def static_datasets(case: StaticCase) -> dict[str, Dataset]:
     return {
         "q2": Dataset(case.solution.q2, "sqrt(kg) m/s", "(N_el,) force-mode amplitudes at equilibrium"),
