@@ -327,6 +327,19 @@ def stability_cmd(
         _free_stability(cfg, config, set_ or [], out_dir, sweep, json_, force, jobs, dask_scheduler)
 
 
+def _bracketed(speed: float, bracket: str | None, values: np.ndarray) -> str:
+    """Table text of a flutter/divergence onset: the speed, or where it lies relative to the sweep."""
+    if bracket == "below_range":
+        return f"below range (unstable at {values[0]:g})"
+    if bracket == "above_range":
+        return f"above range (stable to {values[-1]:g})"
+    return f"{speed:.4f}"
+
+
+def _finite_or_none(values: np.ndarray) -> list[float | None]:
+    return [float(v) if np.isfinite(v) else None for v in values]
+
+
 def _clamped_stability(cfg, out_dir: Path, sweep: str | None, about: str, json_: bool, force: bool) -> None:
     from vfapipe.aero.model import build_aeroelastic_system
     from vfapipe.aero.stability import eigen_analysis
@@ -352,15 +365,20 @@ def _clamped_stability(cfg, out_dir: Path, sweep: str | None, about: str, json_:
         payload = {
             "flutter_speed_m_s": result.flutter_speed,
             "flutter_frequency_rad_s": result.flutter_frequency,
+            "flutter_bracket": result.flutter_bracket,
             "divergence_speed_m_s": result.divergence_speed,
+            "divergence_bracket": result.divergence_bracket,
             "about": about,
             "speeds_m_s": result.speeds.tolist(),
-            "max_oscillatory_growth_1_s": result.oscillatory_growth.tolist(),
+            "least_damping_ratio": _finite_or_none(result.damping_ratio),
+            "least_damped_frequency_rad_s": _finite_or_none(result.damping_frequency),
         }
         rows = [
-            ("flutter speed [m/s]", f"{result.flutter_speed:.4f}"),
-            ("flutter frequency [rad/s]", f"{result.flutter_frequency:.4f}"),
-            ("divergence speed [m/s]", f"{result.divergence_speed:.4f}"),
+            ("flutter speed [m/s]", _bracketed(result.flutter_speed, result.flutter_bracket, values)),
+            ("flutter frequency [rad/s]", _bracketed(result.flutter_frequency, result.flutter_bracket, values)),
+            ("divergence speed [m/s]", _bracketed(result.divergence_speed, result.divergence_bracket, values)),
+            ("least damping ratio, first/last",
+             f"{result.damping_ratio[0]:.4g} / {result.damping_ratio[-1]:.4g}"),
             ("linearised about", about),
         ]
         console.print(_table(f"{cfg.name}: flutter sweep", rows))
@@ -415,6 +433,8 @@ def _free_stability(cfg, config_path, overrides, out_dir, sweep, json_, force, j
             "points": results,
             "phugoid": [r["flight_modes"].get("phugoid") for r in results],
             f"phugoid_unstable_above_{name}": onset,
+            "phugoid_bracket": None if onset is not None else (
+                "below_range" if np.isfinite(phugoid[0]) and phugoid[0] >= 0.0 else "above_range"),
             "n_modes": results[0].get("n_modes") if results else None,
             "warnings": _warn([f"{name} = {v:g}: {w}" for v, r in zip(values, results, strict=True)
                                for w in r.get("warnings", [])]),
@@ -715,7 +735,7 @@ def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_
     if isinstance(sweep, dict) and sweep:
         if "sweep" in sweep and "phugoid" in sweep:
             written.append(plot_stability_sweep(sweep, figures / f"stability_{sweep['sweep']}.png"))
-        elif "max_oscillatory_growth_1_s" in sweep:
+        elif "least_damping_ratio" in sweep:
             written.append(plot_flutter_sweep(sweep, figures / "flutter_sweep.png"))
     try:
         disturbance = read_artefact(out_dir / "closed_loop" / "disturbance.h5")

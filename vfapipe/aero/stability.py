@@ -73,6 +73,8 @@ class RootFamilies:
     oscillatory_frequency: float  # |Im λ| of that root [rad/s]
     real_growth: float  # max Re λ over real roots, minus the neutral band
     eigenvalues: ComplexArray
+    least_damping_ratio: float = np.nan  # min −Re λ/|λ| over the non-neutral oscillatory roots (NaN if none)
+    least_damped_frequency: float = np.nan  # |Im λ| of that root [rad/s]
 
 
 def root_families(
@@ -89,15 +91,40 @@ def root_families(
         k = np.flatnonzero(oscillatory)[np.argmax(growth[oscillatory])]
         osc_growth, osc_freq = float(growth[k]), float(abs(lam[k].imag))
     real_growth = float(growth[~oscillatory].max()) if np.any(~oscillatory) else -np.inf
-    return RootFamilies(osc_growth, osc_freq, real_growth, lam)
+    zeta, zeta_freq = least_damped(lam, oscillatory & (np.abs(lam.real) > band))
+    return RootFamilies(osc_growth, osc_freq, real_growth, lam, zeta, zeta_freq)
+
+
+def least_damped(eigenvalues: ArrayLike, candidates: ArrayLike) -> tuple[float, float]:
+    """(ζ, |Im λ|) of the least-damped root among ``candidates`` (bool mask), ζ = −Re λ / |λ| (modal damping
+    ratio; negative when the root grows). (NaN, NaN) if there is no candidate.
+
+    Neutral roots (|Re λ| within the neutral band: modes the strip model does not damp at all, e.g. in-plane
+    bending without drag) are left out by the caller: their ζ = 0 is not an aeroelastic damping.
+    """
+    lam = np.asarray(eigenvalues, dtype=complex)
+    mask = np.asarray(candidates, dtype=bool)
+    if not np.any(mask):
+        return np.nan, np.nan
+    index = np.flatnonzero(mask)
+    zeta = -lam.real[index] / np.abs(lam[index])
+    k = int(np.argmin(zeta))
+    return float(zeta[k]), float(abs(lam[index[k]].imag))
+
+
+Bracket = Literal["below_range", "above_range"] | None
 
 
 @dataclass(frozen=True)
 class FlutterResult:
-    """Flutter and divergence onset (NaN when not found in the sweep).
+    """Flutter and divergence onset, a number only when the sweep brackets it (NaN otherwise).
 
     ``speeds`` (S,) swept speeds; ``oscillatory_growth``, ``real_growth`` (S,) largest growth rates of the two
-    root families on the sweep [1/s]; ``flutter_frequency`` |Im λ| of the crossing root [rad/s].
+    root families on the sweep [1/s] (neutral band subtracted); ``flutter_frequency`` |Im λ| of the crossing
+    root [rad/s]; ``flutter_bracket`` / ``divergence_bracket``: None when bracketed, "below_range" when the
+    first swept speed is already unstable (the onset lies below the sweep), "above_range" when the whole sweep
+    is stable; ``damping_ratio`` (S,) modal damping −Re λ/|λ| of the least-damped aeroelastic (non-neutral,
+    oscillatory) root and ``damping_frequency`` (S,) its |Im λ| [rad/s].
     """
 
     flutter_speed: float
@@ -106,6 +133,10 @@ class FlutterResult:
     speeds: FloatArray
     oscillatory_growth: FloatArray
     real_growth: FloatArray
+    flutter_bracket: Bracket = None
+    divergence_bracket: Bracket = None
+    damping_ratio: FloatArray | None = None
+    damping_frequency: FloatArray | None = None
 
 
 def _bisect_crossing(
@@ -148,22 +179,25 @@ def flutter_search(
     osc = np.array([fam.oscillatory_growth for fam in sweep])
     real = np.array([fam.real_growth for fam in sweep])
 
-    def onset(growth: FloatArray, pick: Callable[[float], float]) -> tuple[float, float]:
-        """(crossing speed, first unstable speed of the refined bracket); NaN if stable on the sweep."""
+    def onset(growth: FloatArray, pick: Callable[[float], float]) -> tuple[float, float, Bracket]:
+        """(crossing speed, first unstable speed of the refined bracket, bracket); NaN unless bracketed."""
         unstable = np.flatnonzero(growth >= 0.0)
         if unstable.size == 0:
-            return np.nan, np.nan
+            return np.nan, np.nan, "above_range"
         first = int(unstable[0])
-        if first == 0:
-            return float(speeds[0]), float(speeds[0])  # already unstable at the lowest swept speed
+        if first == 0:  # unstable at the lowest swept speed: a sweep end point is not a crossing
+            return np.nan, np.nan, "below_range"
         low, high = _bisect_crossing(pick, float(speeds[first - 1]), float(speeds[first]), tol)
-        return 0.5 * (low + high), high
+        return 0.5 * (low + high), high, None
 
-    flutter_speed, unstable_speed = onset(osc, lambda v: families(v).oscillatory_growth)
-    divergence_speed, _ = onset(real, lambda v: families(v).real_growth)
+    flutter_speed, unstable_speed, flutter_bracket = onset(osc, lambda v: families(v).oscillatory_growth)
+    divergence_speed, _, divergence_bracket = onset(real, lambda v: families(v).real_growth)
     # the critical root is the most unstable oscillatory one just above the crossing
     frequency = families(unstable_speed).oscillatory_frequency if np.isfinite(flutter_speed) else np.nan
-    return FlutterResult(flutter_speed, frequency, divergence_speed, speeds, osc, real)
+    return FlutterResult(
+        flutter_speed, frequency, divergence_speed, speeds, osc, real, flutter_bracket, divergence_bracket,
+        np.array([fam.least_damping_ratio for fam in sweep]), np.array([fam.least_damped_frequency for fam in sweep]),
+    )
 
 
 def quadratic_in_speed(

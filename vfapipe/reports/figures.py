@@ -155,15 +155,16 @@ def plot_stability_sweep(sweep: dict, path: Path) -> Path:
 
 
 def plot_flutter_sweep(sweep: dict, path: Path) -> Path:
-    """Largest oscillatory growth rate vs speed for a clamped wing, with the flutter speed marked."""
+    """Damping ratio of the least-damped aeroelastic mode vs speed for a clamped wing, flutter speed marked."""
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot(sweep["speeds_m_s"], sweep["max_oscillatory_growth_1_s"], "o-")
+    zeta = [np.nan if z is None else z for z in sweep["least_damping_ratio"]]
+    ax.plot(sweep["speeds_m_s"], zeta, "o-")
     ax.axhline(0.0, color="0.5", lw=0.8)
     if sweep.get("flutter_speed_m_s") is not None:
         ax.axvline(sweep["flutter_speed_m_s"], color="C3", ls="--", label=f"flutter {sweep['flutter_speed_m_s']:.2f} m/s")
         ax.legend()
     ax.set_xlabel("speed [m/s]")
-    ax.set_ylabel("max Re of oscillatory roots [1/s]")
+    ax.set_ylabel("least damping ratio -Re(lambda)/|lambda|")
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
