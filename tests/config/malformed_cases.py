@@ -125,6 +125,16 @@ MALFORMED_CASES: list[tuple[str, Mutation, str]] = [
         ("structure.sections.uniform.inertia_per_length=[-0.1, 0, 0]",),
         "structure.sections.uniform.inertia_per_length[0]",
     ),
+    (  # issue 9 case 4: torsional inertia below m d^2 about the reference axis
+        "inertia_below_parallel_axis",
+        ("structure.sections.uniform.cg_offset=[0, 0.5, 0]",),
+        "structure.sections.uniform.inertia_per_length",
+    ),
+    (  # issue 9 case 4: I33 = 0 with a chordwise CG offset
+        "zero_I33_with_cg_offset",
+        ("structure.sections.uniform.inertia_per_length=[1.0, 0, 0]", "structure.sections.uniform.cg_offset=[0, 0.3, 0]"),
+        "structure.sections.uniform.inertia_per_length",
+    ),
 ]
 
 

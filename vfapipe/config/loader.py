@@ -603,8 +603,18 @@ def _check_square_matrix(matrix: np.ndarray, path: str, *, definite: bool) -> No
         )
 
 
+def _check_section_inertia(section: SectionConfig, path: str) -> None:
+    """Sectional mass matrix positive semi-definite (:mod:`vfapipe.config.physical`)."""
+    from vfapipe.config.physical import section_inertia_violation
+
+    reason = section_inertia_violation(section.mass_per_length, section.inertia_per_length, section.cg_offset)
+    if reason is not None:
+        raise ConfigError(f"{path}.inertia_per_length", reason, "raise the inertia or check cg_offset")
+
+
 def _check_section(section: SectionConfig, path: str) -> None:
-    """Six constants or exactly one SPD 6x6 matrix (SectionConfig docstring)."""
+    """Six constants or exactly one SPD 6x6 matrix (SectionConfig docstring); admissible inertia."""
+    _check_section_inertia(section, path)
     given = [name for name in SECTION_CONSTANTS if getattr(section, name) is not None]
     matrices = [name for name in SECTION_MATRICES if getattr(section, name) is not None]
     if len(matrices) == 2:
