@@ -153,6 +153,14 @@ inputs:
   F_a:       # antisymmetric thrust (right engines more thrust)
     unit: N
     engines: {engine_left_outer: -1.0, engine_left_inner: -1.0, engine_right_inner: 1.0, engine_right_outer: 1.0}
+aerodynamics:
+  # The seed's strip model, eq. (9a): velocity-level non-circulatory terms, Jones' 2-state lag (eq. (9b)) and no
+  # q1-dot (apparent-mass) term, so the paper case turns the physically complete default (apparent mass on) off.
+  # Its effect here is small: at 12.2 m/s the flight-dynamics and first bending modes are far below the
+  # frequencies where the apparent mass (pi rho b^2, ~4 % of the wing mass) matters.
+  noncirculatory: true
+  apparent_mass: false
+  model: jones
 flight:
   speed: 12.2
   air_density: 1.225

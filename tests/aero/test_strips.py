@@ -75,8 +75,12 @@ def steady_lag_states(strips: StripSet, w: np.ndarray, speed: float) -> np.ndarr
     return w[:, None] * strips.semichord[:, None] / (BETA[None, :] * speed)
 
 
+PER_MODEL = ("lag_amplitude", "lag_decay")  # lag-model coefficients are shared by all strips
+
+
 def subset(strips: StripSet, index: np.ndarray) -> StripSet:
-    return StripSet(**{f.name: getattr(strips, f.name)[index] for f in dataclasses.fields(StripSet)})
+    return StripSet(**{f.name: getattr(strips, f.name) if f.name in PER_MODEL else getattr(strips, f.name)[index]
+                       for f in dataclasses.fields(StripSet)})
 
 
 # --------------------------------------------------------------------------------------------------------------

@@ -135,6 +135,9 @@ MALFORMED_CASES: list[tuple[str, Mutation, str]] = [
         ("structure.sections.uniform.inertia_per_length=[1.0, 0, 0]", "structure.sections.uniform.cg_offset=[0, 0.3, 0]"),
         "structure.sections.uniform.inertia_per_length",
     ),
+    ("jones_with_more_lag_states", ("aerodynamics.lag_states=4",), "aerodynamics.lag_states"),
+    ("unknown_lag_model", ("aerodynamics.model=peters",), "aerodynamics.model"),
+    ("too_many_lag_states", ("aerodynamics.model=rational", "aerodynamics.lag_states=12"), "aerodynamics.lag_states"),
 ]
 
 

@@ -33,7 +33,7 @@ from vfapipe.aero.strips import (
     generalised_aero_forces,
     make_strip_set,
 )
-from vfapipe.aero.unsteady import jones_coefficients
+from vfapipe.aero.unsteady import lag_coefficients
 from vfapipe.config.schema import ModelConfig
 from vfapipe.structure.couplings import ModalBasis
 from vfapipe.structure.dynamics import PointLoads, StructuralSystem, build_structural_system
@@ -79,12 +79,13 @@ def strips_from_config(cfg: ModelConfig, mesh: BeamMesh) -> tuple[StripSet, list
         raise ValueError("the configuration has no segment with an aero section")
     merged = {key: np.concatenate([seg[key] for seg in per_segment]) for key in per_segment[0]}
     normal_kind = [str(kind) for kind in merged.pop("normal_kind")]
-    return make_strip_set(mesh.elem_frame, normal_kind=normal_kind, **merged), flap_names
+    lag = lag_coefficients(cfg.aerodynamics.model, cfg.aerodynamics.n_lag)
+    return make_strip_set(mesh.elem_frame, normal_kind=normal_kind, lag=lag, **merged), flap_names
 
 
 def steady_lag_states(strips: StripSet, w: ArrayLike, V_inf: float) -> FloatArray:
-    """Steady Jones lag states λ_k = w b/(β_k V∞), shape (Ns, 2), which give w_eff = w (THEORY §4.3)."""
-    _, beta = jones_coefficients()
+    """Steady lag states λ_k = w b/(β_k V∞), shape (Ns, n_lag), which give w_eff = w (THEORY §4.3)."""
+    beta = strips.lag_decay
     return np.asarray(w, dtype=float)[:, None] * strips.semichord[:, None] / (beta * V_inf)
 
 
@@ -221,7 +222,7 @@ class AeroelasticSystem:
     @property
     def lag(self) -> slice:
         """Slice of the lag states λ (2 Ns) in the full state."""
-        return slice(self.n_structural, self.n_structural + 2 * self.strips.n_strips)
+        return slice(self.n_structural, self.n_structural + self.strips.n_lag * self.strips.n_strips)
 
     @property
     def size(self) -> int:
@@ -276,10 +277,10 @@ class AeroelasticSystem:
         )
 
     def strip_loads(self, y: ArrayLike, flaps: ArrayLike, gust: ArrayLike | None = None) -> AeroLoads:
-        """Strip loads (f, m) (Ns, 3) and lag rates (Ns, 2) at state y (THEORY §4.4)."""
+        """Strip loads (f, m) (Ns, 3) and lag rates (Ns, n_lag) at state y (THEORY §4.4)."""
         y = np.asarray(y, dtype=float)
         q1, q2, t0, r0 = self.structure.split(y[: self.n_structural])
-        lam = y[self.lag].reshape(-1, 2)
+        lam = y[self.lag].reshape(-1, self.strips.n_lag)
         return self._aero(q1, q2, lam, self.structure.shape(q2, t0, r0), flaps, gust)
 
     def aero_forces(self, y: ArrayLike, flaps: ArrayLike, gust: ArrayLike | None = None) -> FloatArray:
@@ -302,7 +303,7 @@ class AeroelasticSystem:
         ``load_factor`` scales gravity and the static point loads (not aero or thrust).
         """
         y = np.asarray(y, dtype=float)
-        lam = y[self.lag].reshape(-1, 2)
+        lam = y[self.lag].reshape(-1, self.strips.n_lag)
         thrust_modal = self.thrust_forces @ np.asarray(thrust, dtype=float).reshape(-1)
         lag_rate: list[FloatArray] = []
 

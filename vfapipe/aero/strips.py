@@ -24,7 +24,7 @@ Sign conventions (all of this module):
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -48,7 +48,10 @@ class StripSet:
     ``elastic_axis``, ``aero_centre`` (Ns,): chord fractions from the LE; ``cl_alpha`` [1/rad], ``cl0``,
     ``cd0``, ``cm0`` (c_m0 > 0 nose up), ``cl_delta``, ``cm_delta`` [1/rad] (Ns,); ``flap`` (Ns,) int: index
     into the flap-deflection vector, −1 = no flap; ``tangent`` t, ``normal`` n, ``pitch_axis`` a = t × n
-    (Ns, 3): orthonormal, orthogonal to the beam axis e1, in local element components.
+    (Ns, 3): orthonormal, orthogonal to the beam axis e1, in local element components. ``lag_amplitude`` A_k
+    and ``lag_decay`` β_k (n_lag,): the circulatory lag model φ(s) = 1 − Σ A_k e^{−β_k s} shared by all strips
+    (default R.T. Jones' 2 terms; :func:`vfapipe.aero.unsteady.lag_coefficients`); lag states are stored
+    strip-major, (Ns, n_lag).
     """
 
     element: IntArray
@@ -66,9 +69,15 @@ class StripSet:
     tangent: FloatArray
     normal: FloatArray
     pitch_axis: FloatArray
+    lag_amplitude: FloatArray = field(default_factory=lambda: jones_coefficients()[0])
+    lag_decay: FloatArray = field(default_factory=lambda: jones_coefficients()[1])
 
     def __post_init__(self) -> None:
         n_strips = np.asarray(self.element).shape[0]
+        for name in ("lag_amplitude", "lag_decay"):
+            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=float).reshape(-1))
+        if self.lag_amplitude.shape != self.lag_decay.shape or np.any(self.lag_decay <= 0.0):
+            raise ValueError("StripSet lag_amplitude and lag_decay must have the same length, decay rates > 0")
         for name in ("element", "flap"):
             object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=np.int64))
         scalar_fields = ("span", "chord", "elastic_axis", "aero_centre", "cl_alpha", "cl0", "cd0", "cm0",
@@ -100,6 +109,11 @@ class StripSet:
         return int(self.element.shape[0])
 
     @property
+    def n_lag(self) -> int:
+        """Lag states per strip."""
+        return int(self.lag_decay.shape[0])
+
+    @property
     def semichord(self) -> FloatArray:
         """Semichord b = c/2 (Ns,)."""
         return 0.5 * self.chord
@@ -115,7 +129,7 @@ class AeroLoads(NamedTuple):
 
     force: FloatArray  # (Ns, 3) f [N/m]
     moment: FloatArray  # (Ns, 3) m [N m/m]
-    lag_rate: FloatArray  # (Ns, 2) dλ/dt [m/s]
+    lag_rate: FloatArray  # (Ns, n_lag) dλ/dt [m/s]
 
 
 def strip_directions(
@@ -174,8 +188,11 @@ def make_strip_set(
     cm_delta: ArrayLike = 0.0,
     flap: ArrayLike = -1,
     normal_kind: NormalKind | Sequence[NormalKind] = "up",
+    lag: tuple[ArrayLike, ArrayLike] | None = None,
 ) -> StripSet:
-    """Build a :class:`StripSet` from element frames (Ne, 3, 3); scalars broadcast to the Ns strips."""
+    """Build a :class:`StripSet` from element frames (Ne, 3, 3); scalars broadcast to the Ns strips.
+
+    ``lag`` = (A (n_lag,), β (n_lag,)) of the lag model, default R.T. Jones'."""
     element_arr = np.asarray(element, dtype=np.int64)
     shape = element_arr.shape
 
@@ -189,6 +206,7 @@ def make_strip_set(
         cl_alpha=per_strip(cl_alpha), cl0=per_strip(cl0), cd0=per_strip(cd0), cm0=per_strip(cm0),
         cl_delta=per_strip(cl_delta), cm_delta=per_strip(cm_delta), flap=per_strip(flap, np.int64),
         tangent=tangent, normal=normal, pitch_axis=pitch_axis,
+        **({} if lag is None else {"lag_amplitude": lag[0], "lag_decay": lag[1]}),
     )
 
 
@@ -220,22 +238,23 @@ def upwash(strips: StripSet, v_n: ArrayLike, omega_a: ArrayLike) -> FloatArray:
 
 
 def lag_state_rates(strips: StripSet, w: ArrayLike, lam: ArrayLike, V_inf: float) -> FloatArray:
-    """Jones lag-state rates dλ_k/dt = w − β_k (V∞/b) λ_k, shape (Ns, 2) (THEORY §4.3, eq. (9b)).
+    """Lag-state rates dλ_k/dt = w − β_k (V∞/b) λ_k, shape (Ns, n_lag) (THEORY §4.3, eq. (9b)).
 
-    ``w`` (Ns,) 3/4-chord upwash [m/s]; ``lam`` (Ns, 2) lag states [m]; ``V_inf`` forward speed of the
-    reference node [m/s]. Steady state λ_k = w b/(β_k V∞).
+    ``w`` (Ns,) 3/4-chord upwash [m/s]; ``lam`` (Ns, n_lag) lag states [m]; ``V_inf`` forward speed of the
+    reference node [m/s]; β_k = ``strips.lag_decay``. Steady state λ_k = w b/(β_k V∞).
     """
-    _, beta = jones_coefficients()
-    decay = (V_inf / strips.semichord)[:, None] * beta  # (Ns, 2) β_k V∞ / b
+    beta = strips.lag_decay
+    decay = (V_inf / strips.semichord)[:, None] * beta  # (Ns, n_lag) β_k V∞ / b
     return np.asarray(w, dtype=float)[:, None] - decay * np.asarray(lam, dtype=float)
 
 
 def effective_upwash(strips: StripSet, w: ArrayLike, lam: ArrayLike, V_inf: float) -> FloatArray:
-    """Circulatory (lagged) upwash w_eff = (1 − A1 − A2) w + (V∞/b) Σ_k A_k β_k λ_k, shape (Ns,) (THEORY §4.3).
+    """Circulatory (lagged) upwash w_eff = (1 − Σ A_k) w + (V∞/b) Σ_k A_k β_k λ_k, shape (Ns,) (THEORY §4.3).
 
-    A step in w from λ = 0 gives w_eff = w φ_Jones(V∞ t/b); the steady state gives w_eff = w.
+    A step in w from λ = 0 gives w_eff = w φ(V∞ t/b), φ(s) = 1 − Σ A_k e^{−β_k s}; the steady state gives
+    w_eff = w. A_k, β_k = ``strips.lag_amplitude``, ``strips.lag_decay``.
     """
-    amplitude, beta = jones_coefficients()
+    amplitude, beta = strips.lag_amplitude, strips.lag_decay
     lagged = np.asarray(lam, dtype=float) @ (amplitude * beta)
     return (1.0 - amplitude.sum()) * np.asarray(w, dtype=float) + V_inf / strips.semichord * lagged
 
@@ -310,9 +329,9 @@ def aero_state_derivative_and_loads(
     gust_local: ArrayLike | None = None,
     noncirculatory: bool = True,
 ) -> AeroLoads:
-    """Strip loads (f, m) (Ns, 3) and lag-state rates dλ (Ns, 2) in one vectorised pass (THEORY §4.2–4.4).
+    """Strip loads (f, m) (Ns, 3) and lag-state rates dλ (Ns, n_lag) in one vectorised pass (THEORY §4.2–4.4).
 
-    ``v_local``, ``omega_local`` (Ns, 3): section velocities (local frame) at the strips; ``lam`` (Ns, 2);
+    ``v_local``, ``omega_local`` (Ns, 3): section velocities (local frame) at the strips; ``lam`` (Ns, n_lag);
     ``delta_flap`` (N_flap,) deflection per flap [rad], δ > 0 TE down; ``V_inf`` [m/s]; ``rho`` [kg/m³];
     ``gust_local`` (Ns, 3) air velocity or None.
     """

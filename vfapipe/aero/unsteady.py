@@ -10,14 +10,22 @@ Reduced frequency k = ω b / U and reduced time s = U t / b, with b the semichor
   transform is the rational approximation C(k) ≈ 1 − A1 ik/(ik + b1) − A2 ik/(ik + b2). This is what the
   two lag states per strip of :mod:`vfapipe.aero.strips` realise.
 
-The exact functions are references for tests and documentation only; the model uses the Jones form.
+* Higher-order rational approximations C(k) ≈ 1 − Σ_k A_k ik/(ik + β_k) with N = 3..8 terms fitted to the
+  exact C(k) (:func:`rational_theodorsen_coefficients`), realised by N lag states per strip with the same
+  eq. (9b) structure as Jones' (constant forcing P1, decay V∞ P2): ``aerodynamics.model: rational``.
+
+The exact functions are references for tests and documentation; the model uses a rational form (Jones' by
+default) selected by :func:`lag_coefficients`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from functools import lru_cache
+
 from scipy.integrate import quad
+from scipy.optimize import least_squares
 from scipy.special import hankel2
 
 FloatArray = NDArray[np.float64]
@@ -58,6 +66,64 @@ def jones_theodorsen(k: ArrayLike) -> ComplexArray:
     ik = 1j * np.asarray(k, dtype=float)[..., None]
     amplitude, beta = jones_coefficients()
     return 1.0 - np.sum(amplitude * ik / (ik + beta), axis=-1)
+
+
+def rational_theodorsen(k: ArrayLike, amplitude: ArrayLike, beta: ArrayLike) -> ComplexArray:
+    """C(k) ≈ 1 − Σ_k A_k ik/(ik + β_k) for amplitudes A (n,) and reduced decay rates β (n,); shape of k.
+
+    Its indicial response is φ(s) = 1 − Σ A_k e^{−β_k s}: the lag-state model of :mod:`vfapipe.aero.strips`.
+    """
+    ik = 1j * np.asarray(k, dtype=float)[..., None]
+    return 1.0 - np.sum(np.asarray(amplitude, float) * ik / (ik + np.asarray(beta, float)), axis=-1)
+
+
+RATIONAL_FIT_K = np.concatenate([[0.0], np.geomspace(1e-3, 20.0, 200)])
+"""Reduced frequencies of the least-squares fit of :func:`rational_theodorsen_coefficients`."""
+RATIONAL_LAG_STATES = range(2, 9)
+"""Numbers of lag states per strip the rational fit supports."""
+
+
+@lru_cache(maxsize=None)
+def _rational_fit(n_lag: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    if n_lag not in RATIONAL_LAG_STATES:
+        raise ValueError(f"the rational fit of C(k) supports {RATIONAL_LAG_STATES.start}..{RATIONAL_LAG_STATES.stop - 1}"
+                         f" lag states, got {n_lag}")
+    exact = theodorsen(RATIONAL_FIT_K)
+
+    def unpack(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        amplitude = np.append(x[n_lag:], 0.5 - x[n_lag:].sum())  # Σ A = 1/2: C(∞) = φ(0) = 1/2 exactly
+        return amplitude, np.exp(x[:n_lag])
+
+    def residual(x: FloatArray) -> FloatArray:
+        error = rational_theodorsen(RATIONAL_FIT_K, *unpack(x)) - exact
+        return np.concatenate([error.real, error.imag])
+
+    start = np.concatenate([np.log(np.geomspace(0.03, 1.5, n_lag)), np.full(n_lag - 1, 0.5 / n_lag)])
+    fit = least_squares(residual, start, method="lm", xtol=1e-14, ftol=1e-14, max_nfev=20000)
+    amplitude, beta = unpack(fit.x)
+    order = np.argsort(beta)
+    return tuple(amplitude[order].tolist()), tuple(beta[order].tolist())
+
+
+def rational_theodorsen_coefficients(n_lag: int) -> tuple[FloatArray, FloatArray]:
+    """(A (n,), β (n,)) of the n-term rational approximation of Theodorsen's C(k) (THEORY §4.3).
+
+    Least squares on the complex error at :data:`RATIONAL_FIT_K` (0 ≤ k ≤ 20) over log β and A with Σ A = 1/2
+    (so C(0) = 1 and C(∞) = 1/2 exactly, like Theodorsen's function; φ(0) = 1/2 like Wagner's). Deterministic
+    (Levenberg–Marquardt from log-spaced poles) and cached. Measured max |C_fit − C| over the grid: 1.4e-2 (2),
+    4.2e-3 (3), 1.5e-3 (4), 3.3e-4 (6), 6.3e-5 (8); Jones' 2 terms: 1.5e-2. All fitted A, β are positive.
+    """
+    amplitude, beta = _rational_fit(int(n_lag))
+    return np.array(amplitude), np.array(beta)
+
+
+def lag_coefficients(model: str, n_lag: int = 2) -> tuple[FloatArray, FloatArray]:
+    """(A, β) of the lag model ``aerodynamics.model``: 'jones' (R.T. Jones, 2 states) or 'rational' (n_lag)."""
+    if model == "jones":
+        return jones_coefficients()
+    if model == "rational":
+        return rational_theodorsen_coefficients(n_lag)
+    raise ValueError(f"unknown unsteady aerodynamics model '{model}' (use jones or rational)")
 
 
 def _theodorsen_g_over_k(k: float) -> float:

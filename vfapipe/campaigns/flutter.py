@@ -50,7 +50,7 @@ def static_aeroelastic_state(
         rate = system.rhs(state(x), flaps, thrust)
         return np.concatenate([rate[lay.q1], rate[lag]])
 
-    x0 = np.zeros(n_el + 2 * system.strips.n_strips) if start is None else start
+    x0 = np.zeros(n_el + system.strips.n_lag * system.strips.n_strips) if start is None else start
     result = newton(residual, x0, tol=tol, max_iterations=40)
     if not result.converged:
         raise NumericalFailure(

@@ -729,6 +729,17 @@ def _check_node_name_indices(seg: SegmentConfig, path: str) -> None:
             )
 
 
+def _check_aerodynamics(cfg: ModelConfig) -> None:
+    """aerodynamics.lag_states only with the 'rational' lag model (Jones' has exactly 2)."""
+    aero = cfg.aerodynamics
+    if aero.model == "jones" and aero.lag_states not in (None, 2):
+        raise ConfigError(
+            "aerodynamics.lag_states",
+            f"model 'jones' has 2 lag states, got lag_states = {aero.lag_states}",
+            "set aerodynamics.model=rational for more states, or remove lag_states",
+        )
+
+
 def validate_model(cfg: ModelConfig) -> None:
     """Cross-field checks of a converted config; raises ConfigError with the YAML path."""
     structure = cfg.structure
@@ -738,6 +749,7 @@ def validate_model(cfg: ModelConfig) -> None:
         )
     for name, section in structure.sections.items():
         _check_section(section, f"structure.sections.{name}")
+    _check_aerodynamics(cfg)
     if not structure.segments:
         raise ConfigError("structure.segments", "at least one segment is required")
 

@@ -430,14 +430,35 @@ class TrimConfig:
 
 @dataclass(frozen=True)
 class AerodynamicsConfig:
-    """Strip-theory model options (THEORY §4.4, [U5])."""
+    """Strip-theory model options (THEORY §4.3–4.4, [U5]).
+
+    The defaults are the physically complete strip model for flutter: velocity-level non-circulatory terms and
+    the apparent mass on, Jones' 2-state lag. The seed's eq. (9a) has no q̇1 term, so the flying-wing paper case
+    (configs/flying_wing.yaml) sets ``apparent_mass: false`` explicitly to reproduce the seed's model.
+    """
 
     noncirculatory: bool = option(
         "Velocity-level non-circulatory (Theodorsen) lift and pitch-damping terms (fit the form of eq. (9a)).", True
     )
     apparent_mass: bool = option(
-        "Acceleration-level apparent mass, (I + M_a) dq1/dt = ... (not in the seed's eq. (9a)).", False
+        "Acceleration-level apparent mass, (I + M_a) dq1/dt = ... (Theodorsen's non-circulatory inertia; not in "
+        "the seed's eq. (9a), whose flying-wing case turns it off).", True
     )
+    model: Literal["jones", "rational"] = option(
+        "Circulatory lag model, eq. (9b): 'jones' (R.T. Jones' 2-state Wagner approximation, the seed's) or "
+        "'rational' (an aerodynamics.lag_states-term least-squares rational fit of Theodorsen's C(k), same "
+        "eq. (9b) structure; converges to the exact-Theodorsen strip result as states are added).", "jones"
+    )
+    lag_states: int | None = option(
+        "Lag states per strip of model 'rational' (2..8; null: 6). Model 'jones' always has 2.", None, min=2, max=8
+    )
+
+    @property
+    def n_lag(self) -> int:
+        """Lag states per strip of the chosen model."""
+        if self.model == "jones":
+            return 2
+        return 6 if self.lag_states is None else self.lag_states
 
 
 @dataclass(frozen=True)

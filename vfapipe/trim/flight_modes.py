@@ -57,7 +57,6 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 from threadpoolctl import threadpool_limits
 
-from vfapipe.aero.unsteady import jones_coefficients
 from vfapipe.trim.perturbation import PerturbationModel, total_mass
 
 FloatArray = NDArray[np.float64]
@@ -98,7 +97,7 @@ def content_weights(model: PerturbationModel) -> FloatArray:
     system = model.system
     mass = total_mass(system)
     speed = abs(model.trim_speed)
-    _, beta = jones_coefficients()
+    beta = system.strips.lag_decay
     lag = np.sqrt(mass / system.strips.n_strips) * speed * (beta[None, :] / system.strips.semichord[:, None])
     return np.concatenate(
         [np.ones(model.n_q1 + model.n_q2), lag.reshape(-1), np.full(3, np.sqrt(mass) * speed)]

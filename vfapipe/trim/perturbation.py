@@ -24,7 +24,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vfapipe.aero.model import AeroelasticSystem
-from vfapipe.aero.unsteady import jones_coefficients
 from vfapipe.rom.quadratic import linear_part
 from vfapipe.structure.rotations import (
     euler_rate_matrix,
@@ -123,7 +122,7 @@ class PerturbationModel:
 
     @property
     def n_lag(self) -> int:
-        return 2 * self.system.strips.n_strips
+        return self.system.strips.n_lag * self.system.strips.n_strips
 
     @property
     def q1(self) -> slice:
@@ -222,7 +221,7 @@ class PerturbationModel:
         Δλ_{s,k}: b_s/β_k (the steady lag state at unit incidence w = V∞); ψ: 1 rad.
         """
         velocity_scale = np.sqrt(total_mass(self.system)) * max(abs(self.trim_speed), 1.0)
-        _, beta = jones_coefficients()
+        beta = self.system.strips.lag_decay
         lag_scale = (self.system.strips.semichord[:, None] / beta[None, :]).reshape(-1)
         return np.concatenate(
             [np.full(self.n_q1 + self.n_q2, velocity_scale), lag_scale, np.ones(3)]

@@ -53,7 +53,7 @@ class TrimProblem:
 
     @property
     def n_lag(self) -> int:
-        return 2 * self.system.strips.n_strips
+        return self.system.strips.n_lag * self.system.strips.n_strips
 
     @property
     def size(self) -> int:
