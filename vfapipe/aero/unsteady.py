@@ -20,10 +20,10 @@ default) selected by :func:`lag_coefficients`.
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from functools import lru_cache
-
 from scipy.integrate import quad
 from scipy.optimize import least_squares
 from scipy.special import hankel2
@@ -83,7 +83,7 @@ RATIONAL_LAG_STATES = range(2, 9)
 """Numbers of lag states per strip the rational fit supports."""
 
 
-@lru_cache(maxsize=None)
+@cache
 def _rational_fit(n_lag: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
     if n_lag not in RATIONAL_LAG_STATES:
         raise ValueError(f"the rational fit of C(k) supports {RATIONAL_LAG_STATES.start}..{RATIONAL_LAG_STATES.stop - 1}"
