@@ -86,3 +86,17 @@ def test_hale_flutter_moves_from_jones_to_theodorsen_as_lag_states_are_added(ref
     assert speed_error[0] > 5 * speed_error[1] > 5 * speed_error[2]
     assert max(frequency_error[1:]) < 0.05 * frequency_error[0]
     assert speed_error[2] < 5e-4 * v_t and frequency_error[2] < 1e-3 * w_t
+
+
+def test_default_aerodynamics_is_the_complete_model_for_flutter(references):
+    """Issue 9 case 5: with every aerodynamics option at its default (apparent mass on, velocity-level
+    non-circulatory terms on, Jones lag) the HALE wing flutters at the 2-state Jones reference."""
+    _, flutter = references
+    jones = flutter["computed_here_jones_2state"]
+    cfg = shipped("hale_wing", "aerodynamics={}")
+    assert cfg.aerodynamics.apparent_mass and cfg.aerodynamics.noncirculatory and cfg.aerodynamics.model == "jones"
+    model = build_structural_model(shipped("hale_wing", "modes.n_modes=10"))
+    system = build_aeroelastic_system(cfg, model)
+    result = flutter_search(quadratic_in_speed(state_matrix(system)), SWEEP, tol=1e-5)
+    assert result.flutter_speed == pytest.approx(jones["flutter_speed"], rel=1e-3)
+    assert result.flutter_frequency == pytest.approx(jones["flutter_frequency_rad_s"], rel=1e-3)
