@@ -729,6 +729,20 @@ def _check_node_name_indices(seg: SegmentConfig, path: str) -> None:
             )
 
 
+def _check_load_history(history, path: str) -> None:
+    """Ramp and pulse need a duration; a table needs >= 2 increasing times and one factor per time."""
+    if history.kind in ("ramp", "one_minus_cos") and history.duration_s <= 0.0:
+        raise ConfigError(f"{path}.duration_s", f"a '{history.kind}' history needs duration_s > 0", "e.g. 0.1")
+    if history.kind == "table":
+        times = np.asarray(history.times_s, dtype=float)
+        if times.size < 2 or np.any(np.diff(times) <= 0.0):
+            raise ConfigError(f"{path}.times_s", "a 'table' history needs at least 2 strictly increasing times")
+        if len(history.factors) != times.size:
+            raise ConfigError(
+                f"{path}.factors", f"expected {times.size} factors (one per time), got {len(history.factors)}"
+            )
+
+
 def _check_aerodynamics(cfg: ModelConfig) -> None:
     """aerodynamics.lag_states only with the 'rational' lag model (Jones' has exactly 2)."""
     aero = cfg.aerodynamics
@@ -840,6 +854,8 @@ def validate_model(cfg: ModelConfig) -> None:
         if inertia.ndim == 2:
             _check_square_matrix(inertia, f"masses.{name}.inertia_kgm2", definite=False)
     for i, load in enumerate(cfg.loads):
+        if load.history is not None:
+            _check_load_history(load.history, f"loads[{i}].history")
         if load.node not in node_owner:
             raise ConfigError(
                 f"loads[{i}].node", f"unknown node '{load.node}'", _did_you_mean(load.node, nodes, "node")

@@ -254,8 +254,24 @@ class LumpedMassConfig:
 
 
 @dataclass(frozen=True)
+class LoadHistoryConfig:
+    """Time history f(t) of a point load, F(t) = f(t) force_N (and moment): used by the dynamic stages
+    (`vfa vibrate`); static stages apply the load at its full value (f = 1)."""
+
+    kind: Literal["constant", "step", "ramp", "one_minus_cos", "table"] = option(
+        "'constant' (f = 1), 'step' (0 before start_s, then 1), 'ramp' (0 -> 1 linearly over duration_s from "
+        "start_s), 'one_minus_cos' (pulse (1 - cos(2 pi (t - start_s)/duration_s))/2 during duration_s, peak 1, "
+        "0 outside), 'table' (linear interpolation of factors at times_s, held outside).", "constant"
+    )
+    start_s: float = option("Start time of step, ramp and pulse.", 0.0, unit="s", min=0.0)
+    duration_s: float = option("Rise time of the ramp, length of the 1-cos pulse.", 0.0, unit="s", min=0.0)
+    times_s: list[float] = option("Times of the 'table' history (increasing).", default_factory=list, unit="s")
+    factors: list[float] = option("Load factors at times_s ('table').", default_factory=list)
+
+
+@dataclass(frozen=True)
 class PointLoadConfig:
-    """A static point force/moment at a node."""
+    """A point force/moment at a node (static, or with a time history for the dynamic stages)."""
 
     node: str = option("Node where the load acts.")
     kind: Literal["dead", "follower"] = option(
@@ -273,6 +289,9 @@ class PointLoadConfig:
         unit="N m",
         length=3,
         default_factory=lambda: [0.0, 0.0, 0.0],
+    )
+    history: LoadHistoryConfig | None = option(
+        "Time history of the load in dynamic stages (null: constant, the static load).", None
     )
 
 

@@ -120,12 +120,34 @@ def run_vibration(cfg: ModelConfig, model: StructuralModel, log: Log | None = No
     load = 0.0 if vib.release_from_static else 1.0
     t_eval = np.arange(0.0, vib.duration_s + 0.5 * vib.output_dt_s, vib.output_dt_s)
     t_eval = t_eval[t_eval <= vib.duration_s]
-    history = integrate_with(cfg.integrator, lambda t, y: system.rhs(y, load_factor=load), y0, vib.duration_s, t_eval)
+    rhs = _rhs_with_load_histories(cfg, model, system, load)
+    history = integrate_with(cfg.integrator, rhs, y0, vib.duration_s, t_eval)
     energy = np.array([system.energy(y) for y in history.y])
     names = sorted(model.mesh.node_names, key=model.mesh.node_names.get)
     idx = np.array([model.mesh.node_names[n] for n in names])
     disp = np.array([system.nodal_displacements(y, model.mesh.node_xyz)[0][idx] for y in history.y])
     return VibrationCase(history, energy, names, disp)
+
+
+def _rhs_with_load_histories(cfg: ModelConfig, model: StructuralModel, system: StructuralSystem, load: float):
+    """rhs(t, y): constant loads scaled by ``load``; loads with a time history (vfapipe.structure.load_history)
+    enter as F(t) = f(t) F through the external term."""
+    from dataclasses import replace
+
+    from vfapipe.structure.load_history import has_time_histories, scaled_each, split_point_loads
+
+    if not has_time_histories(cfg):
+        return lambda t, y: system.rhs(y, load_factor=load)
+    constant, varying, factors = split_point_loads(cfg, model.mesh)
+    steady = replace(system, loads=constant)
+
+    def rhs(t: float, y: np.ndarray) -> np.ndarray:
+        def external(q1, q2, shape):
+            return steady.point_load_forces(shape.frames, scaled_each(varying, factors(t)))
+
+        return steady.rhs(y, load_factor=load, external=external)
+
+    return rhs
 
 
 def vibration_datasets(case: VibrationCase, system_layout) -> dict[str, Dataset]:
