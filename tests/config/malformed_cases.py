@@ -135,6 +135,12 @@ MALFORMED_CASES: list[tuple[str, Mutation, str]] = [
         ("structure.sections.uniform.inertia_per_length=[1.0, 0, 0]", "structure.sections.uniform.cg_offset=[0, 0.3, 0]"),
         "structure.sections.uniform.inertia_per_length",
     ),
+    ("segment_without_section_or_spring", ("structure.segments.0.section=null",), "structure.segments[0].section"),
+    (
+        "spring_segment_with_a_section",
+        ("structure.segments.0.spring={translational_N_m: [1, 1, 1], rotational_Nm_rad: [1, 1, 1]}",),
+        "structure.segments[0].section",
+    ),
     ("jones_with_more_lag_states", ("aerodynamics.lag_states=4",), "aerodynamics.lag_states"),
     ("unknown_lag_model", ("aerodynamics.model=peters",), "aerodynamics.model"),
     ("too_many_lag_states", ("aerodynamics.model=rational", "aerodynamics.lag_states=12"), "aerodynamics.lag_states"),

@@ -743,6 +743,16 @@ def _check_load_history(history, path: str) -> None:
             )
 
 
+def _check_spring_segment(seg, path: str) -> None:
+    """A spring segment has no section, one element and is not rigid; any other segment needs a section."""
+    if seg.spring is None:
+        raise ConfigError(f"{path}.section", "a segment needs a section (or a spring)", "add section: <name>")
+    if seg.section is not None:
+        raise ConfigError(f"{path}.section", "a spring segment takes no section", "remove section or spring")
+    if seg.n_elements != 1 or seg.rigid:
+        raise ConfigError(f"{path}.spring", "a spring segment has n_elements: 1 and is not rigid")
+
+
 def _check_aerodynamics(cfg: ModelConfig) -> None:
     """aerodynamics.lag_states only with the 'rational' lag model (Jones' has exactly 2)."""
     aero = cfg.aerodynamics
@@ -791,7 +801,9 @@ def validate_model(cfg: ModelConfig) -> None:
             )
         _check_geometry(seg, path)
         _check_node_name_indices(seg, path)
-        if isinstance(seg.section, str):
+        if seg.spring is not None or seg.section is None:
+            _check_spring_segment(seg, path)
+        elif isinstance(seg.section, str):
             if seg.section not in structure.sections:
                 raise ConfigError(
                     f"{path}.section",

@@ -163,6 +163,22 @@ class AeroSurfaceConfig:
 
 
 @dataclass(frozen=True)
+class SpringConfig:
+    """A linear spring (lumped stiffness) between the start node of a segment and its end node (to ground when
+    the start node is the clamped root), realised as one massless element of the segment's length l with
+    sectional stiffness diag(k_t, k_r) l: its end compliance is exactly 1/k_t, 1/k_r plus bending terms of order
+    l^2/(3 k_r), negligible for a short segment (THEORY §2.1; issue 9, item 7)."""
+
+    translational_N_m: list[float] = option(
+        "Translational stiffness along the local e1 (segment direction), e2, e3.", unit="N/m", length=3,
+        min=0.0, exclusive_min=True,
+    )
+    rotational_Nm_rad: list[float] = option(
+        "Rotational stiffness about the local e1, e2, e3.", unit="N m/rad", length=3, min=0.0, exclusive_min=True
+    )
+
+
+@dataclass(frozen=True)
 class SegmentConfig:
     """A straight (or arc) run of beam elements starting at an existing node.
 
@@ -175,7 +191,9 @@ class SegmentConfig:
     name: str = option("Segment name (unique).")
     start: str = option("Name of the node the segment starts from (branches may start at any node).")
     n_elements: int = option("Number of straight beam elements.", min=1)
-    section: str | SectionConfig = option("Name of an entry of `structure.sections` or an inline section.")
+    section: str | SectionConfig | None = option(
+        "Name of an entry of `structure.sections` or an inline section (required unless `spring`).", None
+    )
     length: float | None = option(
         "Length along the reference line.", None, unit="m", min=0.0, exclusive_min=True
     )
@@ -202,6 +220,10 @@ class SegmentConfig:
         "Names of intermediate nodes by index along the segment (1..n_elements).", default_factory=dict
     )
     aero: AeroSurfaceConfig | None = option("Aerodynamic surface carried by this segment.", None)
+    spring: SpringConfig | None = option(
+        "Make the segment a massless linear spring (one element; no section) between its start and end nodes.",
+        None,
+    )
 
 
 @dataclass(frozen=True)

@@ -125,6 +125,13 @@ def section_matrices(section: SectionConfig, path: str) -> tuple[np.ndarray, np.
     return stiffness, compliance, mass
 
 
+def spring_section_matrices(spring, length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(stiffness, compliance, mass) per unit length of a spring element of ``length``: diag(k_t, k_r) l, no mass
+    (:class:`~vfapipe.config.schema.SpringConfig`)."""
+    stiffness = np.diag(np.concatenate([spring.translational_N_m, spring.rotational_Nm_rad]).astype(float)) * length
+    return stiffness, np.diag(1.0 / np.diag(stiffness)), np.zeros((6, 6))
+
+
 def lumped_mass_matrix(mass: float, offset: np.ndarray, inertia_cg: np.ndarray) -> np.ndarray:
     """6x6 mass matrix about the attachment node of a point mass at ``offset`` (THEORY §2.1)."""
     d = skew(offset)
@@ -204,15 +211,18 @@ def build_mesh(cfg: ModelConfig) -> BeamMesh:
         path = f"structure.segments[{iseg}]"
         if seg.start not in names:
             raise ConfigError(f"{path}.start", f"unknown node '{seg.start}'", f"use one of {sorted(names)}")
-        if isinstance(seg.section, str):
-            if seg.section not in st.sections:
-                raise ConfigError(f"{path}.section", f"unknown section '{seg.section}'")
-            section = st.sections[seg.section]
-        else:
-            section = seg.section
-        k_sec, c_sec, m_sec = section_matrices(section, f"{path}.section")
         start_index = names[seg.start]
         points = _segment_points(seg, xyz[start_index], path)
+        if seg.spring is not None:
+            k_sec, c_sec, m_sec = spring_section_matrices(seg.spring, float(np.linalg.norm(points[0] - xyz[start_index])))
+        else:
+            if isinstance(seg.section, str):
+                if seg.section not in st.sections:
+                    raise ConfigError(f"{path}.section", f"unknown section '{seg.section}'")
+                section = st.sections[seg.section]
+            else:
+                section = seg.section
+            k_sec, c_sec, m_sec = section_matrices(section, f"{path}.section")
         previous = start_index
         for i, point in enumerate(points, start=1):
             index = len(xyz)
