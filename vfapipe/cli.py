@@ -645,75 +645,19 @@ def sweep_stability_cmd(
 @app.command("report")
 @command
 def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_: JsonOpt = False) -> None:
-    """Figures from the artefacts present in the case directory (figures/*.png)."""
-    from vfapipe.io.artefacts import ArtefactInvalid, read_artefact
+    """Seed figures figures/figNN.png/.pdf and REPORT.md from the artefacts present (nothing is recomputed)."""
     from vfapipe.pipeline import case_directory
-    from vfapipe.reports.figures import (
-        plot_bode,
-        plot_closed_loop_inputs,
-        plot_closed_loop_responses,
-        plot_flutter_sweep,
-        plot_frequencies,
-        plot_mode_shapes,
-        plot_poles,
-        plot_responses,
-        plot_stability_regions,
-        plot_stability_sweep,
-    )
+    from vfapipe.reports.report import write_report
+    from vfapipe.reports.seed_figures import ReportContext
 
     cfg = _load(config, set_)
-    out_dir = case_directory(cfg, out)
-    figures = out_dir / "figures"
-    figures.mkdir(parents=True, exist_ok=True)
-    written = []
-    try:
-        modes = read_artefact(out_dir / "modes.h5")
-    except ArtefactInvalid as error:
-        raise ConfigError("--out", f"no valid modes.h5 in {out_dir} ({error.reason})", "run `vfa build-model` first") from None
-    written.append(plot_frequencies(modes, figures / "frequencies.png"))
-    written.append(plot_mode_shapes(modes, figures / "mode_shapes.png"))
-    try:
-        rom = read_artefact(out_dir / "rom.h5")
-        written.append(plot_bode(rom, figures / "bode.png"))
-        written.append(plot_poles(rom, figures / "poles.png"))
-    except ArtefactInvalid:
-        pass
-    simulations = {}
-    for path in sorted((out_dir / "simulations").glob("*.h5")):
-        try:
-            art = read_artefact(path)
-        except ArtefactInvalid:
-            continue
-        simulations.setdefault((art.attrs["channel"], art.attrs["amplitude"]), []).append(art)
-    for (channel, amplitude), arts in simulations.items():
-        arts.sort(key=lambda a: (a.attrs["model"] != "full", a.attrs["model"], a.attrs["rom_size"]))
-        channels = ("v2", "v3", "psi1", "M2") if channel in ("delta_s", "F_s") else ("v2", "v3", "omega3", "psi2")
-        name = f"response_{channel}_{np.rad2deg(amplitude) if channel.startswith('delta') else amplitude:.3g}.png"
-        written.append(plot_responses(arts, figures / name, channels))
-    sweep_file = out_dir / "stability.json"
-    try:
-        sweep = json.loads(sweep_file.read_text()) if sweep_file.exists() else {}
-    except (OSError, json.JSONDecodeError):
-        _log(f"report: {sweep_file} is not a `vfa stability` result, skipping the stability figure")
-        sweep = {}
-    if isinstance(sweep, dict) and sweep:
-        if "sweep" in sweep and "phugoid" in sweep:
-            written.append(plot_stability_sweep(sweep, figures / f"stability_{sweep['sweep']}.png"))
-        elif "max_oscillatory_growth_1_s" in sweep:
-            written.append(plot_flutter_sweep(sweep, figures / "flutter_sweep.png"))
-    try:
-        disturbance = read_artefact(out_dir / "closed_loop" / "disturbance.h5")
-        written.append(plot_closed_loop_responses(disturbance, figures / "closed_loop_responses.png"))
-        written.append(plot_closed_loop_inputs(disturbance, figures / "closed_loop_inputs.png"))
-    except ArtefactInvalid:
-        pass
-    try:
-        regions = read_artefact(out_dir / "closed_loop" / "stability_regions.h5")
-        written.append(plot_stability_regions(regions, figures / "stability_regions.png"))
-    except ArtefactInvalid:
-        pass
-    console.print(_table(f"{cfg.name}: report", [("figure", str(p)) for p in written]))
-    _emit_json({"figures": [str(p) for p in written]}, json_)
+    ctx = ReportContext(cfg, case_directory(cfg, out), str(config), tuple(set_ or []))
+    report = write_report(ctx)
+    rows = [(r.figure.figure, f"{r.finding.verdict}: {r.paths[0]}") for r in report.seed]
+    rows += [(m.figure.figure, f"missing: {m.command}") for m in report.missing]
+    rows += [("figure", str(p)) for p in report.extra] + [("report", str(report.path))]
+    console.print(_table(f"{cfg.name}: report", rows))
+    _emit_json(report.summary(), json_)
 
 
 def main() -> None:

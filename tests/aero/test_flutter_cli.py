@@ -65,7 +65,7 @@ def test_report_draws_the_modes_and_the_flutter_sweep(tmp_path):
         app, ["report", "--config", str(CONFIGS / "hale_wing.yaml"), "--out", str(tmp_path), "--json"]
     )
     assert result.exit_code == 0, result.stderr
-    figures = json.loads(result.stdout.strip().splitlines()[-1])["figures"]
+    figures = json.loads(result.stdout.strip().splitlines()[-1])["figures"].values()
     names = {p.split("/")[-1] for p in figures}
     assert {"frequencies.png", "mode_shapes.png", "flutter_sweep.png"} <= names
     for path in figures:

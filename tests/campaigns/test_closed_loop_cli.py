@@ -150,9 +150,10 @@ def test_stability_sweep_starts_from_the_requested_v2_and_M2(stability):
 
 def test_report_writes_the_closed_loop_figures(out_dir, disturbance, stability):
     report = _json(_invoke("report", "--config", CONFIG, "--out", str(out_dir), "--json"))
-    for name in ("closed_loop_responses.png", "closed_loop_inputs.png", "stability_regions.png"):
-        path = out_dir / "figures" / name
-        assert str(path) in report["figures"] and path.stat().st_size > 10_000, name
+    for figure in ("fig09", "fig10", "fig11"):  # seed figure numbers (closed-loop outputs, inputs, regions)
+        path = out_dir / "figures" / f"{figure}.png"
+        assert report["figures"][figure] == str(path) and path.stat().st_size > 10_000, figure
+        assert (out_dir / "figures" / f"{figure}.pdf").stat().st_size > 5_000, figure
 
 
 @pytest.mark.parametrize(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
@@ -13,8 +14,22 @@ import numpy as np  # noqa: E402
 from vfapipe.io.artefacts import Artefact  # noqa: E402
 from vfapipe.trim.perturbation import OUTPUT_NAMES, OUTPUT_UNITS  # noqa: E402
 
+FigurePath = Path | Sequence[Path]
 
-def plot_frequencies(modes: Artefact, path: Path) -> Path:
+
+def save_figure(fig, path: FigurePath, dpi: int) -> Path:
+    """Write ``fig`` to one path or several (format from each suffix: .png, .pdf) and close it; returns the
+    first path. Metadata carry no date (PDF CreationDate dropped, PNG only the fixed "Software" key), so the
+    same data give byte-identical files on a rerun."""
+    paths = [Path(path)] if isinstance(path, str | Path) else [Path(p) for p in path]
+    for target in paths:
+        metadata = {"CreationDate": None} if target.suffix == ".pdf" else {}
+        fig.savefig(target, dpi=dpi, metadata=metadata)
+    plt.close(fig)
+    return paths[0]
+
+
+def plot_frequencies(modes: Artefact, path: FigurePath) -> Path:
     """Natural frequencies of the kept elastic modes (rad/s, log scale)."""
     omega = modes["omega"]
     n_rigid = int(modes.attrs["n_rigid"])
@@ -25,12 +40,10 @@ def plot_frequencies(modes: Artefact, path: Path) -> Path:
     ax.set_title("Elastic natural frequencies")
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=130)
 
 
-def plot_mode_shapes(modes: Artefact, path: Path, n_shapes: int = 6, scale: float = 0.15) -> Path:
+def plot_mode_shapes(modes: Artefact, path: FigurePath, n_shapes: int = 6, scale: float = 0.15) -> Path:
     """First elastic mode shapes: undeformed (grey) and scaled displacement (front view x–z and plan x–y)."""
     xyz = modes["mesh/node_xyz"]
     parent, child = modes["mesh/parent"], modes["mesh/child"]
@@ -54,12 +67,10 @@ def plot_mode_shapes(modes: Artefact, path: Path, n_shapes: int = 6, scale: floa
     for ax in axes[-1]:
         ax.set_xlabel("x [m]")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
-def plot_bode(rom_artefact: Artefact, path: Path) -> Path:
+def plot_bode(rom_artefact: Artefact, path: FigurePath) -> Path:
     """Seed Fig. 4: v3/delta_s and omega3/delta_a of the full linear model and the ROMs."""
     from vfapipe.rom.balanced import bode
     from vfapipe.rom.model import BODE_PAIRS
@@ -87,12 +98,10 @@ def plot_bode(rom_artefact: Artefact, path: Path) -> Path:
             ax.grid(True, which="both", alpha=0.3)
     axes[0, 0].legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)
 
 
-def plot_poles(rom_artefact: Artefact, path: Path) -> Path:
+def plot_poles(rom_artefact: Artefact, path: FigurePath) -> Path:
     """Seed Fig. 5: poles near the origin of the full linear model and the ROMs."""
     art = rom_artefact
     fig, ax = plt.subplots(figsize=(6, 5))
@@ -109,12 +118,10 @@ def plot_poles(rom_artefact: Artefact, path: Path) -> Path:
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)
 
 
-def plot_responses(simulations: list[Artefact], path: Path, channels: tuple[str, ...]) -> Path:
+def plot_responses(simulations: list[Artefact], path: FigurePath, channels: tuple[str, ...]) -> Path:
     """Seed Figs. 7–8: time histories of selected Table 3 outputs for every model of one input case."""
     fig, axes = plt.subplots(len(channels), 1, figsize=(8, 2.0 * len(channels)), sharex=True, squeeze=False)
     for k, art in enumerate(simulations):
@@ -128,12 +135,10 @@ def plot_responses(simulations: list[Artefact], path: Path, channels: tuple[str,
     axes[0, 0].legend(fontsize=8, ncol=3)
     axes[-1, 0].set_xlabel("t [s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
-def plot_stability_sweep(sweep: dict, path: Path) -> Path:
+def plot_stability_sweep(sweep: dict, path: FigurePath) -> Path:
     """Phugoid eigenvalue vs the swept parameter (payload or speed)."""
     values = np.array(sweep["values"])
     phugoid = np.array([p if p is not None else [np.nan, np.nan] for p in sweep["phugoid"]])
@@ -149,12 +154,10 @@ def plot_stability_sweep(sweep: dict, path: Path) -> Path:
     for ax in axes:
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)
 
 
-def plot_flutter_sweep(sweep: dict, path: Path) -> Path:
+def plot_flutter_sweep(sweep: dict, path: FigurePath) -> Path:
     """Largest oscillatory growth rate vs speed for a clamped wing, with the flutter speed marked."""
     fig, ax = plt.subplots(figsize=(6, 3.5))
     ax.plot(sweep["speeds_m_s"], sweep["max_oscillatory_growth_1_s"], "o-")
@@ -166,9 +169,7 @@ def plot_flutter_sweep(sweep: dict, path: Path) -> Path:
     ax.set_ylabel("max Re of oscillatory roots [1/s]")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)
 
 
 def _normalised(values: np.ndarray, reference: np.ndarray) -> np.ndarray:
@@ -177,7 +178,7 @@ def _normalised(values: np.ndarray, reference: np.ndarray) -> np.ndarray:
     return values / np.where(peak > 0.0, peak, 1.0)
 
 
-def _plot_normalised_campaign(art: Artefact, path: Path, group: str, names: list[str], channels: tuple[str, ...],
+def _plot_normalised_campaign(art: Artefact, path: FigurePath, group: str, names: list[str], channels: tuple[str, ...],
                               ylabel: str) -> Path:
     """Seed Figs. 9–10 layout: one column per MPC on the full plant, one row per channel; each stable run
     normalised by the peak of the linear-system run (linear plant + linear MPC) at the same q11(0); shades run
@@ -208,24 +209,22 @@ def _plot_normalised_campaign(art: Artefact, path: Path, group: str, names: list
         axes[-1, col].set_xlabel("t [s]")
     axes[0, 0].legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
-def plot_closed_loop_responses(disturbance: Artefact, path: Path) -> Path:
+def plot_closed_loop_responses(disturbance: Artefact, path: FigurePath) -> Path:
     """Seed Fig. 9: normalised v2, v3, ψ1 (centre) and M2 (root) of the closed loop for each q11(0)."""
     return _plot_normalised_campaign(disturbance, path, "outputs", list(disturbance.attrs["output_names"]),
                                      ("v2", "v3", "psi1", "M2"), "/ max lin.")
 
 
-def plot_closed_loop_inputs(disturbance: Artefact, path: Path) -> Path:
+def plot_closed_loop_inputs(disturbance: Artefact, path: FigurePath) -> Path:
     """Seed Fig. 10: normalised longitudinal inputs δs, δd, Fs, Fd of the closed loop for each q11(0)."""
     return _plot_normalised_campaign(disturbance, path, "inputs", list(disturbance.attrs["input_names"]),
                                      ("delta_s", "delta_d", "F_s", "F_d"), "/ max lin.")
 
 
-def plot_stability_regions(regions: Artefact, path: Path) -> Path:
+def plot_stability_regions(regions: Artefact, path: FigurePath) -> Path:
     """Seed Fig. 11: stable (filled) and unstable (open) grid points of the (v2(0), M2(0)) initial conditions,
     linear MPC black, nonlinear red, with the largest stable v2(0) on each M2(0) row joined by a line."""
     v2, m2 = regions["v2_amplitudes_m_s"], regions["M2_amplitudes_kNm"]
@@ -247,6 +246,4 @@ def plot_stability_regions(regions: Artefact, path: Path) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)

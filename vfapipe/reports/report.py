@@ -1,0 +1,203 @@
+"""`vfa report`: the seed figures (``figures/figNN.png`` and ``.pdf``) and ``REPORT.md`` of one case, from the
+artefacts only (nothing is recomputed), plus the project's own figures (modes, stability sweeps, other responses).
+
+REPORT.md carries, for each registered seed figure (:mod:`vfapipe.reports.seed_figures`), the picture, the seed's
+claim, our measured numbers with the artefact they were read from, and the verdict; a figure whose artefact is
+missing is listed with the command that makes it. The text has no date, and figure metadata carry none, so a rerun
+on the same artefacts writes byte-identical files.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from vfapipe.config.errors import ConfigError
+from vfapipe.io.artefacts import ArtefactInvalid, read_artefact
+from vfapipe.reports.seed_figures import REGISTRY, Finding, ReportContext, SeedFigure, fmt, resolve
+
+REPORT_NAME = "REPORT.md"
+
+
+@dataclass(frozen=True)
+class SeedFigureResult:
+    figure: SeedFigure
+    paths: tuple[Path, ...]
+    finding: Finding
+
+
+@dataclass(frozen=True)
+class Missing:
+    figure: SeedFigure
+    commands: list[str]
+    reason: str
+
+    @property
+    def command(self) -> str:
+        return " && ".join(self.commands)
+
+
+@dataclass(frozen=True)
+class Report:
+    seed: list[SeedFigureResult]
+    missing: list[Missing]
+    extra: list[Path]
+    path: Path
+
+    def figures(self) -> dict[str, str]:
+        """{"fig04": "…/figures/fig04.png", …, "frequencies": …}: seed figures by number, the others by stem."""
+        found = {r.figure.figure: str(r.paths[0]) for r in self.seed}
+        return found | {p.stem: str(p) for p in self.extra}
+
+    def summary(self) -> dict:
+        return {
+            "figures": self.figures(),
+            "missing": [{"figure": m.figure.figure, "command": m.command, "reason": m.reason} for m in self.missing],
+            "report": str(self.path),
+            "verdicts": {r.figure.figure: r.finding.verdict for r in self.seed},
+        }
+
+
+def seed_figure(figure: SeedFigure, ctx: ReportContext, directory: Path) -> SeedFigureResult | Missing:
+    """Draw and measure one registered figure, or say why it is missing."""
+    load, draw, measure = resolve(figure.load), resolve(figure.draw), resolve(figure.measure)
+    if load is None or draw is None or measure is None:
+        return Missing(figure, figure.commands(ctx), "its figure functions are not available yet")
+    data = load(ctx)
+    if data is None:
+        return Missing(figure, figure.commands(ctx), f"no valid {', '.join(figure.artefacts)}")
+    paths = (directory / f"{figure.figure}.png", directory / f"{figure.figure}.pdf")
+    draw(data, paths)
+    return SeedFigureResult(figure, paths, measure(data, ctx))
+
+
+def extra_figures(ctx: ReportContext, directory: Path) -> list[Path]:
+    """The project's own figures: modes, the open-loop responses of other input cases, the stability sweep."""
+    from vfapipe.reports.figures import (
+        plot_flutter_sweep,
+        plot_frequencies,
+        plot_mode_shapes,
+        plot_responses,
+        plot_stability_sweep,
+    )
+    from vfapipe.reports.seed_figures import FIG07, FIG08
+
+    out_dir = ctx.out_dir
+    try:
+        modes = read_artefact(out_dir / "modes.h5")
+    except ArtefactInvalid as error:
+        raise ConfigError("--out", f"no valid modes.h5 in {out_dir} ({error.reason})", "run `vfa build-model` first") from None
+    written = [plot_frequencies(modes, directory / "frequencies.png"), plot_mode_shapes(modes, directory / "mode_shapes.png")]
+    seed_cases = {(case.channel, round(case.amplitude(), 9)) for case in (FIG07, FIG08)}
+    groups: dict[tuple[str, float], list] = {}
+    for path in sorted((out_dir / "simulations").glob("*.h5")):
+        art = ctx.artefact(str(path.relative_to(out_dir)))
+        if art is not None and (art.attrs["channel"], round(art.attrs["amplitude"], 9)) not in seed_cases:
+            groups.setdefault((art.attrs["channel"], art.attrs["amplitude"]), []).append(art)
+    for (channel, amplitude), arts in groups.items():
+        arts.sort(key=lambda a: (a.attrs["model"] != "full", a.attrs["model"], a.attrs["rom_size"]))
+        channels = ("v2", "v3", "psi1", "M2") if channel in ("delta_s", "F_s") else ("v2", "v3", "omega3", "psi2")
+        name = f"response_{channel}_{np.rad2deg(amplitude) if channel.startswith('delta') else amplitude:.3g}.png"
+        written.append(plot_responses(arts, directory / name, channels))
+    sweep_file = out_dir / "stability.json"
+    try:
+        sweep = json.loads(sweep_file.read_text()) if sweep_file.exists() else {}
+    except (OSError, json.JSONDecodeError):
+        sweep = {}
+    if isinstance(sweep, dict) and "sweep" in sweep and "phugoid" in sweep:
+        written.append(plot_stability_sweep(sweep, directory / f"stability_{sweep['sweep']}.png"))
+    elif isinstance(sweep, dict) and "max_oscillatory_growth_1_s" in sweep:
+        written.append(plot_flutter_sweep(sweep, directory / "flutter_sweep.png"))
+    return written
+
+
+def _cell(text: str) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def markdown(ctx: ReportContext, seed: list[SeedFigureResult], missing: list[Missing], extra: list[Path]) -> str:
+    """The text of REPORT.md (relative links into ``figures/``)."""
+    lines = [
+        f"# {ctx.cfg.name}: seed figures reproduced",
+        "",
+        f"Generated by `{ctx.command('report')}` from the artefacts in `{ctx.out_dir}` (nothing is recomputed).",
+        "Seed: *Nonlinear Aeroelastic Control of Very Flexible Aircraft Using Model Updating* (figure numbers as in "
+        "the paper). Verdicts: yes, partly, no, inconclusive (the data cannot decide), not assessed.",
+        "",
+        "## Summary",
+        "",
+        "| figure | seed claim | our number(s) | reproduces |",
+        "|---|---|---|---|",
+    ]
+    rows = sorted([(r.figure, r) for r in seed] + [(m.figure, m) for m in missing], key=lambda item: item[0].number)
+    for figure, item in rows:
+        link = f"[Fig. {figure.number}](#fig-{figure.number})"
+        if isinstance(item, Missing):
+            lines.append(f"| {link} | {_cell(figure.claim)} | missing | — |")
+            continue
+        numbers = "; ".join(f"{m.quantity} = {fmt(m.value)}{(' ' + m.unit) if m.unit else ''}"
+                            for m in item.finding.measured[:3])
+        lines.append(f"| {link} | {_cell(figure.claim)} | {_cell(numbers)} | {item.finding.verdict} |")
+    if missing:
+        lines += ["", "## Missing", "", "| figure | why | command |", "|---|---|---|"]
+        for m in sorted(missing, key=lambda m: m.figure.number):
+            commands = "<br>".join(f"`{c}`" for c in m.commands)
+            lines.append(f"| Fig. {m.figure.number} | {_cell(m.reason)} | {commands} |")
+    for result in sorted(seed, key=lambda r: r.figure.number):
+        figure, finding = result.figure, result.finding
+        png, pdf = (p.relative_to(ctx.out_dir) for p in result.paths)
+        lines += [
+            "",
+            f'<a id="fig-{figure.number}"></a>',
+            "",
+            f"## Fig. {figure.number}: {figure.title}",
+            "",
+            f"![Fig. {figure.number}]({png.as_posix()}) ([PDF]({pdf.as_posix()}))",
+            "",
+            f"**Seed:** {figure.claim}",
+            "",
+            "| quantity | measured | unit | seed | source |",
+            "|---|---|---|---|---|",
+        ]
+        for m in finding.measured:
+            lines.append(f"| {_cell(m.quantity)} | {fmt(m.value)} | {_cell(m.unit)} | {_cell(m.seed)} | "
+                         f"{_cell(m.source)} |")
+        lines += ["", f"**Reproduces:** {finding.verdict} ({finding.reason})."]
+    if extra:
+        lines += ["", "## Other figures", ""]
+        lines += [f"- [{p.stem}]({p.relative_to(ctx.out_dir).as_posix()})" for p in extra]
+    return "\n".join(lines) + "\n"
+
+
+def write_report(ctx: ReportContext) -> Report:
+    """All seed figures and the project's figures of one case, and ``<case>/REPORT.md``."""
+    directory = ctx.out_dir / "figures"
+    directory.mkdir(parents=True, exist_ok=True)
+    extra = extra_figures(ctx, directory)
+    seed, missing = [], []
+    for figure in REGISTRY:
+        result = seed_figure(figure, ctx, directory)
+        (missing if isinstance(result, Missing) else seed).append(result)
+    path = ctx.out_dir / REPORT_NAME
+    path.write_text(markdown(ctx, seed, missing, extra), encoding="utf-8")
+    return Report(seed, missing, extra, path)
+
+
+def parse_summary(text: str) -> list[dict[str, str]]:
+    """The rows of REPORT.md's summary table: [{"figure", "claim", "measured", "reproduces"}] (for the README)."""
+    rows, inside = [], False
+    for line in text.splitlines():
+        if line.startswith("| figure | seed claim"):
+            inside = True
+            continue
+        if inside:
+            if not line.startswith("|"):
+                break
+            if line.startswith("|---"):
+                continue
+            cells = [c.strip() for c in line.strip("|").split(" | ")]
+            rows.append(dict(zip(("figure", "claim", "measured", "reproduces"), cells, strict=False)))
+    return rows
