@@ -175,6 +175,6 @@ simulation:
 control:
   duration_s: 1.0
   horizon_steps: 10
-  q11_amplitudes: [0.2, 0.6]
+  q11_amplitudes: [0.2, 1.0]    # 1.0: the seed's input ranges of Fig. 10
   v2_amplitudes_m_s: [0.5, 1.5]
   M2_amplitudes_kNm: [0.0]

@@ -362,6 +362,7 @@ def _clamped_stability(cfg, out_dir: Path, sweep: str | None, about: str, json_:
 
 def _free_stability(cfg, config_path, overrides, out_dir, sweep, json_, force, jobs, dask_scheduler=None) -> None:
     from vfapipe.campaigns.flight_stability import (
+        STABILITY_SECTIONS,
         SWEEP_KEYS,
         instability_onset,
         stability_of,
@@ -369,7 +370,7 @@ def _free_stability(cfg, config_path, overrides, out_dir, sweep, json_, force, j
     )
     from vfapipe.io.artefacts import save_json_sidecar
     from vfapipe.pipeline import stage_modes
-    from vfapipe.trim.sweep import run_sweep
+    from vfapipe.trim.sweep import run_sweep, section_point_key
 
     start = time.perf_counter()
     if sweep is None:
@@ -393,7 +394,8 @@ def _free_stability(cfg, config_path, overrides, out_dir, sweep, json_, force, j
                 raise ConfigError("--dask-scheduler", f"cannot use the dask scheduler: {error}") from None
             backend = "dask"
         sweep_dir = out_dir / "sweeps" / f"stability_{name}"
-        results = run_sweep(stability_point, config_path, points, sweep_dir, jobs, backend=backend)
+        keys = [section_point_key(str(config_path), p, STABILITY_SECTIONS) for p in points]
+        results = run_sweep(stability_point, config_path, points, sweep_dir, jobs, backend=backend, keys=keys)
         phugoid = np.array([r["flight_modes"].get("phugoid", [np.nan, np.nan])[0] for r in results])
         onset = instability_onset(values, phugoid)
         payload = {
@@ -658,6 +660,50 @@ def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_
     rows += [("figure", str(p)) for p in report.extra] + [("report", str(report.path))]
     console.print(_table(f"{cfg.name}: report", rows))
     _emit_json(report.summary(), json_)
+
+
+@app.command("paper")
+@command
+def paper_cmd(
+    config: ConfigOpt,
+    set_: SetOpt = None,
+    out: OutOpt = None,
+    json_: JsonOpt = False,
+    stability_sweep: Annotated[
+        str, typer.Option("--stability-sweep", help="Payload/speed sweep of `vfa stability` ('' to skip).")
+    ] = "payload=0:225:25",
+    jobs: JobsOpt = 2,
+) -> None:
+    """Every stage of the case in order through the cache, then `vfa report` (`make paper`)."""
+    from typer.main import get_command
+
+    from vfapipe.campaigns.paper import paper_steps, recomputed_stages, run_paper
+    from vfapipe.io.artefacts import save_json_sidecar
+    from vfapipe.pipeline import case_directory
+
+    cfg = _load(config, set_)
+    out_dir = case_directory(cfg, out)
+    available = list(get_command(app).commands)  # type: ignore[attr-defined]
+    steps = paper_steps(cfg, available, stability_sweep or None, jobs)
+    common = ["--config", str(config), "--out", str(out_dir)] + [w for o in set_ or [] for w in ("--set", o)]
+    log_path = out_dir / "paper_log.json"
+    try:
+        previous = {s["command"]: s["wall_time_s"] for s in json.loads(log_path.read_text())["steps"]}
+    except (OSError, ValueError, KeyError, TypeError):
+        previous = None
+    start = time.perf_counter()
+    results = run_paper(steps, lambda argv: app(argv, standalone_mode=False, prog_name="vfa"), common, previous)
+    payload = {
+        "steps": [r.as_dict() for r in results],
+        "recomputed": recomputed_stages(results),
+        "report": str(out_dir / "REPORT.md"),
+        "wall_time_s": time.perf_counter() - start,
+    }
+    save_json_sidecar(log_path, payload)
+    _emit_json(payload, json_)
+    failed = [r for r in results if r.exit_code]
+    if failed:
+        raise typer.Exit(failed[0].exit_code)
 
 
 def main() -> None:

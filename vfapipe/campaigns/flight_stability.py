@@ -13,6 +13,8 @@ from typing import Any
 import numpy as np
 
 SWEEP_KEYS = {"payload": "masses.payload.mass_kg", "speed": "flight.speed"}
+# config sections a stability point depends on (structural model, trim, aerodynamics): its sweep cache key
+STABILITY_SECTIONS = ("structure", "masses", "modes", "loads", "engines", "flight", "inputs", "trim", "aerodynamics")
 
 
 def stability_of(cfg, model, log=None) -> dict[str, Any]:

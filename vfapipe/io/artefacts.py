@@ -470,11 +470,46 @@ def run_stage(
     artefact, reason = (None, "forced") if force else _assess(artefact_path, provenance)
     if artefact is not None:
         log(f"{name}: up to date, reusing {artefact_path}")
+        record_stage_event(StageEvent(name, artefact_path, False, "up to date"))
         return artefact, False
     log(f"{name}: recomputing ({reason})")
+    record_stage_event(StageEvent(name, artefact_path, True, reason))
     datasets, attrs = compute()
     write_artefact(artefact_path, datasets, provenance, attrs)
     return read_artefact(artefact_path), True
+
+
+@dataclass(frozen=True)
+class StageEvent:
+    """One entry of the stage log: a cached stage (or sweep) was reused or recomputed, and why."""
+
+    stage: str
+    path: Path
+    recomputed: bool
+    reason: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"stage": self.stage, "path": str(self.path), "recomputed": self.recomputed, "reason": self.reason}
+
+
+_STAGE_LOGS: list[list[StageEvent]] = []
+
+
+def record_stage_event(event: StageEvent) -> None:
+    """Append ``event`` to every stage log opened by :func:`recording_stages` in this process."""
+    for events in _STAGE_LOGS:
+        events.append(event)
+
+
+@contextlib.contextmanager
+def recording_stages() -> Iterator[list[StageEvent]]:
+    """The stage log of a block: every :func:`run_stage` decision (and sweep) made in this process inside it."""
+    events: list[StageEvent] = []
+    _STAGE_LOGS.append(events)
+    try:
+        yield events
+    finally:
+        _STAGE_LOGS.remove(events)
 
 
 # --------------------------------------------------------------------------------------

@@ -9,6 +9,7 @@ backend is the caller's choice: loky on two cores by default, or a dask.distribu
 
 from __future__ import annotations
 
+import contextlib
 import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -28,8 +29,23 @@ def point_key(config_path: str, overrides: Sequence[str]) -> str:
     return stable_hash({"config": text, "overrides": list(overrides), "code": code_version()})[:16]
 
 
-def _cached_point(function: PointFunction, config_path: str, overrides: list[str], path: Path | None) -> dict:
-    key = point_key(config_path, overrides)
+def section_point_key(config_path: str, overrides: Sequence[str], sections: Sequence[str]) -> str:
+    """Hash of what one sweep point depends on: the listed sections of the loaded config (with its overrides)
+    and the code version, so that a change elsewhere in the config (e.g. `control`) keeps the point cached."""
+    from vfapipe.config.loader import config_section_dict, load_config
+
+    cfg = load_config(config_path, list(overrides))
+    return stable_hash({"sections": config_section_dict(cfg, *sections), "code": code_version()})[:16]
+
+
+def _is_cached(path: Path | None, key: str) -> bool:
+    return path is not None and (path / f"{key}.json").exists()
+
+
+def _cached_point(
+    function: PointFunction, config_path: str, overrides: list[str], path: Path | None, key: str | None = None
+) -> dict:
+    key = key if key is not None else point_key(config_path, overrides)
     if path is not None:
         target = path / f"{key}.json"
         if target.exists():
@@ -54,21 +70,43 @@ def run_sweep(
     directory: str | Path | None = None,
     n_jobs: int = 2,
     backend: str | None = None,
+    keys: Sequence[str] | None = None,
 ) -> list[dict[str, Any]]:
     """Evaluate ``function(config_path, overrides)`` at every point (in parallel), resuming from ``directory``.
 
     ``backend``: a joblib backend name ("loky" default, "threading", or "dask" once a
     ``distributed.Client`` is connected — see :func:`dask_backend`); None keeps joblib's active one.
+    ``keys``: the cache key of each point (default :func:`point_key`: config text, overrides, code version).
+    Writes one progress line with an ETA per finished point on stderr and one stage-log event per sweep.
     """
+    from vfapipe.io.artefacts import StageEvent, record_stage_event
+    from vfapipe.io.progress import Progress
+
     path = Path(directory) if directory is not None else None
     if path is not None:
         path.mkdir(parents=True, exist_ok=True)
     config = str(config_path)
-    jobs = [joblib.delayed(_cached_point)(function, config, list(p), path) for p in points]
-    if backend is None:
-        return list(joblib.Parallel(n_jobs=n_jobs)(jobs))
-    with joblib.parallel_config(backend=backend, n_jobs=n_jobs):
-        return list(joblib.Parallel()(jobs))
+    keys = list(keys) if keys is not None else [point_key(config, p) for p in points]
+    cached = [_is_cached(path, key) for key in keys]
+    label = f"sweep {path.name}" if path is not None else "sweep"
+    n_new = len(points) - sum(cached)
+    record_stage_event(StageEvent(label, path or Path("."), n_new > 0, f"{n_new} of {len(points)} points to compute"))
+    jobs = [joblib.delayed(_cached_point)(function, config, list(p), path, key) for p, key in zip(points, keys,
+                                                                                                   strict=True)]
+    if n_new == 0:  # every point cached: read them back here, without starting workers
+        return [_cached_point(function, config, list(p), path, key) for p, key in zip(points, keys, strict=True)]
+    progress = Progress(label, len(points), sum(cached))
+    results = []
+    with contextlib.ExitStack() as stack:
+        if backend is None:
+            parallel = joblib.Parallel(n_jobs=n_jobs, return_as="generator")
+        else:
+            stack.enter_context(joblib.parallel_config(backend=backend, n_jobs=n_jobs))
+            parallel = joblib.Parallel(return_as="generator")
+        for k, result in enumerate(parallel(jobs)):
+            results.append(result)
+            progress.step(was_cached=cached[k])
+    return results
 
 
 def dask_backend(scheduler_address: str):

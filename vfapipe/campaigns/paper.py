@@ -1,0 +1,130 @@
+"""The paper campaign (`vfa paper`, `make paper`): every stage of one case in order, through the cache, then the
+report; and the stage graph these steps follow.
+
+:data:`STAGES` defines the graph (stage -> artefact, upstream stages, config sections its cache key covers);
+:func:`paper_steps` lists the `vfa` commands that run it for a config; :func:`run_paper` runs them in-process and
+returns the stage log (which cached stage or sweep was reused or recomputed, from
+:func:`vfapipe.io.artefacts.recording_stages`). A second run with nothing changed is all cache hits.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from vfapipe.io.artefacts import StageEvent, recording_stages
+from vfapipe.io.progress import duration_text
+from vfapipe.pipeline import MODES_SECTIONS, REDUCE_SECTIONS, TRIM_SECTIONS
+
+
+@dataclass(frozen=True)
+class StageDef:
+    """One node of the stage graph: the `vfa` command, what it writes, what it reads, what its cache key covers."""
+
+    name: str
+    artefact: str
+    needs: tuple[str, ...]
+    sections: tuple[str, ...]
+    optional: bool = False  # run only if the command exists (plugged in by another module)
+
+
+STAGES: tuple[StageDef, ...] = (
+    StageDef("build-model", "modes.h5", (), MODES_SECTIONS),
+    StageDef("trim", "trim.h5", ("build-model",), TRIM_SECTIONS),
+    StageDef("stability", "stability.json\nsweeps/stability_*/", ("build-model",),
+             ("structure", "masses", "modes", "loads", "engines", "flight", "inputs", "trim", "aerodynamics")),
+    StageDef("reduce", "rom.h5", ("trim",), tuple(s for s in REDUCE_SECTIONS if s not in TRIM_SECTIONS)),
+    StageDef("simulate", "simulations/*.h5", ("reduce",), ("simulation",)),
+    StageDef("disturbance", "closed_loop/disturbance.h5\nsweeps/disturbance/", ("reduce",), ("control",)),
+    StageDef("sweep-stability", "closed_loop/stability_regions.h5\nsweeps/stability_regions/", ("reduce",),
+             ("control",)),
+    StageDef("track", "closed_loop/tracking.h5", ("reduce",), ("control",), optional=True),
+    StageDef("report", "REPORT.md\nfigures/figNN.png|.pdf",
+             ("stability", "simulate", "disturbance", "sweep-stability", "track"), ()),
+)
+
+# the seed's open-loop cases (Figs. 7-8): input channel and pulse peak [deg]
+OPEN_LOOP_CASES = (("ds", 2.0), ("da", 10.0))
+
+
+@dataclass(frozen=True)
+class Step:
+    stage: str
+    argv: tuple[str, ...]  # the `vfa` command line without --config/--out/--set
+
+    @property
+    def label(self) -> str:
+        return " ".join(self.argv)
+
+
+@dataclass
+class StepResult:
+    step: Step
+    exit_code: int
+    wall_time_s: float
+    events: list[StageEvent] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"stage": self.step.stage, "command": self.step.label, "exit_code": self.exit_code,
+                "wall_time_s": self.wall_time_s, "stages": [e.as_dict() for e in self.events]}
+
+
+def paper_steps(cfg, available: Sequence[str], stability_sweep: str | None = "payload=0:225:25",
+                jobs: int = 2) -> list[Step]:
+    """The `vfa` commands of one case in stage-graph order (commands not in ``available`` are left out)."""
+    sizes = sorted(spec.size for spec in cfg.reduction.roms)
+    steps = [Step("build-model", ("build-model",)), Step("trim", ("trim",))]
+    if stability_sweep and cfg.structure.boundary.kind == "free":
+        steps.append(Step("stability", ("stability", "--sweep", stability_sweep, "--jobs", str(jobs))))
+    steps.append(Step("reduce", ("reduce",)))
+    for channel, amplitude in OPEN_LOOP_CASES:
+        pulse = ("--input", channel, "--amplitude-deg", f"{amplitude:g}", "--compare")
+        steps += [Step("simulate", ("simulate", "--model", model, *pulse)) for model in ("full", "full-linear")]
+        steps += [Step("simulate", ("simulate", "--model", model, "--rom-size", str(size), *pulse))
+                  for size in sizes for model in ("rom", "rom-linear")]
+    steps += [Step("disturbance", ("disturbance", "--jobs", str(jobs))),
+              Step("sweep-stability", ("sweep-stability", "--jobs", str(jobs)))]
+    steps += [Step("track", ("track",))]
+    steps.append(Step("report", ("report",)))
+    return [step for step in steps if step.argv[0] in available]
+
+
+def run_paper(
+    steps: Sequence[Step],
+    invoke: Callable[[list[str]], int],
+    common: Sequence[str],
+    previous: dict[str, float] | None = None,
+    write: Callable[[str], object] = sys.stderr.write,
+) -> list[StepResult]:
+    """Run ``steps`` in order with ``invoke(argv + common)`` (exit code), stopping at the first failure.
+
+    One progress line per step on stderr; when ``previous`` (step label -> wall time of the last run) knows the
+    remaining steps, the line carries an ETA (the sweeps print their own per-point ETA)."""
+    results: list[StepResult] = []
+    start = time.perf_counter()
+    for k, step in enumerate(steps, start=1):
+        rest = [previous.get(s.label) for s in steps[k - 1:]] if previous else [None]
+        eta = f", ETA {duration_text(sum(rest))} (last run)" if all(t is not None for t in rest) else ""
+        write(f"paper [{k}/{len(steps)}] {step.label}{eta}\n")
+        t0 = time.perf_counter()
+        with recording_stages() as events:
+            code = invoke([*step.argv, *common])
+        results.append(StepResult(step, int(code or 0), time.perf_counter() - t0, list(events)))
+        recomputed = sorted({e.stage for e in events if e.recomputed})
+        elapsed = time.perf_counter() - start
+        write(f"paper [{k}/{len(steps)}] {step.label}: {duration_text(results[-1].wall_time_s)}"
+              f"{', recomputed ' + ', '.join(recomputed) if recomputed else ', no stage recomputed'}"
+              f" ({duration_text(elapsed)} elapsed)\n")
+        if code:
+            write(f"paper: `vfa {step.label}` failed with exit code {code}; stopping\n")
+            break
+    return results
+
+
+def recomputed_stages(results: Sequence[StepResult]) -> list[str]:
+    """Stage-log names recomputed in a paper run (stage families: 'simulate full_delta_s_...' -> 'simulate')."""
+    names = {event.stage for result in results for event in result.events if event.recomputed}
+    return sorted(names)
