@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from vfapipe.campaigns.flight_stability import STABILITY_SECTIONS
 from vfapipe.io.artefacts import StageEvent, recording_stages
 from vfapipe.io.progress import duration_text
 from vfapipe.pipeline import MODES_SECTIONS, REDUCE_SECTIONS, TRIM_SECTIONS
@@ -34,9 +35,8 @@ class StageDef:
 STAGES: tuple[StageDef, ...] = (
     StageDef("build-model", "modes.h5", (), MODES_SECTIONS),
     StageDef("trim", "trim.h5", ("build-model",), TRIM_SECTIONS),
-    StageDef("stability", "stability.json\nsweeps/stability_*/", ("build-model",),
-             ("structure", "masses", "modes", "loads", "engines", "flight", "inputs", "trim", "aerodynamics")),
-    StageDef("reduce", "rom.h5", ("trim",), tuple(s for s in REDUCE_SECTIONS if s not in TRIM_SECTIONS)),
+    StageDef("stability", "stability.json\nsweeps/stability_*/", ("build-model",), STABILITY_SECTIONS),
+    StageDef("reduce", "rom.h5", ("trim",), REDUCE_SECTIONS),
     StageDef("simulate", "simulations/*.h5", ("reduce",), ("simulation",)),
     StageDef("disturbance", "closed_loop/disturbance.h5\nsweeps/disturbance/", ("reduce",), ("control",)),
     StageDef("sweep-stability", "closed_loop/stability_regions.h5\nsweeps/stability_regions/", ("reduce",),
@@ -97,12 +97,13 @@ def run_paper(
     invoke: Callable[[list[str]], int],
     common: Sequence[str],
     previous: dict[str, float] | None = None,
-    write: Callable[[str], object] = sys.stderr.write,
+    write: Callable[[str], object] | None = None,
 ) -> list[StepResult]:
     """Run ``steps`` in order with ``invoke(argv + common)`` (exit code), stopping at the first failure.
 
     One progress line per step on stderr; when ``previous`` (step label -> wall time of the last run) knows the
     remaining steps, the line carries an ETA (the sweeps print their own per-point ETA)."""
+    write = write or (lambda text: sys.stderr.write(text))  # the stderr of the moment (tests swap it)
     results: list[StepResult] = []
     start = time.perf_counter()
     for k, step in enumerate(steps, start=1):

@@ -29,7 +29,7 @@ class Progress:
     label: str
     total: int
     cached: int = 0
-    write: Callable[[str], object] = sys.stderr.write
+    write: Callable[[str], object] = field(default=lambda text: sys.stderr.write(text))  # stderr at write time
     start: float = field(default_factory=time.perf_counter)
     done: int = 0
     computed: int = 0
