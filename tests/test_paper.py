@@ -119,8 +119,7 @@ def _expected(out_dir) -> dict[str, dict[str, float | str]]:
     at_1 = int(np.flatnonzero(np.isclose(q11, 1.0))[0])
     names = list(dist.attrs["input_names"])
     fig10 = {}
-    for channel, unit, scale in (("delta_s", "deg", 180 / np.pi), ("delta_d", "deg", 180 / np.pi),
-                                 ("F_s", "N", 1.0), ("F_d", "N", 1.0)):
+    for channel, scale in (("delta_s", 180 / np.pi), ("delta_d", 180 / np.pi), ("F_s", 1.0), ("F_d", 1.0)):
         values = scale * dist["nonlinear/inputs"][at_1][:, names.index(channel)]
         fig10[f"nonlinear MPC, q11(0) = 1: min {channel}"] = values.min()
         fig10[f"nonlinear MPC, q11(0) = 1: max {channel}"] = values.max()
