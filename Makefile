@@ -11,7 +11,7 @@ export OPENBLAS_NUM_THREADS ?= 1
 export OMP_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
 
-.PHONY: all venv test test-fast paper bench lint docs clean
+.PHONY: all venv test test-fast paper paper-quick bench lint docs clean
 
 all: test
 
@@ -32,17 +32,8 @@ test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow"
 
 paper: $(STAMP)
-	$(BIN)/vfa build-model --config $(CONFIG) --out $(OUT)
-	$(BIN)/vfa trim --config $(CONFIG) --out $(OUT)
-	$(BIN)/vfa stability --config $(CONFIG) --out $(OUT) --sweep payload=0:225:25
-	$(BIN)/vfa reduce --config $(CONFIG) --out $(OUT)
-	for m in full full-linear; do \
-	  $(BIN)/vfa simulate --config $(CONFIG) --out $(OUT) --model $$m --input ds --amplitude-deg 2 --compare; \
-	  $(BIN)/vfa simulate --config $(CONFIG) --out $(OUT) --model $$m --input da --amplitude-deg 10 --compare; done
-	for n in 15 50; do for m in rom rom-linear; do \
-	  $(BIN)/vfa simulate --config $(CONFIG) --out $(OUT) --model $$m --rom-size $$n --input ds --amplitude-deg 2 --compare; \
-	  $(BIN)/vfa simulate --config $(CONFIG) --out $(OUT) --model $$m --rom-size $$n --input da --amplitude-deg 10 --compare; \
-	done; done
+	@echo '== vfa paper: every stage of $(CONFIG) in order through the cache, then REPORT.md (closed-loop campaigns: tens of minutes on 2 cores, resumable)'
+	$(BIN)/vfa paper --config $(CONFIG) --out $(OUT)
 	@echo '== seed Fig. 8 with the state-input coupling kept (reduction.control_coupling, docs/rom_error_budget.md)'
 	$(BIN)/vfa reduce --config $(CONFIG) --out $(OUT)_coupled --set reduction.control_coupling=true
 	$(BIN)/vfa simulate --config $(CONFIG) --out $(OUT)_coupled --set reduction.control_coupling=true \
@@ -50,12 +41,10 @@ paper: $(STAMP)
 	$(BIN)/vfa report --config $(CONFIG) --out $(OUT)_coupled --set reduction.control_coupling=true
 	$(BIN)/vfa build-model --config configs/hale_wing.yaml --out results/hale_wing
 	$(BIN)/vfa stability --config configs/hale_wing.yaml --out results/hale_wing --sweep speed=20:40:2
-	@echo '== vfa disturbance: closed-loop linear vs re-linearising MPC from phugoid disturbances q11(0) (seed Figs. 9-10; tens of minutes on 2 cores, resumable)'
-	$(BIN)/vfa disturbance --config $(CONFIG) --out $(OUT)
-	@echo '== vfa sweep-stability: closed-loop stability over the v2(0) x M2(0) grid (seed Fig. 11; tens of minutes on 2 cores, resumable)'
-	$(BIN)/vfa sweep-stability --config $(CONFIG) --out $(OUT)
-	$(BIN)/vfa report --config $(CONFIG) --out $(OUT)
 	$(BIN)/vfa report --config configs/hale_wing.yaml --out results/hale_wing
+
+paper-quick: $(STAMP)
+	$(BIN)/vfa paper --config configs/flying_wing_quick.yaml --out results/flying_wing_quick
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_benchmarks.py --out results/benchmarks.json
