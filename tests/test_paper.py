@@ -187,3 +187,19 @@ def test_readme_table_is_generated_from_the_report(first):
     rows = [line for line in table.splitlines() if line.startswith("| Fig. ")]
     assert [row.split(" | ")[0] for row in rows] == [f"| Fig. {f.number}" for f in REGISTRY]
     assert "| Fig. 4 | Below 1 rad/s" in table and rows[0].endswith("| yes |")
+
+
+def test_stage_graph_follows_the_stage_definitions(tmp_path):
+    """The README picture is drawn from STAGES: depth = longest upstream chain; each box's sections are the ones
+    its cache key adds (reduce adds aerodynamics and reduction to the trim sections)."""
+    from vfapipe.campaigns.paper import STAGES
+    from vfapipe.reports.stage_graph import depths, draw_stage_graph, own_sections
+
+    depth = depths(STAGES)
+    assert [depth[name] for name in ("build-model", "trim", "reduce", "disturbance", "report")] == [0, 1, 2, 3, 4]
+    by_name = {stage.name: stage for stage in STAGES}
+    assert own_sections(by_name["reduce"], STAGES) == ["aerodynamics", "reduction"]
+    assert own_sections(by_name["disturbance"], STAGES) == ["control"]
+    path = draw_stage_graph(STAGES, tmp_path / "graph.png")
+    assert path.read_bytes() == draw_stage_graph(STAGES, tmp_path / "again.png").read_bytes()
+    assert (CONFIGS.parent / "docs" / "stage_graph.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -20,6 +20,7 @@ from vfapipe.io.artefacts import ArtefactInvalid, read_artefact
 from vfapipe.reports.seed_figures import REGISTRY, Finding, ReportContext, SeedFigure, fmt, resolve
 
 REPORT_NAME = "REPORT.md"
+SUMMARY_NUMBERS = 4  # measured numbers of a figure repeated in the summary table (all are in its own table)
 
 
 @dataclass(frozen=True)
@@ -139,7 +140,7 @@ def markdown(ctx: ReportContext, seed: list[SeedFigureResult], missing: list[Mis
             lines.append(f"| {link} | {_cell(figure.claim)} | missing | — |")
             continue
         numbers = "; ".join(f"{m.quantity} = {fmt(m.value)}{(' ' + m.unit) if m.unit else ''}"
-                            for m in item.finding.measured[:3])
+                            for m in item.finding.measured[:SUMMARY_NUMBERS])
         lines.append(f"| {link} | {_cell(figure.claim)} | {_cell(numbers)} | {item.finding.verdict} |")
     if missing:
         lines += ["", "## Missing", "", "| figure | why | command |", "|---|---|---|"]

@@ -231,7 +231,8 @@ def _simulations(ctx: ReportContext, case: OpenLoopCase) -> list[Artefact]:
             continue
         if np.isclose(art.attrs["amplitude"], case.amplitude(), rtol=1e-9):
             arts.append(art)
-    arts.sort(key=lambda a: (a.attrs["model"] != "full", a.attrs["model"], a.attrs["rom_size"]))
+    order = {"full": 0, "rom": 1, "rom-linear": 2, "full-linear": 3, "full-quadratic": 4}
+    arts.sort(key=lambda a: (order.get(a.attrs["model"], 5), a.attrs["rom_size"]))
     return arts
 
 
@@ -306,8 +307,9 @@ def _open_loop_commands(case: OpenLoopCase) -> Callable[[ReportContext], list[st
 
 
 # ----------------------------------------------------------------------------------------------- Figs. 9-11
+# seed Section IV.C.2, nonlinear MPC at q11(0) = 1 (the text prints "8.1°" for the δd minimum)
 SEED_INPUT_RANGES_Q11_1 = {"delta_s_deg": (-16.0, 0.4), "delta_d_deg": (-8.1, 0.4), "F_s_N": (-3.2, 31.0),
-                           "F_d_N": (-10.7, 0.8)}  # seed Section IV.C.2, nonlinear MPC at q11(0) = 1 (the text prints "8.1°" for the δd minimum)
+                           "F_d_N": (-10.7, 0.8)}
 INPUT_RANGE_FACTOR = 2.0  # a peak within a factor 2 of the seed's counts as reproduced
 
 
