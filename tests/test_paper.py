@@ -203,3 +203,26 @@ def test_stage_graph_follows_the_stage_definitions(tmp_path):
     path = draw_stage_graph(STAGES, tmp_path / "graph.png")
     assert path.read_bytes() == draw_stage_graph(STAGES, tmp_path / "again.png").read_bytes()
     assert (CONFIGS.parent / "docs" / "stage_graph.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bad_input_to_paper_exits_2_naming_the_field_before_any_stage(tmp_path):
+    result = runner.invoke(app, ["paper", "--config", CONFIG, "--out", str(tmp_path), "--set", "modes.n_modes=0"])
+    assert result.exit_code == 2 and "modes.n_modes" in result.stderr and "Traceback" not in result.output
+    assert not any(tmp_path.iterdir())
+
+
+def test_progress_lines_extrapolate_the_computed_points(monkeypatch):
+    """ETA = mean time of the points computed so far x points left to compute (cached ones are free)."""
+    import time
+
+    from vfapipe.io.progress import Progress, duration_text
+
+    lines: list[str] = []
+    progress = Progress("sweep x", total=5, cached=1, write=lines.append, start=0.0)
+    clock = iter([10.0, 20.0])
+    monkeypatch.setattr(time, "perf_counter", lambda: next(clock))
+    progress.step(was_cached=True)  # t = 10: the cached point, nothing computed yet -> no ETA
+    progress.step()  # t = 20: 1 point computed in 20 s, 3 left -> 60 s
+    assert lines == ["sweep x: 1/5 done (1 cached), 10 s elapsed\n",
+                     "sweep x: 2/5 done (1 cached), 20 s elapsed, ETA 1 min 00 s\n"]
+    assert duration_text(3725) == "1 h 02 min"

@@ -34,17 +34,18 @@ class Progress:
     done: int = 0
     computed: int = 0
 
-    def eta_s(self) -> float | None:
+    def eta_s(self, elapsed: float) -> float | None:
+        """Seconds left: ``elapsed`` per computed item times the items still to compute (None: none computed)."""
         remaining = self.total - self.cached - self.computed
         if self.computed == 0:
             return None
-        return (time.perf_counter() - self.start) / self.computed * max(remaining, 0)
+        return elapsed / self.computed * max(remaining, 0)
 
     def step(self, was_cached: bool = False) -> None:
         self.done += 1
         self.computed += 0 if was_cached else 1
         elapsed = time.perf_counter() - self.start
-        eta = self.eta_s()
+        eta = self.eta_s(elapsed)
         eta_text = "" if eta is None else f", ETA {duration_text(eta)}"
         cached = f" ({self.cached} cached)" if self.cached else ""
         self.write(f"{self.label}: {self.done}/{self.total} done{cached}, {duration_text(elapsed)} elapsed{eta_text}\n")
