@@ -319,6 +319,21 @@ class AeroelasticSystem:
             structural[q1_slice] = self.q1_mass_inverse @ structural[q1_slice]
         return np.concatenate([structural, lag_rate[0].reshape(-1)])
 
+    def jacobian(self, y: ArrayLike, flaps: ArrayLike, thrust: ArrayLike, load_factor: float = 1.0) -> FloatArray:
+        """∂rhs/∂y (size, size) at fixed flaps and thrust, still air, closed form (:mod:`vfapipe.aero.jacobians`).
+
+        ``thrust`` is accepted for the signature of :meth:`rhs` (η_p = H_p F does not depend on the state).
+        """
+        from vfapipe.aero.jacobians import aeroelastic_jacobian
+
+        return aeroelastic_jacobian(self, np.asarray(y, dtype=float), np.asarray(flaps, dtype=float), load_factor)
+
+    def input_jacobian(self, y: ArrayLike, flaps: ArrayLike, thrust: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """(∂rhs/∂flaps (size, N_flap), ∂rhs/∂thrust (size, Nk)) at state y, still air, closed form."""
+        from vfapipe.aero.jacobians import aeroelastic_input_jacobian
+
+        return aeroelastic_input_jacobian(self, np.asarray(y, dtype=float), np.asarray(flaps, dtype=float))
+
 
 def build_aeroelastic_system(
     cfg: ModelConfig,

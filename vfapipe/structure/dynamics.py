@@ -192,6 +192,12 @@ class StructuralSystem:
             out[lay.r0] = t0 @ x0[:3]
         return out
 
+    def jacobian(self, y: np.ndarray, load_factor: float = 1.0) -> np.ndarray:
+        """∂rhs/∂y (n, n) of :meth:`rhs` (no external load), closed form (:mod:`vfapipe.structure.jacobians`)."""
+        from vfapipe.structure.jacobians import structural_jacobian
+
+        return structural_jacobian(self, y, load_factor)
+
     # ------------------------------------------------------------------ invariants
     def energy(self, y: np.ndarray) -> float:
         """Kinetic + strain energy 1/2 (|q1|^2 + |q2|^2) [J] (THEORY §2.4)."""

@@ -5,7 +5,7 @@ are satisfied identically and the q1-equations reduce to
 
     R(q2) = omega q2 - Gamma2 q2 q2 + eta_g(q2) + eta_dead(q2) + eta_follower = 0,
 
-solved by Newton's method on all unknowns with a finite-difference Jacobian, continuation in
+solved by Newton's method on all unknowns with the closed-form Jacobian (or finite differences), continuation in
 the load factor (steps halve on failure) and a logged residual history.
 """
 
@@ -43,6 +43,18 @@ def finite_difference_jacobian(residual: Callable[[np.ndarray], np.ndarray], x: 
     return jac
 
 
+def _newton_step(jac: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """-J⁺ r: LU solve for a square, regular J; least squares otherwise (redundant or extra rows)."""
+    if jac.shape[0] == jac.shape[1]:
+        try:
+            step = np.linalg.solve(jac, -r)
+            if np.all(np.isfinite(step)):
+                return step
+        except np.linalg.LinAlgError:
+            pass
+    return np.linalg.lstsq(jac, -r, rcond=None)[0]
+
+
 def newton(
     residual: Callable[[np.ndarray], np.ndarray],
     x0: np.ndarray,
@@ -64,7 +76,7 @@ def newton(
         if norm <= tol * scale:
             return NewtonResult(x, True, it - 1, norm, history)
         jac = jacobian(x, r) if jacobian is not None else finite_difference_jacobian(residual, x, r)
-        step = np.linalg.lstsq(jac, -r, rcond=None)[0]
+        step = _newton_step(jac, r)
         alpha = 1.0
         while True:
             x_new = x + alpha * step
@@ -104,6 +116,17 @@ def static_residual(system: StructuralSystem, load_factor: float) -> Callable[[n
     return residual
 
 
+def static_jacobian(system: StructuralSystem, load_factor: float) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """∂R/∂q2 of :func:`static_residual` in closed form (:meth:`StructuralSystem.jacobian`), Newton's signature."""
+    layout = system.layout
+    r = system.basis.n_rigid
+
+    def jacobian(q2: np.ndarray, _residual: np.ndarray) -> np.ndarray:
+        return system.jacobian(system.initial_state(q2=q2), load_factor=load_factor)[layout.q1, layout.q2][r:]
+
+    return jacobian
+
+
 def solve_static(
     system: StructuralSystem,
     load_steps: int = 10,
@@ -111,8 +134,12 @@ def solve_static(
     max_iterations: int = 30,
     q2_start: np.ndarray | None = None,
     log: Log | None = None,
+    jacobian: str = "analytic",
 ) -> StaticSolution:
-    """Nonlinear static solution of a clamped structure under its configured loads and gravity."""
+    """Nonlinear static solution of a clamped structure under its configured loads and gravity.
+
+    ``jacobian``: 'analytic' (closed form, :func:`static_jacobian`) or 'finite_difference' (forward differences).
+    """
     if system.free:
         raise NumericalFailure("a static solution needs a clamped structure (use `vfa trim` for a free aircraft)")
     q2 = np.zeros(system.layout.n_elastic) if q2_start is None else np.array(q2_start, float)
@@ -122,7 +149,11 @@ def solve_static(
     done, history, iterations = [], [], 0
     while factor < 1.0 - 1e-12:
         target = min(1.0, factor + step)
-        result = newton(static_residual(system, target), q2, tol=tol, max_iterations=max_iterations, scale=scale, log=log)
+        exact = static_jacobian(system, target) if jacobian == "analytic" else None
+        result = newton(
+            static_residual(system, target), q2, tol=tol, max_iterations=max_iterations, scale=scale, jacobian=exact,
+            log=log,
+        )
         iterations += result.iterations
         history.extend(result.history)
         if result.converged:

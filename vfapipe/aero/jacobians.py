@@ -1,0 +1,276 @@
+"""Closed-form Jacobians of the strip aerodynamics and of the full-order aeroelastic right-hand side
+(seed eqs. (9a)–(9b); THEORY §4.2–4.5, §5).
+
+Per strip the loads (f; m) and the lag rates λ̇ are polynomials in the relative velocities (v_t, v_n, ω_a), the
+circulatory upwash w_eff, the flap deflection δ, the lag states λ and V∞ (:mod:`vfapipe.aero.strips`), so their
+derivatives are written out term by term (:func:`strip_load_derivatives`); the chain to the section velocities
+is v_t = t·u, v_n = n·u, ω_a = a·ω with u = v − v_air. Modal projection: (v; ω)_s = φ̄1_sᵀ q1 and
+η_a = Σ_s Δs φ̄1_sᵀ (f; m)_s, so ∂η_a/∂q1 = Σ_s Δs φ̄1_s J_s φ̄1_sᵀ (one batched product). For a free aircraft
+V∞ = e2·v0 is linear in q1 (one outer product). For a clamped wing the air velocity seen by a strip is T_sᵀ v_air
+with T_s the deformed midpoint frame, which turns with q2: ∂/∂θ_s = −(∂/∂v) T_sᵀ ṽ_air, chained through the strain
+integration by :func:`~vfapipe.structure.jacobians.element_frame_sensitivity`.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vfapipe.aero.strips import (
+    StripSet,
+    effective_upwash,
+    flap_deflection_at_strips,
+    strip_kinematics,
+    upwash,
+)
+from vfapipe.aero.unsteady import jones_coefficients
+from vfapipe.structure.couplings import cross
+from vfapipe.structure.jacobians import curvature_to_modal, element_frame_sensitivity
+from vfapipe.structure.kinematics import element_midpoint_frames
+from vfapipe.structure.rotations import skew
+
+if TYPE_CHECKING:
+    from vfapipe.aero.model import AeroelasticSystem
+
+FloatArray = NDArray[np.float64]
+
+
+class StripDerivatives(NamedTuple):
+    """Derivatives of the strip outputs o = (f (3), m (3), λ̇ (2)) (Ns, 8, ...) of one strip each.
+
+    ``section`` (Ns, 8, 6): ∂o/∂(v; ω) (local section velocities, relative to the air for v);
+    ``lag`` (Ns, 8, 2): ∂o/∂λ; ``speed`` (Ns, 8): ∂o/∂V∞; ``flap`` (Ns, 8): ∂o/∂δ_strip.
+    """
+
+    section: FloatArray
+    lag: FloatArray
+    speed: FloatArray
+    flap: FloatArray
+
+
+def strip_load_derivatives(
+    strips: StripSet,
+    v_t: FloatArray,
+    v_n: FloatArray,
+    omega_a: FloatArray,
+    w_eff: FloatArray,
+    delta: FloatArray,
+    rho: float,
+    noncirculatory: bool = True,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """∂(f; m)/∂(v_t, v_n, ω_a, w_eff, δ), each (Ns, 6), of :func:`~vfapipe.aero.strips.strip_loads`, exact.
+
+    w_eff is held fixed here (its dependence on v_n, ω_a, λ, V∞ is chained in :func:`strip_derivatives`).
+    """
+    t, n, a = strips.tangent, strips.normal, strips.pitch_axis
+    chord = strips.chord
+    half_rho_c = 0.5 * rho * chord
+    flap_lift = strips.cl0 + strips.cl_delta * delta
+    lift = half_rho_c * (strips.cl_alpha * w_eff + flap_lift * v_t)
+    drag = half_rho_c * strips.cd0 * v_t
+    lift_direction = v_t[:, None] * n - v_n[:, None] * t
+    section_velocity = v_t[:, None] * t + v_n[:, None] * n
+    col = (lambda x: x[:, None])  # noqa: E731  (per-strip scalar times a per-strip vector)
+
+    df_vt = col(half_rho_c * flap_lift) * lift_direction + col(lift) * n
+    df_vt -= col(half_rho_c * strips.cd0) * section_velocity + col(drag) * t
+    df_vn = -col(lift) * t - col(drag) * n
+    df_weff = col(half_rho_c * strips.cl_alpha) * lift_direction
+    df_delta = col(half_rho_c * strips.cl_delta * v_t) * lift_direction
+    df_omega = np.zeros_like(df_vt)
+
+    couple_scale = half_rho_c * chord
+    pitch_coefficient = strips.cm0 + strips.cm_delta * delta
+    ac_arm = col((strips.elastic_axis - strips.aero_centre) * chord)
+    dm_vt = col(2.0 * couple_scale * pitch_coefficient * v_t) * a + ac_arm * cross(t, df_vt)
+    dm_vn = col(2.0 * couple_scale * pitch_coefficient * v_n) * a + ac_arm * cross(t, df_vn)
+    dm_weff = ac_arm * cross(t, df_weff)
+    dm_delta = col(couple_scale * strips.cm_delta * (v_t**2 + v_n**2)) * a + ac_arm * cross(t, df_delta)
+    dm_omega = np.zeros_like(dm_vt)
+
+    if noncirculatory:
+        b = strips.semichord
+        midchord_arm = col((strips.elastic_axis - 0.5) * chord)
+        lift_nc = np.pi * rho * b**2
+        couple_nc = -0.5 * np.pi * rho * b**3
+        for df, dm, factor in ((df_vt, dm_vt, omega_a), (df_omega, dm_omega, v_t)):  # the two bilinear factors
+            force = col(lift_nc * factor) * n
+            df += force
+            dm += col(couple_nc * factor) * a + midchord_arm * cross(t, force)
+
+    def join(force: FloatArray, moment: FloatArray) -> FloatArray:
+        return np.concatenate([force, moment], axis=1)
+
+    return (join(df_vt, dm_vt), join(df_vn, dm_vn), join(df_omega, dm_omega), join(df_weff, dm_weff),
+            join(df_delta, dm_delta))
+
+
+def strip_derivatives(
+    strips: StripSet,
+    v_local: FloatArray,
+    omega_local: FloatArray,
+    lam: FloatArray,
+    delta_flap: FloatArray,
+    V_inf: float,
+    rho: float,
+    gust_local: FloatArray | None = None,
+    noncirculatory: bool = True,
+) -> StripDerivatives:
+    """All first derivatives of :func:`~vfapipe.aero.strips.aero_state_derivative_and_loads` per strip.
+
+    Arguments as there; lam (Ns, 2). Chain: w = −v_n + d_{3/4} ω_a, w_eff = (1 − ΣA) w + (V∞/b) Σ A_k β_k λ_k,
+    λ̇_k = w − β_k (V∞/b) λ_k (THEORY §4.2–4.3).
+    """
+    amplitude, beta = jones_coefficients()
+    lam = np.asarray(lam, dtype=float)
+    v_t, v_n, omega_a = strip_kinematics(strips, v_local, omega_local, gust_local)
+    w = upwash(strips, v_n, omega_a)
+    w_eff = effective_upwash(strips, w, lam, V_inf)
+    delta = flap_deflection_at_strips(strips, delta_flap)
+    d_vt, d_vn, d_omega, d_weff, d_delta = strip_load_derivatives(
+        strips, v_t, v_n, omega_a, w_eff, delta, rho, noncirculatory
+    )
+    b = strips.semichord
+    arm = strips.three_quarter_arm
+    direct = 1.0 - amplitude.sum()
+    n_strips = strips.n_strips
+    # loads (rows 0-5) and lag rates (rows 6-7) with respect to (v_t, v_n, ω_a)
+    d_scalar = np.zeros((n_strips, 8, 3))
+    d_scalar[:, :6, 0] = d_vt
+    d_scalar[:, :6, 1] = d_vn - direct * d_weff
+    d_scalar[:, :6, 2] = d_omega + direct * arm[:, None] * d_weff
+    d_scalar[:, 6:, 1] = -1.0
+    d_scalar[:, 6:, 2] = arm[:, None]
+    directions = np.zeros((n_strips, 3, 6))
+    directions[:, 0, :3] = strips.tangent
+    directions[:, 1, :3] = strips.normal
+    directions[:, 2, 3:] = strips.pitch_axis
+    section = d_scalar @ directions
+
+    lag = np.zeros((n_strips, 8, 2))
+    lag[:, :6, :] = d_weff[:, :, None] * (V_inf / b)[:, None, None] * (amplitude * beta)
+    lag[:, 6:, :] = -np.eye(2) * (V_inf / b)[:, None, None] * beta
+    speed = np.zeros((n_strips, 8))
+    speed[:, :6] = d_weff * (lam @ (amplitude * beta) / b)[:, None]
+    speed[:, 6:] = -beta * lam / b[:, None]
+    flap = np.zeros((n_strips, 8))
+    flap[:, :6] = d_delta
+    return StripDerivatives(section, lag, speed, flap)
+
+
+class AeroJacobian(NamedTuple):
+    """Aerodynamic blocks of the full Jacobian; η rows (N) and λ̇ rows (2 Ns, strip-major).
+
+    q1, q2, lag: ∂(η_a; λ̇)/∂(q1, q2, λ), shapes (N + 2Ns, N), (N + 2Ns, N_el), (N + 2Ns, 2Ns);
+    flaps: ∂(η_a; λ̇)/∂δ (N + 2Ns, N_flap).
+    """
+
+    q1: FloatArray
+    q2: FloatArray
+    lag: FloatArray
+    flaps: FloatArray
+
+
+def aero_jacobian(system: AeroelasticSystem, y: FloatArray, flaps: FloatArray) -> AeroJacobian:
+    """∂(η_a; λ̇)/∂(q1, q2, λ, δ) of the strip aerodynamics at state y (still air for a free aircraft)."""
+    structure = system.structure
+    strips = system.strips
+    basis = structure.basis
+    n, n_strips = basis.n_modes, strips.n_strips
+    q1, q2, t0, r0 = structure.split(y[: system.n_structural])
+    lam = y[system.lag].reshape(-1, 2)
+    phi = system.phi1_strip  # (N, Ns, 6)
+    section = basis.element_velocities(q1)[strips.element]
+    shape = structure.shape(q2, t0, r0) if not structure.free else None
+    air_local = system.air_velocity_local(q2, shape, None) if shape is not None else None
+    deriv = strip_derivatives(strips, section[:, :3], section[:, 3:], lam, flaps, system.freestream_speed(q1),
+                              system.rho, gust_local=air_local, noncirculatory=system.noncirculatory)
+
+    # rows: η (weighted modal projection of the six loads) and λ̇ (the two lag rows per strip)
+    weighted_phi = phi * strips.span[None, :, None]  # (N, Ns, 6)
+
+    def to_rows(per_strip: FloatArray) -> FloatArray:
+        """(Ns, 8, K) -> (N + 2Ns, Ns, K): η rows Σ Δs φ̄ᵀ(f; m), λ̇ rows on their own strip."""
+        k = per_strip.shape[-1]
+        eta = np.einsum("nsi,sik->nsk", weighted_phi, per_strip[:, :6])
+        lag_rows = np.zeros((n_strips, 2, n_strips, k))
+        lag_rows[np.arange(n_strips), :, np.arange(n_strips)] = per_strip[:, 6:]
+        return np.concatenate([eta, lag_rows.reshape(2 * n_strips, n_strips, k)], axis=0)
+
+    section_rows = to_rows(deriv.section)  # (R, Ns, 6)
+    d_q1 = section_rows.reshape(section_rows.shape[0], -1) @ phi.reshape(n, -1).T
+    if structure.free:
+        speed_rows = to_rows(deriv.speed[:, :, None])[..., 0].sum(axis=1)
+        d_q1 += np.outer(speed_rows, basis.velocity[:, 1])  # V∞ = e2·v0 (THEORY [U4])
+    d_lag = to_rows(deriv.lag).reshape(-1, 2 * n_strips)
+
+    flap_index = np.flatnonzero(strips.flap >= 0)
+    selector = np.zeros((n_strips, len(system.flap_names)))
+    selector[flap_index, strips.flap[flap_index]] = 1.0
+    d_flaps = to_rows(deriv.flap[:, :, None])[..., 0] @ selector
+
+    d_q2 = np.zeros((d_q1.shape[0], structure.layout.n_elastic))
+    if air_local is not None:
+        d_q2 = _air_rotation_columns(system, q2, shape, section_rows)
+    return AeroJacobian(d_q1, d_q2, d_lag, d_flaps)
+
+
+def _air_rotation_columns(system: AeroelasticSystem, q2: FloatArray, shape, section_rows: FloatArray) -> FloatArray:
+    """∂(η_a; λ̇)/∂q2 (R, N_el) of a clamped wing through the air velocity T_sᵀ v_air in the deformed midpoint
+    frames: ∂/∂θ_s = −(∂/∂v_s) T_sᵀ ṽ_air (u = v − v_air), then the strain integration."""
+    structure = system.structure
+    strips = system.strips
+    topology = structure.topology
+    strain = structure.basis.strains(q2)
+    midpoint = element_midpoint_frames(topology, strain, shape.frames, shape.positions).frames[strips.element]
+    air = np.broadcast_to(-system.flight_speed * np.array([0.0, 1.0, 0.0]), (strips.n_strips, 3))
+    rotated = np.einsum("sji,sjk->sik", midpoint, skew(air))  # T_sᵀ ṽ_air (Ns, 3, 3)
+    per_strip = -np.einsum("rsi,sik->rsk", section_rows[..., :3], rotated)  # (R, Ns, 3)
+    per_element = np.zeros((per_strip.shape[0], topology.n_elements, 3))
+    np.add.at(per_element, (slice(None), strips.element), per_strip)
+    d_kappa, _ = element_frame_sensitivity(topology, strain, shape.frames, per_element, 0.5)
+    return curvature_to_modal(structure.basis, d_kappa)
+
+
+def aeroelastic_jacobian(
+    system: AeroelasticSystem, y: FloatArray, flaps: FloatArray, load_factor: float = 1.0
+) -> FloatArray:
+    """∂rhs/∂y (n, n) of :meth:`AeroelasticSystem.rhs` at fixed inputs, no gust (thrust is constant, H_p)."""
+    y = np.asarray(y, dtype=float)
+    structure = system.structure
+    lay = structure.layout
+    jac = np.zeros((system.size, system.size))
+    ns = system.n_structural
+    jac[:ns, :ns] = structure.jacobian(y[:ns], load_factor)
+    aero = aero_jacobian(system, y, np.asarray(flaps, dtype=float))
+    n = lay.n_modes
+    rows = {"eta": lay.q1, "lag": system.lag}
+    for name, row_slice in rows.items():
+        part = slice(0, n) if name == "eta" else slice(n, None)
+        jac[row_slice, lay.q1] += aero.q1[part]
+        jac[row_slice, lay.q2] += aero.q2[part]
+        jac[row_slice, system.lag] += aero.lag[part]
+    if system.q1_mass_inverse is not None:
+        jac[lay.q1] = system.q1_mass_inverse @ jac[lay.q1]
+    return jac
+
+
+def aeroelastic_input_jacobian(
+    system: AeroelasticSystem, y: FloatArray, flaps: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """(∂rhs/∂flaps (n, N_flap), ∂rhs/∂thrust (n, Nk)) of :meth:`AeroelasticSystem.rhs`, no gust."""
+    y = np.asarray(y, dtype=float)
+    lay = system.structure.layout
+    aero = aero_jacobian(system, y, np.asarray(flaps, dtype=float))
+    n = lay.n_modes
+    d_flaps = np.zeros((system.size, aero.flaps.shape[1]))
+    d_flaps[lay.q1] = aero.flaps[:n]
+    d_flaps[system.lag] = aero.flaps[n:]
+    d_thrust = np.zeros((system.size, system.thrust_forces.shape[1]))
+    d_thrust[lay.q1] = system.thrust_forces
+    if system.q1_mass_inverse is not None:
+        d_flaps[lay.q1] = system.q1_mass_inverse @ d_flaps[lay.q1]
+        d_thrust[lay.q1] = system.q1_mass_inverse @ d_thrust[lay.q1]
+    return d_flaps, d_thrust
