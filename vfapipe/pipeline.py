@@ -211,7 +211,8 @@ def perturbation_model_at_trim(cfg: ModelConfig, out_dir: Path, force: bool = Fa
     system = build_aeroelastic_system(cfg, model)
     g_delta, g_thrust, names = input_mixing(cfg, system.flap_names, list(system.engines.names))
     trim = trim_state_from_artefact(trim_result.artefact)
-    return model, system, PerturbationModel(system, trim, g_delta, g_thrust, names), trim_result
+    perturbation = PerturbationModel(system, trim, g_delta, g_thrust, names, jacobian=cfg.trim.jacobian)
+    return model, system, perturbation, trim_result
 
 
 def stage_reduce(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):

@@ -25,7 +25,7 @@ def stability_of(cfg, model, log=None) -> dict[str, Any]:
     system = build_aeroelastic_system(cfg, model)
     trim = solve_trim(cfg, system, model.mass_properties.mass, log=log)
     g_delta, g_thrust, names = input_mixing(cfg, system.flap_names, list(system.engines.names))
-    perturbation = PerturbationModel(system, trim.trim, g_delta, g_thrust, names)
+    perturbation = PerturbationModel(system, trim.trim, g_delta, g_thrust, names, jacobian=cfg.trim.jacobian)
     state_matrix, _ = perturbation.linearise()
     eigenvalues, _, modes = flight_mode_analysis(state_matrix, perturbation)
     order = np.argsort(-eigenvalues.real)

@@ -359,6 +359,10 @@ class StaticSolverConfig:
         "Convergence tolerance on max|R| relative to the unloaded residual scale.", 1e-10, min=0.0, exclusive_min=True
     )
     max_iterations: int = option("Newton iterations per load step.", 30, min=1)
+    jacobian: Literal["analytic", "finite_difference"] = option(
+        "Newton Jacobian: 'analytic' (closed form, exact) or 'finite_difference' (forward differences, the old path).",
+        "analytic",
+    )
 
 
 @dataclass(frozen=True)
@@ -425,6 +429,11 @@ class TrimConfig:
     )
     max_thrust_per_engine_N: float | None = option(
         "Thrust an engine can deliver; a trim needing more is infeasible (exit 1).", None, unit="N", min=0.0
+    )
+    jacobian: Literal["analytic", "finite_difference"] = option(
+        "Jacobian of the trim Newton and of the linearisation S_A, S_B at trim: 'analytic' (closed form, exact) or "
+        "'finite_difference' (forward differences in Newton, central differences for S_A, S_B; the old path).",
+        "analytic",
     )
 
 

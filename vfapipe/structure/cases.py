@@ -64,6 +64,7 @@ def run_static(cfg: ModelConfig, model: StructuralModel, log: Log | None = None)
         tol=cfg.static.tolerance,
         max_iterations=cfg.static.max_iterations,
         log=log,
+        jacobian=cfg.static.jacobian,
     )
     y = system.initial_state(q2=solution.q2)
     displacements, rotations = named_node_response(system, model, y)

@@ -33,6 +33,7 @@ from vfapipe.structure.rotations import (
     matrix_to_quat,
     quat_normalise,
     quat_to_matrix,
+    skew,
 )
 from vfapipe.trim.state import TrimState
 
@@ -90,7 +91,8 @@ class PerturbationModel:
 
     ``G_delta`` (N_flap, 6), ``G_thrust`` (N_eng, 6): Table 2 channel mixing (from
     :func:`~vfapipe.aero.model.input_mixing`); ``input_names`` (6,). ``root_element_pair`` (right, left)
-    overrides :func:`root_elements` for the root moments of S_C.
+    overrides :func:`root_elements` for the root moments of S_C. ``jacobian``: how :meth:`linearise` gets S_A,
+    S_B, 'analytic' (closed form, default) or 'finite_difference' (central differences).
     """
 
     system: AeroelasticSystem
@@ -99,6 +101,7 @@ class PerturbationModel:
     G_thrust: FloatArray
     input_names: list[str]
     root_element_pair: tuple[int, int] | None = None
+    jacobian: str = "analytic"
     attitude_trim: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -234,16 +237,46 @@ class PerturbationModel:
         layout = self.system.structure.layout
         return self.system.freestream_speed(np.asarray(self.trim.state, dtype=float)[layout.q1])
 
-    def linearise(self, h: float | None = None) -> tuple[FloatArray, FloatArray]:
-        """(S_A (N_q, N_q), S_B (N_q, 6)) = ∂f/∂(q, u) at (0, 0) by central differences (eq. (13), THEORY §7.2).
+    def linearise(self, h: float | None = None, method: str | None = None) -> tuple[FloatArray, FloatArray]:
+        """(S_A (N_q, N_q), S_B (N_q, 6)) = ∂f/∂(q, u) at (0, 0) (eq. (13), THEORY §7.2).
 
-        Column j of S_A uses the step h·``state_scales()[j]``, column k of S_B the step h (rad or N, Table 2
-        units); default h = :data:`DEFAULT_RELATIVE_STEP`.
+        ``method`` (default ``self.jacobian``): 'analytic' (:meth:`linearise_analytic`) or 'finite_difference':
+        central differences, column j of S_A with the step h·``state_scales()[j]``, column k of S_B with the
+        step h (rad or N, Table 2 units); default h = :data:`DEFAULT_RELATIVE_STEP`.
         """
+        if (method or self.jacobian) == "analytic":
+            return self.linearise_analytic()
         h = DEFAULT_RELATIVE_STEP if h is None else float(h)
         zero_q, zero_u = np.zeros(self.size), np.zeros(self.n_inputs)
         S_A = linear_part(lambda q: self.rhs(q, zero_u), self.size, h=h, scale=self.state_scales())
         S_B = linear_part(lambda u: self.rhs(zero_q, u), self.n_inputs, h=h)
+        return S_A, S_B
+
+    def linearise_analytic(self) -> tuple[FloatArray, FloatArray]:
+        """(S_A, S_B) at (0, 0) from the closed-form Jacobians of the full-order model (chain rule through
+        :meth:`to_full` and the Euler angles).
+
+        At ψ = 0, T_r = I + ψ̃ to first order: T0 turns by the inertial rotation ψ, ∂ζ/∂ψ = ½ (0, ·) ⊗ ζ; the ψ rows
+        ψ̇ = B(ψ)⁻¹ Ω (Ω = T0e ω0) give ∂/∂q1 = T0e φ1ω,0 and ∂/∂ψ = ∂B⁻¹/∂ψ|₀ Ω = [(0, −Ω3, Ω2), (Ω3, 0, 0), 0].
+        """
+        system = self.system
+        layout = system.structure.layout
+        y = self.to_full(np.zeros(self.size))
+        flaps, thrust = self.inputs_to_full(None)
+        full = system.jacobian(y, flaps, thrust)
+        d_flaps, d_thrust = system.input_jacobian(y, flaps, thrust)
+        rows = np.r_[layout.q1, layout.q2, system.lag]
+        quat = y[layout.quat]
+        d_quat_d_psi = 0.5 * np.concatenate([-quat[None, 1:], quat[0] * np.eye(3) - skew(quat[1:])], axis=0)
+        S_A = np.zeros((self.size, self.size))
+        S_A[: rows.size, : rows.size] = full[np.ix_(rows, rows)]
+        S_A[: rows.size, self.psi] = full[rows, layout.quat] @ d_quat_d_psi
+        omega_rows = self.attitude_trim @ self.system.structure.basis.velocity[:, 3:6].T  # (3, N)
+        S_A[self.psi, self.q1] = omega_rows
+        rate = omega_rows @ y[layout.q1]
+        S_A[self.psi, self.psi] = np.array([[0.0, rate[2], 0.0], [-rate[2], 0.0, 0.0], [rate[1], 0.0, 0.0]])
+        S_B = np.zeros((self.size, self.n_inputs))
+        S_B[: rows.size] = d_flaps[rows] @ self.G_delta + d_thrust[rows] @ self.G_thrust
         return S_A, S_B
 
     # ------------------------------------------------------------------ outputs

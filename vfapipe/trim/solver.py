@@ -25,7 +25,7 @@ from vfapipe.aero.model import AeroelasticSystem, input_mixing, steady_lag_state
 from vfapipe.config.errors import ConfigError
 from vfapipe.config.schema import ModelConfig
 from vfapipe.errors import NumericalFailure
-from vfapipe.structure.rotations import elementary_rotation, matrix_to_quat
+from vfapipe.structure.rotations import elementary_rotation, matrix_to_quat, quat_rate
 from vfapipe.structure.solvers import newton
 from vfapipe.trim.perturbation import rigid_translation_modal, undeformed_node_frames
 from vfapipe.trim.state import TrimState
@@ -85,6 +85,35 @@ class TrimProblem:
         return np.concatenate(
             [rate[lay.q1], rate[lay.q2], rate[self.system.lag], node0[3:], t0e @ node0[:3] - self.speed * E_FORWARD]
         )
+
+    def jacobian(self, z: np.ndarray, gravity_scale: float = 1.0) -> np.ndarray:
+        """∂R/∂z of :meth:`residual` in closed form (:meth:`AeroelasticSystem.jacobian` and ``input_jacobian``).
+
+        θ enters through the attitude: R1(θ) turns about the body x axis, so ∂ζ/∂θ = ½ ζ ⊗ (0, e1) and
+        ∂(T0e v0)/∂θ = e1 × T0e v0; δ0 and F0 through the flap and thrust shapes.
+        """
+        system = self.system
+        structure = system.structure
+        lay = structure.layout
+        y = self.state(z)
+        flaps, thrust = self.controls(z)
+        full = system.jacobian(y, flaps, thrust, load_factor=gravity_scale)
+        d_flaps, d_thrust = system.input_jacobian(y, flaps, thrust)
+        rows = np.r_[lay.q1, lay.q2, system.lag]  # indices of the rate rows kept in R
+        unknowns = np.r_[lay.q1, lay.q2, system.lag]
+        e1 = np.array([1.0, 0.0, 0.0])
+        velocity0 = structure.basis.velocity[:, :6]  # node-0 (v; ω) per unit q1
+        t0e = elementary_rotation("x", z[-3])
+        jac = np.zeros((self.size + 3, self.size))
+        n_rates = rows.size
+        jac[:n_rates, :-3] = full[np.ix_(rows, unknowns)]
+        jac[:n_rates, -3] = full[rows, lay.quat] @ quat_rate(y[lay.quat], e1)
+        jac[:n_rates, -2] = d_flaps[rows] @ self.flap_shape
+        jac[:n_rates, -1] = d_thrust[rows] @ self.thrust_shape
+        jac[n_rates : n_rates + 3, : self.n_modes] = velocity0[:, 3:].T
+        jac[n_rates + 3 :, : self.n_modes] = t0e @ velocity0[:, :3].T
+        jac[n_rates + 3 :, -3] = np.cross(e1, t0e @ (z[: self.n_modes] @ velocity0[:, :3]))
+        return jac
 
 
 @dataclass
@@ -211,11 +240,13 @@ def solve_trim(
     iterations = 0
     result = None
     for g_scale in steps:
+        exact = (lambda x, _r, s=g_scale: problem.jacobian(x, s)) if settings.jacobian == "analytic" else None
         result = newton(
             lambda x, s=g_scale: problem.residual(x, s),
             z,
             tol=settings.tolerance,
             max_iterations=settings.max_iterations,
+            jacobian=exact,
             log=log,
         )
         iterations += result.iterations
