@@ -27,12 +27,15 @@ from vfapipe.aero.strips import (
 )
 from vfapipe.aero.unsteady import jones_coefficients
 from vfapipe.structure.couplings import cross
-from vfapipe.structure.jacobians import curvature_to_modal, element_frame_sensitivity
+from vfapipe.structure.jacobians import curvature_to_modal, element_frame_sensitivity, scatter_rows
 from vfapipe.structure.kinematics import element_midpoint_frames
 from vfapipe.structure.rotations import skew
 
 if TYPE_CHECKING:
     from vfapipe.aero.model import AeroelasticSystem
+
+E_FORWARD = np.array([0.0, 1.0, 0.0])
+FORWARD_COMPONENT = 1  # e2: the forward body axis (as in vfapipe.aero.model)
 
 FloatArray = NDArray[np.float64]
 
@@ -181,55 +184,67 @@ def aero_jacobian(system: AeroelasticSystem, y: FloatArray, flaps: FloatArray) -
     n, n_strips = basis.n_modes, strips.n_strips
     q1, q2, t0, r0 = structure.split(y[: system.n_structural])
     lam = y[system.lag].reshape(-1, 2)
-    phi = system.phi1_strip  # (N, Ns, 6)
     section = basis.element_velocities(q1)[strips.element]
     shape = structure.shape(q2, t0, r0) if not structure.free else None
     air_local = system.air_velocity_local(q2, shape, None) if shape is not None else None
     deriv = strip_derivatives(strips, section[:, :3], section[:, 3:], lam, flaps, system.freestream_speed(q1),
                               system.rho, gust_local=air_local, noncirculatory=system.noncirculatory)
+    phi = system.phi1_strip.transpose(1, 0, 2)  # (Ns, N, 6): φ̄1 at each strip
+    weighted = phi * strips.span[:, None, None]  # Δs φ̄1
+    phi_columns = system.phi1_strip.reshape(n, -1).T  # (Ns*6, N)
 
-    # rows: η (weighted modal projection of the six loads) and λ̇ (the two lag rows per strip)
-    weighted_phi = phi * strips.span[None, :, None]  # (N, Ns, 6)
+    def eta_rows(per_strip: FloatArray) -> FloatArray:
+        """Σ_s Δs φ̄1_s ∂(f; m)_s/∂(·) as (Ns, N, K) for per-strip derivatives (Ns, 6, K)."""
+        return weighted @ per_strip
 
-    def to_rows(per_strip: FloatArray) -> FloatArray:
-        """(Ns, 8, K) -> (N + 2Ns, Ns, K): η rows Σ Δs φ̄ᵀ(f; m), λ̇ rows on their own strip."""
-        k = per_strip.shape[-1]
-        eta = np.einsum("nsi,sik->nsk", weighted_phi, per_strip[:, :6])
-        lag_rows = np.zeros((n_strips, 2, n_strips, k))
-        lag_rows[np.arange(n_strips), :, np.arange(n_strips)] = per_strip[:, 6:]
-        return np.concatenate([eta, lag_rows.reshape(2 * n_strips, n_strips, k)], axis=0)
+    def strip_columns(per_strip_rows: FloatArray) -> FloatArray:
+        """(Ns, R, K) -> (R, Ns*K): strip-major columns."""
+        return per_strip_rows.transpose(1, 0, 2).reshape(per_strip_rows.shape[1], -1)
 
-    section_rows = to_rows(deriv.section)  # (R, Ns, 6)
-    d_q1 = section_rows.reshape(section_rows.shape[0], -1) @ phi.reshape(n, -1).T
-    if structure.free:
-        speed_rows = to_rows(deriv.speed[:, :, None])[..., 0].sum(axis=1)
-        d_q1 += np.outer(speed_rows, basis.velocity[:, 1])  # V∞ = e2·v0 (THEORY [U4])
-    d_lag = to_rows(deriv.lag).reshape(-1, 2 * n_strips)
+    section_eta = eta_rows(deriv.section[:, :6])  # (Ns, N, 6)
+    d_q1 = np.empty((n + 2 * n_strips, n))
+    d_q1[:n] = strip_columns(section_eta) @ phi_columns
+    d_q1[n:] = (deriv.section[:, 6:] @ phi.transpose(0, 2, 1)).reshape(2 * n_strips, n)
+    if structure.free:  # V∞ = e2·v0 (THEORY [U4])
+        speed = np.concatenate([np.einsum("snk,sk->n", weighted, deriv.speed[:, :6]), deriv.speed[:, 6:].ravel()])
+        d_q1 += np.outer(speed, basis.velocity[:, FORWARD_COMPONENT])
+    d_lag = np.zeros((n + 2 * n_strips, 2 * n_strips))
+    d_lag[:n] = strip_columns(eta_rows(deriv.lag[:, :6]))
+    lag_index = np.arange(2 * n_strips).reshape(n_strips, 2)
+    d_lag[n + lag_index[:, :, None], lag_index[:, None, :]] = deriv.lag[:, 6:]
 
     flap_index = np.flatnonzero(strips.flap >= 0)
     selector = np.zeros((n_strips, len(system.flap_names)))
     selector[flap_index, strips.flap[flap_index]] = 1.0
-    d_flaps = to_rows(deriv.flap[:, :, None])[..., 0] @ selector
+    d_flaps = np.zeros((n + 2 * n_strips, len(system.flap_names)))  # λ̇ does not depend on δ
+    d_flaps[:n] = np.einsum("snk,sk->ns", weighted, deriv.flap[:, :6]) @ selector
 
-    d_q2 = np.zeros((d_q1.shape[0], structure.layout.n_elastic))
+    d_q2 = np.zeros((n + 2 * n_strips, structure.layout.n_elastic))
     if air_local is not None:
-        d_q2 = _air_rotation_columns(system, q2, shape, section_rows)
+        d_q2 = _air_rotation_columns(system, q2, shape, section_eta, deriv.section[:, 6:])
     return AeroJacobian(d_q1, d_q2, d_lag, d_flaps)
 
 
-def _air_rotation_columns(system: AeroelasticSystem, q2: FloatArray, shape, section_rows: FloatArray) -> FloatArray:
-    """∂(η_a; λ̇)/∂q2 (R, N_el) of a clamped wing through the air velocity T_sᵀ v_air in the deformed midpoint
-    frames: ∂/∂θ_s = −(∂/∂v_s) T_sᵀ ṽ_air (u = v − v_air), then the strain integration."""
+def _air_rotation_columns(
+    system: AeroelasticSystem, q2: FloatArray, shape, section_eta: FloatArray, section_lag: FloatArray
+) -> FloatArray:
+    """∂(η_a; λ̇)/∂q2 (N + 2Ns, N_el) of a clamped wing through the air velocity T_sᵀ v_air in the deformed
+    midpoint frames: ∂/∂θ_s = −(∂/∂v_s) T_sᵀ ṽ_air (u = v − v_air), then the strain integration.
+    ``section_eta`` (Ns, N, 6), ``section_lag`` (Ns, 2, 6): derivatives with respect to the section (v; ω)."""
     structure = system.structure
     strips = system.strips
     topology = structure.topology
+    n, n_strips = structure.basis.n_modes, strips.n_strips
     strain = structure.basis.strains(q2)
     midpoint = element_midpoint_frames(topology, strain, shape.frames, shape.positions).frames[strips.element]
-    air = np.broadcast_to(-system.flight_speed * np.array([0.0, 1.0, 0.0]), (strips.n_strips, 3))
-    rotated = np.einsum("sji,sjk->sik", midpoint, skew(air))  # T_sᵀ ṽ_air (Ns, 3, 3)
-    per_strip = -np.einsum("rsi,sik->rsk", section_rows[..., :3], rotated)  # (R, Ns, 3)
-    per_element = np.zeros((per_strip.shape[0], topology.n_elements, 3))
-    np.add.at(per_element, (slice(None), strips.element), per_strip)
+    air = np.broadcast_to(-system.flight_speed * E_FORWARD, (n_strips, 3))
+    rotated = np.swapaxes(midpoint, -1, -2) @ skew(air)  # T_sᵀ ṽ_air (Ns, 3, 3)
+    per_strip = np.zeros((n_strips, n + 2 * n_strips, 3))
+    per_strip[:, :n] = -section_eta[..., :3] @ rotated
+    lag_rows = -section_lag[..., :3] @ rotated  # (Ns, 2, 3), rows 2s, 2s + 1 of strip s
+    strip_index = np.arange(n_strips)
+    per_strip[strip_index[:, None], n + 2 * strip_index[:, None] + np.arange(2)] = lag_rows
+    per_element = scatter_rows(strips.element, topology.n_elements, per_strip)
     d_kappa, _ = element_frame_sensitivity(topology, strain, shape.frames, per_element, 0.5)
     return curvature_to_modal(structure.basis, d_kappa)
 

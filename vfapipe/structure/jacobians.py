@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from vfapipe.structure.couplings import ModalBasis, l1_product, l1_transpose_product, l2_product
+from vfapipe.structure.couplings import ModalBasis
 from vfapipe.structure.kinematics import TreeTopology
 from vfapipe.structure.rotations import exp_so3, h_matrix, skew
 
@@ -47,36 +47,80 @@ FloatArray = NDArray[np.float64]
 # quadratic terms of eq. (2)
 
 
+def point_major(modes: FloatArray, width: int = 6) -> FloatArray:
+    """(K, width, M) view of a mode matrix (M, K*width): the mode shapes at every point as columns."""
+    return modes.reshape(modes.shape[0], -1, width).transpose(1, 2, 0)
+
+
+def _put_skew(out: FloatArray, row: int, col: int, vector: FloatArray, sign: float = 1.0) -> None:
+    """Write sign·skew(vector) (vector (K, 3)) into the 3x3 block (row, col) of out (K, 6, 6), in place."""
+    r, c = 3 * row, 3 * col
+    out[:, r, c + 1] = -sign * vector[:, 2]
+    out[:, r, c + 2] = sign * vector[:, 1]
+    out[:, r + 1, c] = sign * vector[:, 2]
+    out[:, r + 1, c + 2] = -sign * vector[:, 0]
+    out[:, r + 2, c] = -sign * vector[:, 1]
+    out[:, r + 2, c + 1] = sign * vector[:, 0]
+
+
+def _skew_blocks(n_points: int, entries: dict[tuple[int, int], tuple[FloatArray, float]]) -> FloatArray:
+    """(K, 6, 6) with skew blocks {(row, col): (vector (K, 3), sign)} and zeros elsewhere."""
+    out = np.zeros((n_points, 6, 6))
+    for (row, col), (vector, sign) in entries.items():  # at most four 3x3 blocks
+        _put_skew(out, row, col, vector, sign)
+    return out
+
+
+def _stacked(blocks: FloatArray, modes: FloatArray) -> FloatArray:
+    """(K*6, M): blocks_k (K, 6, 6) applied to the mode shapes (M, K*6) at every point k."""
+    return (blocks @ point_major(modes)).reshape(-1, modes.shape[0])
+
+
+def gamma2_force_jacobian(basis: ModalBasis, q2: FloatArray) -> FloatArray:
+    """∂(−Γ2 q2 q2)/∂q2 (N, N_el) = −Σ_e Δs φ̄1_e [C_e φ2_eᵀ + L2(x2_e) ψ2_eᵀ] (the static stiffness term)."""
+    x2 = (q2 @ basis.force).reshape(-1, 6)
+    eps = (q2 @ basis.strain).reshape(-1, 6)
+    ds = basis.element_length[:, None, None]
+    n_elements = x2.shape[0]
+    c_blocks = ds * _skew_blocks(
+        n_elements, {(0, 0): (eps[:, 3:], -1.0), (1, 0): (eps[:, :3], -1.0), (1, 1): (eps[:, 3:], -1.0)}
+    )
+    l2_blocks = ds * _skew_blocks(
+        n_elements, {(0, 1): (x2[:, :3], 1.0), (1, 0): (x2[:, :3], 1.0), (1, 1): (x2[:, 3:], 1.0)}
+    )
+    return -basis.velocity_mid @ (_stacked(c_blocks, basis.force) + _stacked(l2_blocks, basis.strain))
+
+
 def quadratic_terms_jacobian(
     basis: ModalBasis, q1: FloatArray, q2: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """∂/∂(q1, q2) of the quadratic terms of eq. (2) (:func:`couplings.nonlinear_terms`), exact.
 
-    The products L1(x1) h, L2(x2) ε, L1ᵀ(x̄1) ε are bilinear, so each derivative is the product evaluated with
-    one factor replaced by the mode shapes, e.g. ∂(L1(x1) h)/∂q1_j = L1(φ1_j) h + L1(x1) ψ1_j, then projected.
+    The products L1(x1) h, L2(x2) ε, L1ᵀ(x̄1) ε are bilinear: per node/element one 6x6 block per factor (module
+    docstring) applied to the mode shapes at that point (one batched product), then projected.
     Returns (∂dq1/∂q1 (N, N), ∂dq1/∂q2 (N, N_el), ∂dq2/∂q1 (N_el, N), ∂dq2/∂q2 (N_el, N_el)).
     Cost O(N² (Nn + Ne)).
     """
-    n, n_el = basis.n_modes, basis.n_elastic
-    velocity = basis.velocity.reshape(n, -1, 6)
-    momentum_modes = basis.momentum.reshape(n, -1, 6)
-    velocity_mid = basis.velocity_mid.reshape(n, -1, 6)
-    force = basis.force.reshape(n_el, -1, 6)
-    strain_modes = basis.strain.reshape(n_el, -1, 6)
     x1 = (q1 @ basis.velocity).reshape(-1, 6)
-    momentum = (q1 @ basis.momentum).reshape(-1, 6)
+    h = (q1 @ basis.momentum).reshape(-1, 6)
     x1_mid = (q1 @ basis.velocity_mid).reshape(-1, 6)
-    x2 = (q2 @ basis.force).reshape(-1, 6)
-    strain = (q2 @ basis.strain).reshape(-1, 6)
-    ds = basis.element_length[:, None]
+    eps = (q2 @ basis.strain).reshape(-1, 6)
+    ds = basis.element_length[:, None, None]
+    n_nodes, n_elements = x1.shape[0], eps.shape[0]
 
-    def flat(products: FloatArray) -> FloatArray:
-        return products.reshape(products.shape[0], -1)
-
-    d11 = -basis.velocity @ flat(l1_product(velocity, momentum) + l1_product(x1, momentum_modes)).T
-    d12 = -basis.velocity_mid @ flat(ds * (l2_product(force, strain) + l2_product(x2, strain_modes))).T
-    d21 = basis.force @ flat(ds * l1_transpose_product(velocity_mid, strain)).T
-    d22 = basis.force @ flat(ds * l1_transpose_product(x1_mid, strain_modes)).T
+    stacked = _stacked
+    a_blocks = _skew_blocks(n_nodes, {(0, 1): (h[:, :3], -1.0), (1, 0): (h[:, :3], -1.0), (1, 1): (h[:, 3:], -1.0)})
+    l1_blocks = _skew_blocks(n_nodes, {(0, 0): (x1[:, 3:], 1.0), (1, 0): (x1[:, :3], 1.0), (1, 1): (x1[:, 3:], 1.0)})
+    d11 = -basis.velocity @ (stacked(a_blocks, basis.velocity) + stacked(l1_blocks, basis.momentum))
+    d12 = gamma2_force_jacobian(basis, q2)
+    e_blocks = ds * _skew_blocks(
+        n_elements, {(0, 0): (eps[:, 3:], 1.0), (0, 1): (eps[:, :3], 1.0), (1, 1): (eps[:, 3:], 1.0)}
+    )
+    l1t_blocks = ds * _skew_blocks(  # L1(x̄1)ᵀ = [[−w̃, −ṽ], [0, −w̃]]
+        n_elements, {(0, 0): (x1_mid[:, 3:], -1.0), (0, 1): (x1_mid[:, :3], -1.0), (1, 1): (x1_mid[:, 3:], -1.0)}
+    )
+    d21 = basis.force @ stacked(e_blocks, basis.velocity_mid)
+    d22 = basis.force @ stacked(l1t_blocks, basis.strain)
     return d11, d12, d21, d22
 
 
@@ -136,42 +180,47 @@ def element_point_rotation(
     return point, point @ right_jacobian_so3(theta) * arc[:, :, None]
 
 
+def _subtree_sum(incidence: FloatArray, per_point: FloatArray) -> FloatArray:
+    """Σ_k incidence[a, k] per_point[k] (A, R, 3) for per_point (K, R, 3): one matrix product."""
+    k, r, _ = per_point.shape
+    return (incidence @ per_point.reshape(k, 3 * r)).reshape(-1, r, 3)
+
+
 def nodal_frame_sensitivity(
     topology: TreeTopology, strain: FloatArray, frames: FloatArray, per_node: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    """(∂X/∂κ (R, Ne, 3), ∂X/∂φ0 (R, 3)) from the sensitivities per_node (R, Nn, 3) = ∂X/∂θ_k to a rigid
+    """(∂X/∂κ (Ne, R, 3), ∂X/∂φ0 (R, 3)) from the sensitivities per_node (Nn, R, 3) = ∂X/∂θ_k to a rigid
     inertial rotation of the frame of node k (module docstring). ``strain`` (Ne, 6), ``frames`` (Nn, 3, 3)."""
-    subtree = np.einsum("ck,rkj->rcj", descendant_incidence(topology), per_node)
-    d_kappa = np.einsum("rej,eji->rei", subtree[:, topology.elem_child], element_end_rotation(topology, strain, frames))
-    return d_kappa, subtree[:, 0]
+    subtree = _subtree_sum(descendant_incidence(topology), per_node)
+    d_kappa = subtree[topology.elem_child] @ element_end_rotation(topology, strain, frames)
+    return d_kappa, subtree[0]
 
 
 def element_frame_sensitivity(
     topology: TreeTopology, strain: FloatArray, frames: FloatArray, per_element: FloatArray, fraction: float
 ) -> tuple[FloatArray, FloatArray]:
     """Same as :func:`nodal_frame_sensitivity` for points a fraction along every element: per_element
-    (R, Ne, 3) = ∂X/∂θ of the point frame on element e. The point on e turns with every element upstream of its
+    (Ne, R, 3) = ∂X/∂θ of the point frame on element e. The point on e turns with every element upstream of its
     parent node and with the first ``fraction`` of e itself."""
     incidence = descendant_incidence(topology)[np.ix_(topology.elem_child, topology.elem_parent)]  # (Ne', Ne)
-    upstream = np.einsum("fe,rej->rfj", incidence, per_element)
+    upstream = _subtree_sum(incidence, per_element)
     _, own = element_point_rotation(topology, strain, frames, fraction)
-    d_kappa = np.einsum("rej,eji->rei", upstream, element_end_rotation(topology, strain, frames))
-    d_kappa += np.einsum("rej,eji->rei", per_element, own)
-    return d_kappa, per_element.sum(axis=1)
+    d_kappa = upstream @ element_end_rotation(topology, strain, frames) + per_element @ own
+    return d_kappa, per_element.sum(axis=0)
 
 
 def curvature_to_modal(basis: ModalBasis, d_kappa: FloatArray) -> FloatArray:
-    """∂X/∂q2 (R, N_el) = Σ_e ∂X/∂κ_e (R, Ne, 3) ψ2κ_e (κ = ψ2κ q2)."""
-    d_strain = np.zeros(d_kappa.shape[:2] + (6,))
-    d_strain[..., 3:] = d_kappa
-    return d_strain.reshape(d_kappa.shape[0], -1) @ basis.strain.T
+    """∂X/∂q2 (R, N_el) = Σ_e ∂X/∂κ_e ψ2κ_e for ∂X/∂κ (Ne, R, 3) (κ = ψ2κ q2)."""
+    n_elements, r, _ = d_kappa.shape
+    d_strain = np.zeros((r, n_elements, 6))
+    d_strain[..., 3:] = d_kappa.transpose(1, 0, 2)
+    return d_strain.reshape(r, -1) @ basis.strain.T
 
 
 def rotated_vector_sensitivity(weights: FloatArray, frames: FloatArray, vectors: FloatArray) -> FloatArray:
-    """∂/∂θ_k of Σ_k W_k T_kᵀ g_k: W_k T_kᵀ g̃_k, shape (R, K, 3), for weights (R, K, 3), frames (K, 3, 3) and
+    """∂/∂θ_k of Σ_k W_k T_kᵀ g_k: W_k T_kᵀ g̃_k, shape (K, R, 3), for weights (K, R, 3), frames (K, 3, 3) and
     inertial vectors g (K, 3)."""
-    rotated = np.einsum("kji,kjl->kil", frames, skew(vectors))  # T_kᵀ g̃_k
-    return np.einsum("rki,kil->rkl", weights, rotated)
+    return weights @ (np.swapaxes(frames, -1, -2) @ skew(vectors))
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -203,23 +252,60 @@ def quat_rate_jacobians(quat: FloatArray, omega: FloatArray) -> tuple[FloatArray
 
 
 def dead_load_sensitivity(system: StructuralSystem, frames: FloatArray) -> FloatArray:
-    """∂η/∂θ_k (N, Nn, 3) of gravity (eq. (5)) and the dead point loads (rotated into the node frames) per
+    """∂η/∂θ_k (Nn, N, 3) of gravity (eq. (5)) and the dead point loads (rotated into the node frames) per
     rigid inertial rotation of node frame k (:func:`rotated_vector_sensitivity`); follower loads do not turn."""
     basis = system.basis
     n_nodes = frames.shape[0]
-    per_node = np.zeros((basis.n_modes, n_nodes, 3))
+    per_node = np.zeros((n_nodes, basis.n_modes, 3))
     if np.any(system.gravity_vector != 0.0):
-        weights = system.momentum_translational.reshape(basis.n_modes, n_nodes, 3)
+        weights = point_major(system.momentum_translational, 3).transpose(0, 2, 1)  # (Nn, N, 3)
         per_node += rotated_vector_sensitivity(weights, frames, np.broadcast_to(system.gravity_vector, (n_nodes, 3)))
     loads = system.loads
     dead = ~loads.follower
     if np.any(dead):
         node = loads.node[dead]
-        phi = basis.velocity.reshape(basis.n_modes, n_nodes, 6)[:, node]  # (N, L, 6)
+        phi = point_major(basis.velocity)[node].transpose(0, 2, 1)  # (L, N, 6)
         sens = rotated_vector_sensitivity(phi[..., :3], frames[node], loads.force[dead])
         sens += rotated_vector_sensitivity(phi[..., 3:], frames[node], loads.moment[dead])
-        np.add.at(per_node, (slice(None), node), sens)
+        per_node += scatter_rows(node, n_nodes, sens)
     return per_node
+
+
+def scatter_rows(index: np.ndarray, n_rows: int, values: FloatArray) -> FloatArray:
+    """Σ of values (L, ...) into rows ``index`` (L,) of an (n_rows, ...) array (repeated indices add up), by one
+    product with a one-hot matrix (np.add.at is slow)."""
+    one_hot = np.zeros((n_rows, index.shape[0]))
+    one_hot[index, np.arange(index.shape[0])] = 1.0
+    return (one_hot @ values.reshape(index.shape[0], -1)).reshape((n_rows,) + values.shape[1:])
+
+
+def has_frame_loads(system: StructuralSystem) -> bool:
+    """True if gravity or a dead point load acts (loads that turn with the deformed frames)."""
+    return bool(np.any(system.gravity_vector != 0.0) or not system.loads.follower.all())
+
+
+def frame_load_jacobian(
+    system: StructuralSystem, q2: FloatArray, frames: FloatArray, load_factor: float = 1.0
+) -> tuple[FloatArray, FloatArray]:
+    """(∂η/∂q2 (N, N_el), ∂η/∂φ0 (N, 3)) of load_factor·(gravity + dead point loads) at the deformed node
+    frames (Nn, 3, 3) of q2 (strain integration, module docstring)."""
+    per_node = load_factor * dead_load_sensitivity(system, frames)
+    d_kappa, d_phi0 = nodal_frame_sensitivity(system.topology, system.basis.strains(q2), frames, per_node)
+    return curvature_to_modal(system.basis, d_kappa), d_phi0
+
+
+def static_stiffness(
+    system: StructuralSystem, q2: FloatArray, load_factor: float = 1.0, frames: FloatArray | None = None
+) -> FloatArray:
+    """∂dq1/∂q2 (N, N_el) at q1 = 0: ω, −Γ2 q2 q2 and the frame-dependent loads (tangent of the static
+    residual; ``frames`` (Nn, 3, 3) of q2 if already known)."""
+    jac = gamma2_force_jacobian(system.basis, q2) + linear_terms_jacobian(system.basis)[0]
+    if load_factor != 0.0 and has_frame_loads(system):
+        if frames is None:
+            _, _, t0, r0 = system.split(system.initial_state(q2=q2))
+            frames = system.shape(q2, t0, r0).frames
+        jac += frame_load_jacobian(system, q2, frames, load_factor)[0]
+    return jac
 
 
 def structural_jacobian(system: StructuralSystem, y: FloatArray, load_factor: float = 1.0) -> FloatArray:
@@ -240,13 +326,9 @@ def structural_jacobian(system: StructuralSystem, y: FloatArray, load_factor: fl
     jac[lay.q1, lay.q2] = d12 + l12
     jac[lay.q2, lay.q1] = d21 + l21
     jac[lay.q2, lay.q2] = d22
-    frame_loads = np.any(system.gravity_vector != 0.0) or not system.loads.follower.all()
-    if load_factor != 0.0 and frame_loads:
-        strain = basis.strains(q2)
-        frames = system.shape(q2, t0, r0).frames
-        per_node = load_factor * dead_load_sensitivity(system, frames)
-        d_kappa, d_phi0 = nodal_frame_sensitivity(system.topology, strain, frames, per_node)
-        jac[lay.q1, lay.q2] += curvature_to_modal(basis, d_kappa)
+    if load_factor != 0.0 and has_frame_loads(system):
+        d_q2, d_phi0 = frame_load_jacobian(system, q2, system.shape(q2, t0, r0).frames, load_factor)
+        jac[lay.q1, lay.q2] += d_q2
         if system.free:
             jac[lay.q1, lay.quat] += d_phi0 @ quat_rotation_jacobian(y[lay.quat])
     if system.free:

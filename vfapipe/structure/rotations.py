@@ -30,14 +30,14 @@ _H2_SERIES_ANGLE = 0.1
 def skew(v: ArrayLike) -> FloatArray:
     """Cross-product matrix, ``skew(a) @ b = a x b`` (THEORY §0). Shape (..., 3) -> (..., 3, 3)."""
     v = np.asarray(v, dtype=float)
-    zero = np.zeros_like(v[..., 0])
-    v1, v2, v3 = v[..., 0], v[..., 1], v[..., 2]
-    rows = (
-        np.stack([zero, -v3, v2], axis=-1),
-        np.stack([v3, zero, -v1], axis=-1),
-        np.stack([-v2, v1, zero], axis=-1),
-    )
-    return np.stack(rows, axis=-2)
+    out = np.zeros(v.shape + (3,))  # filled entry by entry: several times faster than stacking rows
+    out[..., 0, 1] = -v[..., 2]
+    out[..., 0, 2] = v[..., 1]
+    out[..., 1, 0] = v[..., 2]
+    out[..., 1, 2] = -v[..., 0]
+    out[..., 2, 0] = -v[..., 1]
+    out[..., 2, 1] = v[..., 0]
+    return out
 
 
 def unskew(S: ArrayLike) -> FloatArray:

@@ -106,25 +106,37 @@ class StaticSolution:
 
 def static_residual(system: StructuralSystem, load_factor: float) -> Callable[[np.ndarray], np.ndarray]:
     """R(q2): the elastic q1-rows of the right-hand side at q1 = 0."""
+    return static_problem(system, load_factor)[0]
+
+
+def static_problem(
+    system: StructuralSystem, load_factor: float
+) -> tuple[Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray, np.ndarray], np.ndarray]]:
+    """(R(q2), ∂R/∂q2 in closed form with Newton's signature (q2, R)), R the elastic q1-rows of the right-hand
+    side at q1 = 0. The Jacobian reuses the deformed frames of the last residual call at the same q2."""
+    from vfapipe.structure.jacobians import static_stiffness
+
     layout = system.layout
     r = system.basis.n_rigid
+    last: dict[str, np.ndarray] = {}
+
+    def keep_frames(q2: np.ndarray) -> Callable:
+        def capture(_q1, _q2, shape) -> float:
+            last["q2"], last["frames"] = q2, shape.frames
+            return 0.0
+
+        return capture
 
     def residual(q2: np.ndarray) -> np.ndarray:
+        q2 = np.array(q2, dtype=float)
         y = system.initial_state(q2=q2)
-        return system.rhs(y, load_factor=load_factor)[layout.q1][r:]
-
-    return residual
-
-
-def static_jacobian(system: StructuralSystem, load_factor: float) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-    """∂R/∂q2 of :func:`static_residual` in closed form (:meth:`StructuralSystem.jacobian`), Newton's signature."""
-    layout = system.layout
-    r = system.basis.n_rigid
+        return system.rhs(y, load_factor=load_factor, external=keep_frames(q2))[layout.q1][r:]
 
     def jacobian(q2: np.ndarray, _residual: np.ndarray) -> np.ndarray:
-        return system.jacobian(system.initial_state(q2=q2), load_factor=load_factor)[layout.q1, layout.q2][r:]
+        frames = last["frames"] if "q2" in last and np.array_equal(last["q2"], q2) else None
+        return static_stiffness(system, q2, load_factor, frames)[r:]
 
-    return jacobian
+    return residual, jacobian
 
 
 def solve_static(
@@ -138,7 +150,7 @@ def solve_static(
 ) -> StaticSolution:
     """Nonlinear static solution of a clamped structure under its configured loads and gravity.
 
-    ``jacobian``: 'analytic' (closed form, :func:`static_jacobian`) or 'finite_difference' (forward differences).
+    ``jacobian``: 'analytic' (closed form, :func:`static_problem`) or 'finite_difference' (forward differences).
     """
     if system.free:
         raise NumericalFailure("a static solution needs a clamped structure (use `vfa trim` for a free aircraft)")
@@ -149,10 +161,10 @@ def solve_static(
     done, history, iterations = [], [], 0
     while factor < 1.0 - 1e-12:
         target = min(1.0, factor + step)
-        exact = static_jacobian(system, target) if jacobian == "analytic" else None
+        residual, exact = static_problem(system, target)
         result = newton(
-            static_residual(system, target), q2, tol=tol, max_iterations=max_iterations, scale=scale, jacobian=exact,
-            log=log,
+            residual, q2, tol=tol, max_iterations=max_iterations, scale=scale,
+            jacobian=exact if jacobian == "analytic" else None, log=log,
         )
         iterations += result.iterations
         history.extend(result.history)
