@@ -36,6 +36,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from benchmarks.jacobian_benchmarks import jacobian_report, print_jacobian_report  # noqa: E402
 from vfapipe.config.loader import load_config  # noqa: E402
 from vfapipe.config.schema import ModelConfig  # noqa: E402
 from vfapipe.structure import couplings  # noqa: E402
@@ -279,6 +280,7 @@ def print_report(report: dict) -> None:
         f"   gamma1 + gamma2         N = {g['n_modes']:>4}: {g['total_s']:8.2f}  "
         f"(gamma1 {g['gamma1_s']:.2f}, gamma2 {g['gamma2_s']:.2f})"
     )
+    print_jacobian_report(report)
     print(f"\ntotal benchmark wall time {report['total_wall_s']:.1f} s")
 
 
@@ -384,7 +386,9 @@ def run(quick: bool) -> dict:
     gamma = timed_gamma_assembly(gamma_model)
     aero = aeroelastic_case(quick)
     rom = rom_case(quick)
+    jacobians = jacobian_report(quick)
     return {
+        **jacobians,
         "aeroelastic": aero,
         "rom": rom,
         "quadratic_terms": cases,

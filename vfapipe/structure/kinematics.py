@@ -170,12 +170,13 @@ def integrate_shape(topology: TreeTopology, strain: ArrayLike, T0: ArrayLike, r0
     positions = np.empty((topology.n_nodes,) + batch + (3,))
     frames[0] = T0
     positions[0] = r0
+    offset = offset[..., None]  # column vectors: matmul is much cheaper than einsum on these small blocks
     for level in topology.levels:
         parent = topology.elem_parent[level]
         child = topology.elem_child[level]
         start_frame = frames[parent] @ jump[level]
         frames[child] = start_frame @ rotation[level]
-        positions[child] = positions[parent] + np.einsum("...ij,...j->...i", start_frame, offset[level])
+        positions[child] = positions[parent] + (start_frame @ offset[level])[..., 0]
     return BeamShape(np.moveaxis(frames, 0, -3), np.moveaxis(positions, 0, -2))
 
 
