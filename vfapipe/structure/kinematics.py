@@ -151,8 +151,10 @@ def integrate_shape(topology: TreeTopology, strain: ArrayLike, T0: ArrayLike, r0
     """Deformed node frames and positions from piecewise-constant strains (eqs. (7)-(8), THEORY §3.2).
 
     T_e^+ = T_p C_p^T C_e,  T_n = T_e^+ exp(Delta s skew(kappa_e)),  r_n = r_p + Delta s T_e^+ H(Delta s kappa_e)
-    (e1 + gamma_e), starting from the reference-node frame T0 and position r0. The loop runs over tree depth
-    levels only, each vectorised over all its elements.
+    (e1 + gamma_e), starting from the reference-node frame T0 and position r0. The element maps are composed
+    root-ward by pointer jumping: every node holds its map (R_k, d_k) relative to an ancestor a_k
+    (T_k = T_a R_k, r_k = r_a + T_a d_k, initially the incoming element's), and each vectorised step replaces
+    a_k by a_{a_k}: R_k <- R_a R_k, d_k <- d_a + R_a d_k. ceil(log2(depth)) steps reach the root.
     Shapes: strain (..., Ne, 6), T0 (..., 3, 3), r0 (..., 3) (broadcast) -> frames (..., Nn, 3, 3),
     positions (..., Nn, 3).
     """
@@ -166,17 +168,21 @@ def integrate_shape(topology: TreeTopology, strain: ArrayLike, T0: ArrayLike, r0
     offset = np.moveaxis(offset, -2, 0)
     jump = topology.frame_jump.reshape((topology.n_elements,) + (1,) * len(batch) + (3, 3))
 
-    frames = np.empty((topology.n_nodes,) + batch + (3, 3))
-    positions = np.empty((topology.n_nodes,) + batch + (3,))
-    frames[0] = T0
-    positions[0] = r0
-    offset = offset[..., None]  # column vectors: matmul is much cheaper than einsum on these small blocks
-    for level in topology.levels:
-        parent = topology.elem_parent[level]
-        child = topology.elem_child[level]
-        start_frame = frames[parent] @ jump[level]
-        frames[child] = start_frame @ rotation[level]
-        positions[child] = positions[parent] + (start_frame @ offset[level])[..., 0]
+    relative = np.empty((topology.n_nodes,) + batch + (3, 3))  # R_k
+    shift = np.empty((topology.n_nodes,) + batch + (3, 1))  # d_k (column vectors: matmul beats einsum here)
+    relative[0], shift[0] = np.eye(3), 0.0
+    relative[topology.elem_child] = jump @ rotation
+    shift[topology.elem_child] = jump @ offset[..., None]
+    ancestor = np.zeros(topology.n_nodes, dtype=np.intp)
+    ancestor[topology.elem_child] = topology.elem_parent
+    for _ in range(int(np.ceil(np.log2(max(int(topology.node_depth.max(initial=0)), 1))))):
+        up_relative = relative[ancestor]
+        shift = shift[ancestor] + up_relative @ shift
+        relative = up_relative @ relative
+        ancestor = ancestor[ancestor]
+    T0_nodes = T0[None] if T0.ndim > 2 else T0
+    frames = T0_nodes @ relative
+    positions = r0 + (T0_nodes @ shift)[..., 0]
     return BeamShape(np.moveaxis(frames, 0, -3), np.moveaxis(positions, 0, -2))
 
 
