@@ -151,14 +151,16 @@ def nonlinear_terms(basis: ModalBasis, q1: np.ndarray, q2: np.ndarray) -> tuple[
     Returns (-Gamma1 q1 q1 - Gamma2 q2 q2  (N,),  Gamma2_jik q1_j q2_k  (N_el,)).
     Cost O(N * (Nn + Ne)).
     """
-    x1 = (q1 @ basis.velocity).reshape(-1, 6)
-    momentum = (q1 @ basis.momentum).reshape(-1, 6)
-    x1_mid = (q1 @ basis.velocity_mid).reshape(-1, 6)
     x2 = (q2 @ basis.force).reshape(-1, 6)
     strain = (q2 @ basis.strain).reshape(-1, 6)
     ds = basis.element_length[:, None]
-    dq1 = -(basis.velocity @ l1_product(x1, momentum).reshape(-1))
-    dq1 -= basis.velocity_mid @ (ds * l2_product(x2, strain)).reshape(-1)
+    dq1 = -(basis.velocity_mid @ (ds * l2_product(x2, strain)).reshape(-1))
+    if not np.any(q1):  # a structure at rest (static solutions): the q1 terms vanish exactly
+        return dq1, np.zeros(basis.n_elastic)
+    x1 = (q1 @ basis.velocity).reshape(-1, 6)
+    momentum = (q1 @ basis.momentum).reshape(-1, 6)
+    x1_mid = (q1 @ basis.velocity_mid).reshape(-1, 6)
+    dq1 -= basis.velocity @ l1_product(x1, momentum).reshape(-1)
     dq2 = basis.force @ (ds * l1_transpose_product(x1_mid, strain)).reshape(-1)
     return dq1, dq2
 
