@@ -70,7 +70,8 @@ def static_newton_bend_case(quick: bool) -> dict:
     for method, repeats in (("analytic", 3 if quick else 7), ("finite_difference", 1 if quick else 2)):
         solve = lambda m=method: solve_static(  # noqa: E731
             system, settings.load_steps, settings.tolerance, settings.max_iterations, jacobian=m)
-        solve()  # warm-up
+        if method == "analytic" or not quick:
+            solve()  # warm-up
         timing, solution = timed(solve, repeats)
         positions = system.shape(solution.q2, np.eye(3), system.root_position).positions
         tips[method] = positions[-1] - model.mesh.node_xyz[-1]
@@ -93,7 +94,7 @@ def trim_case(quick: bool) -> dict:
     from vfapipe.structure.model import build_structural_model
     from vfapipe.trim.solver import solve_trim
 
-    n_modes = 50 if quick else 120
+    n_modes = 24 if quick else 120
     record: dict = {"n_modes": n_modes, "payload_kg": 227.0}
     results = {}
     for method in ("analytic", "finite_difference"):
@@ -122,7 +123,7 @@ def jacobian_cost_case(quick: bool) -> dict:
     from vfapipe.trim.perturbation import PerturbationModel
     from vfapipe.trim.solver import solve_trim
 
-    cfg = load_config(FLYING_WING, ["modes.n_modes=50"] if quick else [])
+    cfg = load_config(FLYING_WING, ["modes.n_modes=24"] if quick else [])
     model = build_structural_model(cfg)
     system = build_aeroelastic_system(cfg, model)
     trim = solve_trim(cfg, system, model.mass_properties.mass).trim

@@ -147,3 +147,5 @@ def test_benchmark_runner_quick_smoke(tmp_path):
     assert result.returncode == 0, result.stderr[-2000:]
     data = json.loads(out.read_text())
     assert data["quadratic_terms"] and data["criterion"]["status"] in {"SKIP", "PASS"}
+    for key in ("static_newton_45deg_bend_s", "trim_wall_s"):  # issue 10 contract: both Jacobians, machine
+        assert {"analytic", "finite_difference", "speedup", "machine"} <= data[key].keys()
