@@ -75,7 +75,11 @@ def strip_load_derivatives(
     drag = half_rho_c * strips.cd0 * v_t
     lift_direction = v_t[:, None] * n - v_n[:, None] * t
     section_velocity = v_t[:, None] * t + v_n[:, None] * n
-    col = (lambda x: x[:, None])  # noqa: E731  (per-strip scalar times a per-strip vector)
+
+    def col(per_strip: FloatArray) -> FloatArray:
+        """(Ns,) -> (Ns, 1): a per-strip scalar that multiplies per-strip vectors."""
+        return per_strip[:, None]
+
 
     df_vt = col(half_rho_c * flap_lift) * lift_direction + col(lift) * n
     df_vt -= col(half_rho_c * strips.cd0) * section_velocity + col(drag) * t

@@ -108,10 +108,9 @@ def quadratic_terms_jacobian(
     ds = basis.element_length[:, None, None]
     n_nodes, n_elements = x1.shape[0], eps.shape[0]
 
-    stacked = _stacked
     a_blocks = _skew_blocks(n_nodes, {(0, 1): (h[:, :3], -1.0), (1, 0): (h[:, :3], -1.0), (1, 1): (h[:, 3:], -1.0)})
     l1_blocks = _skew_blocks(n_nodes, {(0, 0): (x1[:, 3:], 1.0), (1, 0): (x1[:, :3], 1.0), (1, 1): (x1[:, 3:], 1.0)})
-    d11 = -basis.velocity @ (stacked(a_blocks, basis.velocity) + stacked(l1_blocks, basis.momentum))
+    d11 = -basis.velocity @ (_stacked(a_blocks, basis.velocity) + _stacked(l1_blocks, basis.momentum))
     d12 = gamma2_force_jacobian(basis, q2)
     e_blocks = ds * _skew_blocks(
         n_elements, {(0, 0): (eps[:, 3:], 1.0), (0, 1): (eps[:, :3], 1.0), (1, 1): (eps[:, 3:], 1.0)}
@@ -119,8 +118,8 @@ def quadratic_terms_jacobian(
     l1t_blocks = ds * _skew_blocks(  # L1(x̄1)ᵀ = [[−w̃, −ṽ], [0, −w̃]]
         n_elements, {(0, 0): (x1_mid[:, 3:], -1.0), (0, 1): (x1_mid[:, :3], -1.0), (1, 1): (x1_mid[:, 3:], -1.0)}
     )
-    d21 = basis.force @ stacked(e_blocks, basis.velocity_mid)
-    d22 = basis.force @ stacked(l1t_blocks, basis.strain)
+    d21 = basis.force @ _stacked(e_blocks, basis.velocity_mid)
+    d22 = basis.force @ _stacked(l1t_blocks, basis.strain)
     return d11, d12, d21, d22
 
 
