@@ -298,7 +298,9 @@ def static_stiffness(
 ) -> FloatArray:
     """∂dq1/∂q2 (N, N_el) at q1 = 0: ω, −Γ2 q2 q2 and the frame-dependent loads (tangent of the static
     residual; ``frames`` (Nn, 3, 3) of q2 if already known)."""
-    jac = gamma2_force_jacobian(system.basis, q2) + linear_terms_jacobian(system.basis)[0]
+    basis = system.basis
+    jac = gamma2_force_jacobian(basis, q2)
+    jac[np.arange(basis.n_rigid, basis.n_modes), np.arange(basis.n_elastic)] += basis.omega[basis.n_rigid :]  # ω q2
     if load_factor != 0.0 and has_frame_loads(system):
         if frames is None:
             _, _, t0, r0 = system.split(system.initial_state(q2=q2))
