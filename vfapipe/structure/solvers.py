@@ -5,7 +5,7 @@ are satisfied identically and the q1-equations reduce to
 
     R(q2) = omega q2 - Gamma2 q2 q2 + eta_g(q2) + eta_dead(q2) + eta_follower = 0,
 
-solved by Newton's method on all unknowns with a finite-difference Jacobian, continuation in
+solved by Newton's method on all unknowns with the closed-form Jacobian (or finite differences), continuation in
 the load factor (steps halve on failure) and a logged residual history.
 """
 
@@ -43,6 +43,18 @@ def finite_difference_jacobian(residual: Callable[[np.ndarray], np.ndarray], x: 
     return jac
 
 
+def _newton_step(jac: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """-J⁺ r: LU solve for a square, regular J; least squares otherwise (redundant or extra rows)."""
+    if jac.shape[0] == jac.shape[1]:
+        try:
+            step = np.linalg.solve(jac, -r)
+            if np.all(np.isfinite(step)):
+                return step
+        except np.linalg.LinAlgError:
+            pass
+    return np.linalg.lstsq(jac, -r, rcond=None)[0]
+
+
 def newton(
     residual: Callable[[np.ndarray], np.ndarray],
     x0: np.ndarray,
@@ -64,7 +76,7 @@ def newton(
         if norm <= tol * scale:
             return NewtonResult(x, True, it - 1, norm, history)
         jac = jacobian(x, r) if jacobian is not None else finite_difference_jacobian(residual, x, r)
-        step = np.linalg.lstsq(jac, -r, rcond=None)[0]
+        step = _newton_step(jac, r)
         alpha = 1.0
         while True:
             x_new = x + alpha * step
@@ -94,14 +106,37 @@ class StaticSolution:
 
 def static_residual(system: StructuralSystem, load_factor: float) -> Callable[[np.ndarray], np.ndarray]:
     """R(q2): the elastic q1-rows of the right-hand side at q1 = 0."""
+    return static_problem(system, load_factor)[0]
+
+
+def static_problem(
+    system: StructuralSystem, load_factor: float
+) -> tuple[Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray, np.ndarray], np.ndarray]]:
+    """(R(q2), ∂R/∂q2 in closed form with Newton's signature (q2, R)), R the elastic q1-rows of the right-hand
+    side at q1 = 0. The Jacobian reuses the deformed frames of the last residual call at the same q2."""
+    from vfapipe.structure.jacobians import static_stiffness
+
     layout = system.layout
     r = system.basis.n_rigid
+    last: dict[str, np.ndarray] = {}
+
+    def keep_frames(q2: np.ndarray) -> Callable:
+        def capture(_q1, _q2, shape) -> float:
+            last["q2"], last["frames"] = q2, shape.frames
+            return 0.0
+
+        return capture
 
     def residual(q2: np.ndarray) -> np.ndarray:
+        q2 = np.array(q2, dtype=float)
         y = system.initial_state(q2=q2)
-        return system.rhs(y, load_factor=load_factor)[layout.q1][r:]
+        return system.rhs(y, load_factor=load_factor, external=keep_frames(q2))[layout.q1][r:]
 
-    return residual
+    def jacobian(q2: np.ndarray, _residual: np.ndarray) -> np.ndarray:
+        frames = last["frames"] if "q2" in last and np.array_equal(last["q2"], q2) else None
+        return static_stiffness(system, q2, load_factor, frames)[r:]
+
+    return residual, jacobian
 
 
 def solve_static(
@@ -111,8 +146,12 @@ def solve_static(
     max_iterations: int = 30,
     q2_start: np.ndarray | None = None,
     log: Log | None = None,
+    jacobian: str = "analytic",
 ) -> StaticSolution:
-    """Nonlinear static solution of a clamped structure under its configured loads and gravity."""
+    """Nonlinear static solution of a clamped structure under its configured loads and gravity.
+
+    ``jacobian``: 'analytic' (closed form, :func:`static_problem`) or 'finite_difference' (forward differences).
+    """
     if system.free:
         raise NumericalFailure("a static solution needs a clamped structure (use `vfa trim` for a free aircraft)")
     q2 = np.zeros(system.layout.n_elastic) if q2_start is None else np.array(q2_start, float)
@@ -122,7 +161,11 @@ def solve_static(
     done, history, iterations = [], [], 0
     while factor < 1.0 - 1e-12:
         target = min(1.0, factor + step)
-        result = newton(static_residual(system, target), q2, tol=tol, max_iterations=max_iterations, scale=scale, log=log)
+        residual, exact = static_problem(system, target)
+        result = newton(
+            residual, q2, tol=tol, max_iterations=max_iterations, scale=scale,
+            jacobian=exact if jacobian == "analytic" else None, log=log,
+        )
         iterations += result.iterations
         history.extend(result.history)
         if result.converged:
