@@ -58,7 +58,7 @@ def _perturbed(system, y, rng, quat=None):
     z = np.array(y, dtype=float)
     z[lay.q1] += 0.5 * rng.normal(size=lay.n_modes)
     z[lay.q2] += 2.0 * rng.normal(size=lay.n_elastic)
-    z[system.lag] += 0.05 * rng.normal(size=2 * system.strips.n_strips)
+    z[system.lag] += 0.05 * rng.normal(size=system.strips.n_lag * system.strips.n_strips)
     if quat is not None:
         z[lay.quat] = quat
     return z
@@ -123,9 +123,13 @@ def test_apparent_mass_and_circulatory_only_variants() -> None:
                   {"thrust": slice(None)})
 
 
-def test_clamped_hale_wing_jacobian_includes_the_rotated_air_velocity() -> None:
-    """Clamped wing: the air velocity −V ŷ seen in the deformed strip frames depends on q2."""
-    _, _, system = _system("hale_wing")
+@pytest.mark.parametrize("lag_model", [(), ("aerodynamics.model=rational", "aerodynamics.lag_states=4")],
+                         ids=["jones", "rational-4"])
+def test_clamped_hale_wing_jacobian_includes_the_rotated_air_velocity(lag_model) -> None:
+    """Clamped wing: the air velocity −V ŷ seen in the deformed strip frames depends on q2 (Jones' 2 lag states
+    per strip and a 4-state rational fit of C(k))."""
+    _, _, system = _system("hale_wing", *lag_model)
+    assert system.strips.n_lag == (4 if lag_model else 2)
     rng = np.random.default_rng(RNG_SEED + 3)
     y = _perturbed(system, system.initial_state(), rng)
     flaps = np.zeros(len(system.flap_names))

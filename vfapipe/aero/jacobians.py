@@ -25,7 +25,6 @@ from vfapipe.aero.strips import (
     strip_kinematics,
     upwash,
 )
-from vfapipe.aero.unsteady import jones_coefficients
 from vfapipe.structure.couplings import cross
 from vfapipe.structure.jacobians import curvature_to_modal, element_frame_sensitivity, scatter_rows
 from vfapipe.structure.kinematics import element_midpoint_frames
@@ -41,10 +40,10 @@ FloatArray = NDArray[np.float64]
 
 
 class StripDerivatives(NamedTuple):
-    """Derivatives of the strip outputs o = (f (3), m (3), λ̇ (2)) (Ns, 8, ...) of one strip each.
+    """Derivatives of the strip outputs o = (f (3), m (3), λ̇ (K)) (Ns, 6 + K, ...) of one strip each, K = n_lag.
 
-    ``section`` (Ns, 8, 6): ∂o/∂(v; ω) (local section velocities, relative to the air for v);
-    ``lag`` (Ns, 8, 2): ∂o/∂λ; ``speed`` (Ns, 8): ∂o/∂V∞; ``flap`` (Ns, 8): ∂o/∂δ_strip.
+    ``section`` (Ns, 6 + K, 6): ∂o/∂(v; ω) (local section velocities, relative to the air for v);
+    ``lag`` (Ns, 6 + K, K): ∂o/∂λ; ``speed`` (Ns, 6 + K): ∂o/∂V∞; ``flap`` (Ns, 6 + K): ∂o/∂δ_strip.
     """
 
     section: FloatArray
@@ -127,10 +126,11 @@ def strip_derivatives(
 ) -> StripDerivatives:
     """All first derivatives of :func:`~vfapipe.aero.strips.aero_state_derivative_and_loads` per strip.
 
-    Arguments as there; lam (Ns, 2). Chain: w = −v_n + d_{3/4} ω_a, w_eff = (1 − ΣA) w + (V∞/b) Σ A_k β_k λ_k,
+    Arguments as there; lam (Ns, K). Chain: w = −v_n + d_{3/4} ω_a, w_eff = (1 − ΣA) w + (V∞/b) Σ A_k β_k λ_k,
     λ̇_k = w − β_k (V∞/b) λ_k (THEORY §4.2–4.3).
     """
-    amplitude, beta = jones_coefficients()
+    amplitude, beta = strips.lag_amplitude, strips.lag_decay
+    n_lag = strips.n_lag
     lam = np.asarray(lam, dtype=float)
     v_t, v_n, omega_a = strip_kinematics(strips, v_local, omega_local, gust_local)
     w = upwash(strips, v_n, omega_a)
@@ -144,7 +144,7 @@ def strip_derivatives(
     direct = 1.0 - amplitude.sum()
     n_strips = strips.n_strips
     # loads (rows 0-5) and lag rates (rows 6-7) with respect to (v_t, v_n, ω_a)
-    d_scalar = np.zeros((n_strips, 8, 3))
+    d_scalar = np.zeros((n_strips, 6 + n_lag, 3))
     d_scalar[:, :6, 0] = d_vt
     d_scalar[:, :6, 1] = d_vn - direct * d_weff
     d_scalar[:, :6, 2] = d_omega + direct * arm[:, None] * d_weff
@@ -156,22 +156,22 @@ def strip_derivatives(
     directions[:, 2, 3:] = strips.pitch_axis
     section = d_scalar @ directions
 
-    lag = np.zeros((n_strips, 8, 2))
+    lag = np.zeros((n_strips, 6 + n_lag, n_lag))
     lag[:, :6, :] = d_weff[:, :, None] * (V_inf / b)[:, None, None] * (amplitude * beta)
-    lag[:, 6:, :] = -np.eye(2) * (V_inf / b)[:, None, None] * beta
-    speed = np.zeros((n_strips, 8))
+    lag[:, 6:, :] = -np.eye(n_lag) * (V_inf / b)[:, None, None] * beta
+    speed = np.zeros((n_strips, 6 + n_lag))
     speed[:, :6] = d_weff * (lam @ (amplitude * beta) / b)[:, None]
     speed[:, 6:] = -beta * lam / b[:, None]
-    flap = np.zeros((n_strips, 8))
+    flap = np.zeros((n_strips, 6 + n_lag))
     flap[:, :6] = d_delta
     return StripDerivatives(section, lag, speed, flap)
 
 
 class AeroJacobian(NamedTuple):
-    """Aerodynamic blocks of the full Jacobian; η rows (N) and λ̇ rows (2 Ns, strip-major).
+    """Aerodynamic blocks of the full Jacobian; η rows (N) and λ̇ rows (K Ns, strip-major, K = n_lag).
 
-    q1, q2, lag: ∂(η_a; λ̇)/∂(q1, q2, λ), shapes (N + 2Ns, N), (N + 2Ns, N_el), (N + 2Ns, 2Ns);
-    flaps: ∂(η_a; λ̇)/∂δ (N + 2Ns, N_flap).
+    q1, q2, lag: ∂(η_a; λ̇)/∂(q1, q2, λ), shapes (N + K Ns, N), (N + K Ns, N_el), (N + K Ns, K Ns);
+    flaps: ∂(η_a; λ̇)/∂δ (N + K Ns, N_flap).
     """
 
     q1: FloatArray
@@ -187,7 +187,8 @@ def aero_jacobian(system: AeroelasticSystem, y: FloatArray, flaps: FloatArray) -
     basis = structure.basis
     n, n_strips = basis.n_modes, strips.n_strips
     q1, q2, t0, r0 = structure.split(y[: system.n_structural])
-    lam = y[system.lag].reshape(-1, 2)
+    n_lag = strips.n_lag
+    lam = y[system.lag].reshape(-1, n_lag)
     section = basis.element_velocities(q1)[strips.element]
     shape = structure.shape(q2, t0, r0) if not structure.free else None
     air_local = system.air_velocity_local(q2, shape, None) if shape is not None else None
@@ -206,24 +207,25 @@ def aero_jacobian(system: AeroelasticSystem, y: FloatArray, flaps: FloatArray) -
         return per_strip_rows.transpose(1, 0, 2).reshape(per_strip_rows.shape[1], -1)
 
     section_eta = eta_rows(deriv.section[:, :6])  # (Ns, N, 6)
-    d_q1 = np.empty((n + 2 * n_strips, n))
+    n_rows = n + n_lag * n_strips
+    d_q1 = np.empty((n_rows, n))
     d_q1[:n] = strip_columns(section_eta) @ phi_columns
-    d_q1[n:] = (deriv.section[:, 6:] @ phi.transpose(0, 2, 1)).reshape(2 * n_strips, n)
+    d_q1[n:] = (deriv.section[:, 6:] @ phi.transpose(0, 2, 1)).reshape(n_lag * n_strips, n)
     if structure.free:  # V∞ = e2·v0 (THEORY [U4])
         speed = np.concatenate([np.einsum("snk,sk->n", weighted, deriv.speed[:, :6]), deriv.speed[:, 6:].ravel()])
         d_q1 += np.outer(speed, basis.velocity[:, FORWARD_COMPONENT])
-    d_lag = np.zeros((n + 2 * n_strips, 2 * n_strips))
+    d_lag = np.zeros((n_rows, n_lag * n_strips))
     d_lag[:n] = strip_columns(eta_rows(deriv.lag[:, :6]))
-    lag_index = np.arange(2 * n_strips).reshape(n_strips, 2)
+    lag_index = np.arange(n_lag * n_strips).reshape(n_strips, n_lag)
     d_lag[n + lag_index[:, :, None], lag_index[:, None, :]] = deriv.lag[:, 6:]
 
     flap_index = np.flatnonzero(strips.flap >= 0)
     selector = np.zeros((n_strips, len(system.flap_names)))
     selector[flap_index, strips.flap[flap_index]] = 1.0
-    d_flaps = np.zeros((n + 2 * n_strips, len(system.flap_names)))  # λ̇ does not depend on δ
+    d_flaps = np.zeros((n_rows, len(system.flap_names)))  # λ̇ does not depend on δ
     d_flaps[:n] = np.einsum("snk,sk->ns", weighted, deriv.flap[:, :6]) @ selector
 
-    d_q2 = np.zeros((n + 2 * n_strips, structure.layout.n_elastic))
+    d_q2 = np.zeros((n_rows, structure.layout.n_elastic))
     if air_local is not None:
         d_q2 = _air_rotation_columns(system, q2, shape, section_eta, deriv.section[:, 6:])
     return AeroJacobian(d_q1, d_q2, d_lag, d_flaps)
@@ -234,7 +236,7 @@ def _air_rotation_columns(
 ) -> FloatArray:
     """∂(η_a; λ̇)/∂q2 (N + 2Ns, N_el) of a clamped wing through the air velocity T_sᵀ v_air in the deformed
     midpoint frames: ∂/∂θ_s = −(∂/∂v_s) T_sᵀ ṽ_air (u = v − v_air), then the strain integration.
-    ``section_eta`` (Ns, N, 6), ``section_lag`` (Ns, 2, 6): derivatives with respect to the section (v; ω)."""
+    ``section_eta`` (Ns, N, 6), ``section_lag`` (Ns, K, 6): derivatives with respect to the section (v; ω)."""
     structure = system.structure
     strips = system.strips
     topology = structure.topology
@@ -243,11 +245,12 @@ def _air_rotation_columns(
     midpoint = element_midpoint_frames(topology, strain, shape.frames, shape.positions).frames[strips.element]
     air = np.broadcast_to(-system.flight_speed * E_FORWARD, (n_strips, 3))
     rotated = np.swapaxes(midpoint, -1, -2) @ skew(air)  # T_sᵀ ṽ_air (Ns, 3, 3)
-    per_strip = np.zeros((n_strips, n + 2 * n_strips, 3))
+    n_lag = strips.n_lag
+    per_strip = np.zeros((n_strips, n + n_lag * n_strips, 3))
     per_strip[:, :n] = -section_eta[..., :3] @ rotated
-    lag_rows = -section_lag[..., :3] @ rotated  # (Ns, 2, 3), rows 2s, 2s + 1 of strip s
+    lag_rows = -section_lag[..., :3] @ rotated  # (Ns, K, 3), rows K s .. K s + K - 1 of strip s
     strip_index = np.arange(n_strips)
-    per_strip[strip_index[:, None], n + 2 * strip_index[:, None] + np.arange(2)] = lag_rows
+    per_strip[strip_index[:, None], n + n_lag * strip_index[:, None] + np.arange(n_lag)] = lag_rows
     per_element = scatter_rows(strips.element, topology.n_elements, per_strip)
     d_kappa, _ = element_frame_sensitivity(topology, strain, shape.frames, per_element, 0.5)
     return curvature_to_modal(structure.basis, d_kappa)
