@@ -16,6 +16,7 @@ from vfapipe.control.mpc import (
     condensed_qp,
     mpc_cost,
     prediction_matrices,
+    riccati_factor,
 )
 
 DT = 0.2  # control step of the seed, Section IV.C.2 [s]
@@ -180,6 +181,9 @@ def test_first_step_gain_equals_discrete_lqr_with_riccati_terminal_weight(H: int
     state_gain, previous_input_gain = qp.first_step_gains()
     assert np.linalg.norm(state_gain + K_lqr) <= 1e-8 * np.linalg.norm(K_lqr)
     assert np.all(previous_input_gain == 0.0)
+    riccati_state_gain, riccati_input_gain = riccati_factor(A, B, np.eye(6), weights, H).first_step_gains()
+    assert np.linalg.norm(riccati_state_gain + K_lqr) <= 1e-8 * np.linalg.norm(K_lqr)
+    assert np.abs(riccati_input_gain).max() <= 1e-12 * np.abs(K_lqr).max()
     s_T = rng.standard_normal(6)
     np.testing.assert_allclose(
         qp.solve(s_T)[0], -K_lqr @ s_T, rtol=1e-8, atol=1e-8 * np.abs(K_lqr @ s_T).max()
@@ -243,7 +247,8 @@ def test_model_updating_mpc_relinearises_every_step() -> None:
         expected = condensed_qp(A + 0.01 * np.outer(state, state), B, C, weights, 15).solve(
             state, y_ref, None, u_prev
         )[0]
-        np.testing.assert_allclose(u, expected, rtol=1e-12, atol=1e-12)
+        # the condensed Hessian has a condition number ~1e7 here: agreement to ~1e-9 is round-off
+        np.testing.assert_allclose(u, expected, rtol=1e-8, atol=1e-10)
         u_prev = u
         state = A @ state + B @ u
     controller.reset()
@@ -259,3 +264,104 @@ def test_mpc_cost_counts_terminal_and_rate_terms() -> None:
     weights = MPCWeights(W1=[[2.0]], W2=[[3.0]], W3=[[7.0]], W4=[[5.0]])
     J = mpc_cost([[1.0]], [[1.0]], [[1.0]], weights, [[1.0], [2.0]], [0.0], None, None, [0.5])
     assert J == pytest.approx(70.75, rel=1e-15)
+
+
+# ---------------------------------------------------------------------------------------------- Riccati solver
+def _fast_unstable_plant(sigma: float, n_x: int = 15, seed: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ZOH-discretised n_x-state plant (Δt = 0.2 s) with the unstable pair σ ± 0.56i s⁻¹ (a ROM re-linearised
+    far from trim) and stable real poles in (−1.5, −0.5) s⁻¹, mixed by a random similarity; 6 inputs, 10
+    outputs. Returns (A_bar, B_bar, C)."""
+    rng = np.random.default_rng(seed)
+    modal = np.diag(-0.5 - rng.random(n_x))
+    modal[0:2, 0:2] = [[sigma, 0.56], [-0.56, sigma]]
+    similarity = rng.standard_normal((n_x, n_x)) + 3.0 * np.eye(n_x)
+    A_cont = similarity @ modal @ np.linalg.inv(similarity)
+    augmented = np.zeros((n_x + N_INPUTS, n_x + N_INPUTS))
+    augmented[:n_x, :n_x] = A_cont
+    augmented[:n_x, n_x:] = rng.standard_normal((n_x, N_INPUTS))
+    exponential = expm(DT * augmented)
+    return exponential[:n_x, :n_x], exponential[:n_x, n_x:], rng.standard_normal((N_OUTPUTS, n_x))
+
+
+def _sparse_kkt_solution(A, B, C, weights, H, s_T, Y_ref, U_ref, u_prev, affine) -> np.ndarray:
+    """Reference U* (H, n_u) of eq. (21) from the KKT system of the *sparse* form: variables (ν_0, ξ_1, ν_1, ξ_2,
+    …), the dynamics (21b) as equality constraints with multipliers, one dense LU solve. No power of A is
+    formed, so its accuracy does not depend on the instability of A (an independent formulation)."""
+    n_x, n_u = B.shape
+    block = n_u + n_x
+    N = H * block
+    u_index = [slice(i * block, i * block + n_u) for i in range(H)]
+    x_index = [slice(i * block + n_u, (i + 1) * block) for i in range(H)]  # ξ_{i+1}
+    G, g = np.zeros((N, N)), np.zeros(N)
+    for i in range(H):
+        G[u_index[i], u_index[i]] += weights.W2 + weights.W3
+        g[u_index[i]] -= weights.W2 @ U_ref[i]
+        if i > 0:
+            G[u_index[i - 1], u_index[i - 1]] += weights.W3
+            G[u_index[i], u_index[i - 1]] -= weights.W3
+            G[u_index[i - 1], u_index[i]] -= weights.W3
+        W = weights.W4 if i == H - 1 else weights.W1
+        G[x_index[i], x_index[i]] += C.T @ W @ C
+        g[x_index[i]] -= C.T @ W @ Y_ref[i]
+    g[u_index[0]] -= weights.W3 @ u_prev
+    E, b = np.zeros((H * n_x, N)), np.zeros(H * n_x)
+    for i in range(H):
+        rows = slice(i * n_x, (i + 1) * n_x)
+        E[rows, x_index[i]] = np.eye(n_x)
+        E[rows, u_index[i]] = -B
+        b[rows] = affine
+        if i == 0:
+            b[rows] += A @ s_T
+        else:
+            E[rows, x_index[i - 1]] = -A
+    kkt = np.block([[G, E.T], [E, np.zeros((H * n_x, H * n_x))]])
+    solution = np.linalg.solve(kkt, np.concatenate([-g, b]))
+    return np.array([solution[index] for index in u_index])
+
+
+@pytest.mark.parametrize("sigma", [0.06, 5.0])
+def test_riccati_solver_matches_sparse_kkt_where_condensed_fails(sigma: float) -> None:
+    """H = 15, 15 states, paper weights, references, u_{T-1} and an affine term. σ = 0.06 s⁻¹ is the trim
+    phugoid (THEORY §7.3); σ = 5 s⁻¹ gives |eig A|^H = 3e6, where the condensed Hessian (condition number
+    > 1e16) is not positive definite in floating point. The Riccati optimum must equal the sparse-KKT
+    reference to 1e-8 in both cases; the condensed form fails at σ = 5."""
+    A, B, C = _fast_unstable_plant(sigma)
+    H, weights = 15, MPCWeights.paper()
+    rng = np.random.default_rng(7)
+    s_T = rng.standard_normal(15)
+    Y_ref, U_ref = 0.1 * rng.standard_normal((H, N_OUTPUTS)), 0.1 * rng.standard_normal((H, N_INPUTS))
+    u_prev, affine = 0.1 * rng.standard_normal(N_INPUTS), 0.1 * rng.standard_normal(15)
+    reference = _sparse_kkt_solution(A, B, C, weights, H, s_T, Y_ref, U_ref, u_prev, affine)
+    U, X = riccati_factor(A, B, C, weights, H).solve(s_T, Y_ref, U_ref, u_prev, affine)
+    assert np.abs(U - reference).max() <= 1e-8 * np.abs(reference).max()
+    predicted, state = [], s_T
+    for nu in U:
+        state = A @ state + B @ nu + affine
+        predicted.append(state)
+    # re-simulating U open loop amplifies its round-off by up to |eig A|^H (3e6 at σ = 5)
+    np.testing.assert_allclose(X, predicted, rtol=0, atol=1e-7 * np.abs(predicted).max())
+    if sigma > 1.0:
+        with pytest.raises(np.linalg.LinAlgError):
+            condensed_qp(A, B, C, weights, H)
+    else:  # a well-conditioned case: condensed and Riccati agree (zero affine term, condensed has none)
+        condensed = condensed_qp(A, B, C, weights, H).solve(s_T, Y_ref, U_ref, u_prev)
+        riccati, _ = riccati_factor(A, B, C, weights, H).solve(s_T, Y_ref, U_ref, u_prev)
+        assert np.abs(condensed - riccati).max() <= 1e-8 * np.abs(riccati).max()
+
+
+def test_relinearising_mpc_solvers_and_affine_model() -> None:
+    """RelinearisingMPC with solver='riccati' (default) and 'condensed' apply the same input on a
+    well-conditioned model; an affine model (A, B, c) is accepted by the Riccati solver only."""
+    A, B, C = _unstable_plant()
+    weights = MPCWeights.paper()
+    state = np.ones(6)
+    riccati = RelinearisingMPC(lambda s: (A, B), C, weights, H=15, update=True)
+    condensed = RelinearisingMPC(lambda s: (A, B), C, weights, H=15, update=True, solver="condensed")
+    np.testing.assert_allclose(riccati.step(state), condensed.step(state), rtol=1e-8, atol=1e-10)
+    assert riccati.last_prediction is not None and riccati.last_prediction.shape == (15, 6)
+    affine = RelinearisingMPC(lambda s: (A, B, np.zeros(6)), C, weights, H=15, update=True)
+    np.testing.assert_allclose(affine.step(state), condensed.u_prev, rtol=1e-8, atol=1e-10)
+    with pytest.raises(ValueError, match="affine"):
+        RelinearisingMPC(lambda s: (A, B, np.zeros(6)), C, weights, H=15, update=False, solver="condensed")
+    with pytest.raises(ValueError, match="solver"):
+        RelinearisingMPC(lambda s: (A, B), C, weights, H=15, update=False, solver="osqp")  # type: ignore[arg-type]

@@ -19,10 +19,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import block_diag, cho_factor, cho_solve
+from scipy.linalg.lapack import dpotrf
 
 FloatArray = NDArray[np.float64]
 DiscreteModel = tuple[FloatArray, FloatArray]
@@ -271,37 +273,200 @@ def condensed_qp(A: ArrayLike, B: ArrayLike, C: ArrayLike, weights: MPCWeights, 
     )
 
 
+@dataclass(frozen=True, eq=False)
+class RiccatiFactor:
+    """Backward Riccati recursion of eq. (21) on the state z_i = (ξ_i, ν_{i-1}) (n_z = n_x + n_u) augmented with
+    the previous input, which turns the rate term of (21a) with (21d) into a stage cost (THEORY §9.2).
+
+    Augmented dynamics z_{i+1} = A_z z_i + B_z ν_i + (c, 0) with A_z = [[A, 0], [0, 0]], B_z = [[B], [I]] (c the
+    optional affine term of a Jacobian model); stage cost of (21a) at step i = 0..H-1 (step T+i):
+    ||C ξ_i − y_ref(i)||²_{W1} (i ≥ 1; the i = 0 term is constant) + ||ν_i − u_ref(i)||²_{W2} + ||ν_i − ν_{i-1}||²_{W3};
+    terminal cost ||C ξ_H − y_ref(H)||²_{W4}. The value function is V_i(z) = zᵀP_i z + 2p_iᵀz + const and the
+    stage Hessian of (ν, z) is M_i = G_zᵀ P_{i+1} G_z + S with G_z = [B_z | A_z]: the recursion multiplies
+    (n_z, n_z) matrices only and never forms powers of A, so it is sound for an unstable A where the condensed
+    Hessian (powers A^k, k ≤ H) loses positive definiteness in floating point.
+
+    Stored per step i (leading axis H): ``Kz`` (n_u, n_z) = M_uu⁻¹ M_uz, ``Muu_inv`` (n_u, n_u), ``Muz``
+    (n_u, n_z), the next value matrix ``P_next`` (n_z, n_z) = P_{i+1} and ``closed_loop`` (n_z, n_z) =
+    A_z − B_z Kz_i. The optimal input is
+    ν_i = −(Kz_i z_i + Muu_inv_i m_u,i), m_u,i from the linear (reference / affine) recursion of :meth:`solve`.
+    """
+
+    A: FloatArray
+    B: FloatArray
+    C: FloatArray
+    weights: MPCWeights
+    Kz: FloatArray
+    Muu_inv: FloatArray
+    Muz: FloatArray
+    P_next: FloatArray
+    closed_loop: FloatArray
+
+    @property
+    def horizon(self) -> int:
+        return self.Kz.shape[0]
+
+    def first_step_gains(self) -> tuple[FloatArray, FloatArray]:
+        """Gains K_s (n_u, n_x), K_u (n_u, n_u) of ν_T* = K_s s_T + K_u u_{T-1} at zero references (as
+        :meth:`CondensedMPC.first_step_gains`)."""
+        n_x = self.A.shape[0]
+        return -self.Kz[0][:, :n_x], -self.Kz[0][:, n_x:]
+
+    def first_input(self, s_T: ArrayLike, u_prev: ArrayLike | None = None) -> FloatArray:
+        """ν_T* (n_u,) at zero references and no affine term: −Kz_0 (s_T, u_{T-1})."""
+        n_u = self.B.shape[1]
+        previous = np.zeros(n_u) if u_prev is None else np.asarray(u_prev, dtype=float)
+        return -(self.Kz[0] @ np.concatenate([np.asarray(s_T, dtype=float), previous]))
+
+    def solve(
+        self,
+        s_T: ArrayLike,
+        Y_ref: ArrayLike | None = None,
+        U_ref: ArrayLike | None = None,
+        u_prev: ArrayLike | None = None,
+        affine: ArrayLike | None = None,
+    ) -> tuple[FloatArray, FloatArray]:
+        """(U* (H, n_u), predicted states ξ_{T+1..T+H} (H, n_x)) of eq. (21); arguments as in
+        :meth:`CondensedMPC.solve`, ``affine`` (n_x,) the constant term c of ξ_{i+1} = A ξ_i + B ν_i + c."""
+        A, B, C, w = self.A, self.B, self.C, self.weights
+        H, n_u, n_x = self.horizon, B.shape[1], A.shape[0]
+        Y_ref = _horizon_sequence(Y_ref, H, C.shape[0], "Y_ref")
+        U_ref = _horizon_sequence(U_ref, H, n_u, "U_ref")
+        c = np.zeros(n_x) if affine is None else np.asarray(affine, dtype=float)
+        feedforward = np.zeros((H, n_u))
+        if np.any(Y_ref) or np.any(U_ref) or np.any(c):
+            CtW1 = C.T @ w.W1
+            c_z = np.concatenate([c, np.zeros(n_u)])
+            p = np.concatenate([-C.T @ w.W4 @ Y_ref[H - 1], np.zeros(n_u)])
+            for i in range(H - 1, -1, -1):
+                e = p + self.P_next[i] @ c_z  # (n_z,)
+                m_u = B.T @ e[:n_x] + e[n_x:] - w.W2 @ U_ref[i]
+                feedforward[i] = self.Muu_inv[i] @ m_u
+                if i > 0:
+                    p = np.concatenate([A.T @ e[:n_x] - CtW1 @ Y_ref[i - 1], np.zeros(n_u)])
+                    p -= self.Muz[i].T @ feedforward[i]
+        # closed-loop recursion z_{i+1} = (A_z − B_z Kz_i) z_i − B_z k_i + (c, 0), whose w part is ν_i
+        offsets = np.concatenate([c[None, :] - feedforward @ B.T, -feedforward], axis=1)  # (H, n_z)
+        Z = np.empty((H, n_x + n_u))
+        z = np.concatenate([np.asarray(s_T, dtype=float), np.zeros(n_u) if u_prev is None else u_prev])
+        for i in range(H):
+            z = Z[i] = self.closed_loop[i] @ z + offsets[i]
+        return Z[:, n_x:], Z[:, :n_x]
+
+
+def riccati_factor(A: ArrayLike, B: ArrayLike, C: ArrayLike, weights: MPCWeights, H: int) -> RiccatiFactor:
+    """Matrix part of the Riccati recursion of eq. (21) (:class:`RiccatiFactor`) for A (n_x, n_x), B (n_x, n_u),
+    C (n_y, n_x) and the horizon H.
+
+    Each step is one Cholesky factorisation of the whole stage Hessian M_i, ordered (ν, z), with its (z, z)
+    block shifted by δI (δ = 1e-8 max diag M_i): L = chol(M_i + diag(0, δI)) gives the Schur complement as the
+    product P_i = L_zz L_zzᵀ − δI = M_zz − M_zu M_uu⁻¹ M_uz. This square-root form is backward stable; the
+    explicit difference M_zz − M_zu M_uu⁻¹ M_uz cancels catastrophically for an unstable A (tested: it loses
+    5 digits at |eig A|^H = 8e3 where this form keeps 12). The shift keeps the factorisation defined when M_zz
+    is only semidefinite (C of rank < n_x) and is removed exactly. LAPACK ``dpotrf`` is called directly (numpy's
+    wrapper costs twice the factorisation). Raises ``numpy.linalg.LinAlgError`` if the model has non-finite
+    entries or a stage Hessian is not positive definite in floating point (not possible in exact arithmetic
+    for W2 ≻ 0 and W1, W3, W4 ⪰ 0).
+    """
+    A, B, C = (np.asarray(M, dtype=float) for M in (A, B, C))
+    n_x, n_u = B.shape
+    n_z = n_x + n_u
+    if H < 1:
+        raise ValueError("the horizon H must be >= 1")
+    if C.shape[0] != weights.n_outputs or n_u != weights.n_inputs or A.shape != (n_x, n_x):
+        raise ValueError("weights do not match the sizes of B and C")
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+        raise np.linalg.LinAlgError("the internal model has non-finite entries")
+    W3 = weights.W3
+    G = np.zeros((n_z, n_u + n_z))  # [B_z | A_z], columns ordered (ν, ξ, w)
+    G[:n_x, :n_u], G[n_x:, :n_u], G[:n_x, n_u : n_u + n_x] = B, np.eye(n_u), A
+    stage = np.zeros((n_u + n_z, n_u + n_z))
+    stage[:n_u, :n_u] = weights.W2 + W3
+    stage[:n_u, n_u + n_x :] = stage[n_u + n_x :, :n_u] = -W3
+    stage[n_u + n_x :, n_u + n_x :] = W3
+    stage_with_outputs = stage.copy()
+    stage_with_outputs[n_u : n_u + n_x, n_u : n_u + n_x] = C.T @ weights.W1 @ C
+    z_diagonal = (n_u + n_z + 1) * np.arange(n_u, n_u + n_z)  # flat indices of the (z, z) diagonal of M
+    P_diagonal = (n_z + 1) * np.arange(n_z)
+    Muu, Muz, P_next = np.empty((H, n_u, n_u)), np.empty((H, n_u, n_z)), np.empty((H, n_z, n_z))
+    P = np.zeros((n_z, n_z))
+    P[:n_x, :n_x] = C.T @ weights.W4 @ C
+    for i in range(H - 1, -1, -1):
+        P_next[i] = P
+        M = G.T @ P @ G + (stage if i == 0 else stage_with_outputs)
+        Muu[i], Muz[i] = M[:n_u, :n_u], M[:n_u, n_u:]
+        if i == 0:
+            break
+        shift = 1e-8 * M.diagonal().max()  # the largest |entry| of a positive semidefinite matrix is diagonal
+        M.reshape(-1)[z_diagonal] += shift
+        factor, info = dpotrf(M, lower=1, clean=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"Riccati step {i}: stage Hessian not positive definite")
+        L_zz = factor[n_u:, n_u:]
+        P = L_zz @ L_zz.T
+        P.reshape(-1)[P_diagonal] -= shift
+    _, info = dpotrf(Muu[0], lower=1, clean=0)
+    if info != 0:
+        raise np.linalg.LinAlgError("Riccati step 0: stage Hessian not positive definite")
+    gains = np.linalg.solve(Muu, np.concatenate([Muz, np.broadcast_to(np.eye(n_u), (H, n_u, n_u))], axis=2))
+    Kz = gains[:, :, :n_z]
+    closed_loop = G[:, n_u:] - G[:, :n_u] @ Kz  # (H, n_z, n_z)
+    return RiccatiFactor(A, B, C, weights, Kz, gains[:, :, n_z:], Muz, P_next, closed_loop)
+
+
+Solver = Literal["riccati", "condensed"]
+InternalModel = tuple[FloatArray, FloatArray] | tuple[FloatArray, FloatArray, FloatArray]
+
+
 class RelinearisingMPC:
     """Receding-horizon controller u_T = ν_T* of eq. (21) (THEORY §9.3).
 
     ``model_at(s) -> (A_bar, B_bar)`` returns the discrete model of eq. (20) linearised at the reduced state s
-    (n_x,). With ``update=True`` (nonlinear, model-updating MPC) the QP is rebuilt from ``model_at(s_T)`` at
-    every step; with ``update=False`` (linear MPC) it is built once from ``model_at(0)`` (trim) at
-    construction and reused. The previous applied input u_{T-1} of (21d) starts at zero (trim) and is updated
-    by :meth:`step`.
+    (n_x,), or ``(A_bar, B_bar, c)`` with an affine term c (n_x,) (Jacobian form ξ_{i+1} = A ξ_i + B ν_i + c).
+    With ``update=True`` (nonlinear, model-updating MPC) the QP is rebuilt from ``model_at(s_T)`` at every step;
+    with ``update=False`` (linear MPC) it is built once from ``model_at(0)`` (trim) at construction and reused.
+    The previous applied input u_{T-1} of (21d) starts at zero (trim) and is updated by :meth:`step`.
+
+    ``solver``: "riccati" (default) solves eq. (21) by the Riccati recursion of :func:`riccati_factor`, sound for
+    unstable re-linearised models; "condensed" is the dense condensed form of :func:`condensed_qp` (THEORY §9.2,
+    the seed's formulation; ill-conditioned with powers of an unstable A, kept for comparison). After a step,
+    ``last_plan`` (H, n_u) is the optimal input sequence and ``last_prediction`` (H, n_x) the internal model's
+    predicted states ξ_{T+1..T+H} under it (Riccati solver only; None with "condensed").
     """
 
     def __init__(
         self,
-        model_at: Callable[[FloatArray], DiscreteModel],
+        model_at: Callable[[FloatArray], InternalModel],
         C: ArrayLike,
         weights: MPCWeights,
         H: int,
         update: bool,
+        solver: Solver = "riccati",
     ) -> None:
+        if solver not in ("riccati", "condensed"):
+            raise ValueError(f"solver must be 'riccati' or 'condensed', got {solver!r}")
         self.model_at = model_at
         self.C = np.asarray(C, dtype=float)
         self.weights = weights
         self.horizon = H
         self.update = update
+        self.solver = solver
         self.n_states = self.C.shape[1]
         self.u_prev = np.zeros(weights.n_inputs)
-        self.qp: CondensedMPC | None = None if update else self._build(np.zeros(self.n_states))
+        self.affine: FloatArray | None = None
+        self.qp: CondensedMPC | RiccatiFactor | None = None if update else self._build(np.zeros(self.n_states))
         self.last_plan: FloatArray | None = None
+        self.last_prediction: FloatArray | None = None
 
-    def _build(self, s: FloatArray) -> CondensedMPC:
-        A_bar, B_bar = self.model_at(s)
-        return condensed_qp(A_bar, B_bar, self.C, self.weights, self.horizon)
+    def _build(self, s: FloatArray) -> CondensedMPC | RiccatiFactor:
+        model = self.model_at(s)
+        A_bar, B_bar = model[0], model[1]
+        self.affine = None if len(model) == 2 else np.asarray(model[2], dtype=float)  # type: ignore[misc]
+        if self.solver == "condensed":
+            if self.affine is not None:
+                raise ValueError("the condensed solver has no affine term: use solver='riccati'")
+            return condensed_qp(A_bar, B_bar, self.C, self.weights, self.horizon)
+        return riccati_factor(A_bar, B_bar, self.C, self.weights, self.horizon)
 
     def step(
         self, s_T: ArrayLike, Y_ref: ArrayLike | None = None, U_ref: ArrayLike | None = None
@@ -310,7 +475,10 @@ class RelinearisingMPC:
         s_T = np.asarray(s_T, dtype=float)
         if self.update or self.qp is None:
             self.qp = self._build(s_T)
-        self.last_plan = self.qp.solve(s_T, Y_ref, U_ref, self.u_prev)
+        if isinstance(self.qp, RiccatiFactor):
+            self.last_plan, self.last_prediction = self.qp.solve(s_T, Y_ref, U_ref, self.u_prev, self.affine)
+        else:
+            self.last_plan = self.qp.solve(s_T, Y_ref, U_ref, self.u_prev)
         self.u_prev = self.last_plan[0].copy()
         return self.u_prev.copy()
 
@@ -318,3 +486,4 @@ class RelinearisingMPC:
         """Forget the previous input (u_{T-1} = 0, trim) and the last plan; a linear MPC keeps its QP."""
         self.u_prev = np.zeros(self.weights.n_inputs)
         self.last_plan = None
+        self.last_prediction = None
