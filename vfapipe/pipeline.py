@@ -12,6 +12,7 @@ the code version match the provenance stored in the artefact (see :mod:`vfapipe.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -333,6 +334,19 @@ def stage_simulation(
     return StageResult(artefact, recomputed)
 
 
+@functools.lru_cache(maxsize=2)
+def closed_loop_case(config_path: str, overrides: tuple[str, ...], out_dir: str, rom_digest: str):
+    """The closed-loop campaign case (:class:`~vfapipe.campaigns.mpc_campaigns.ClosedLoopCase`) rebuilt from
+    the cached stages, once per process, config and ``rom.h5`` digest (handed to the sweep workers)."""
+    from vfapipe.campaigns.mpc_campaigns import case_from_artefact
+    from vfapipe.config.loader import load_config
+
+    cfg = load_config(config_path, list(overrides))
+    _, _, perturbation, result = stage_reduce(cfg, Path(out_dir), log=lambda message: None)
+    rom = rom_from_artefact(result.artefact, cfg.control.rom_size)
+    return case_from_artefact(perturbation, rom, result.artefact, cfg.control)
+
+
 def _closed_loop_campaign(
     stage: str,
     filename: str,
@@ -365,9 +379,11 @@ def _closed_loop_campaign(
     def compute():
         points = points_of(cfg.control, controllers)
         records, computed[0] = run_points(
-            config_path, overrides, out_dir, points, out_dir / "sweeps" / stage, n_jobs, backend, force, log
+            config_path, overrides, out_dir, points, out_dir / "sweeps" / stage, closed_loop_case, n_jobs, backend,
+            force, log,
         )
-        case = case_from_artefact(perturbation, rom_result.artefact, cfg.control)
+        rom = rom_from_artefact(rom_result.artefact, cfg.control.rom_size)
+        case = case_from_artefact(perturbation, rom, rom_result.artefact, cfg.control)
         return assemble_artefact(case, controllers, records)
 
     artefact, recomputed = run_stage(stage, out_dir / "closed_loop" / filename, provenance, compute, force, log)

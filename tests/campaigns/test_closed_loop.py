@@ -38,6 +38,7 @@ HORIZON = 15  # MPC horizon, seed Section IV.C.2
 DURATION = 10.0  # [s]: ~0.9 phugoid periods (the seed runs 25 s; shortened to keep the suite fast)
 Q11_SMALL = 0.2  # seed: "for which nonlinear effects are small"
 Q11_LARGE = 2.0  # seed: the largest disturbance, 1.2 m/s (16.4 % of V∞ in the seed)
+SEED_LITERAL_V2_PER_Q11 = 0.6  # [m/s] "q11(0) = 2.0 <-> 1.2 m/s" read literally (a speed gain); the default is -1.0
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +57,7 @@ def _run(perturbation, rom, q0, controller):
 def small_disturbance(case):
     """Open, linear-MPC and nonlinear-MPC runs from q11(0) = 0.2 (run in parallel, ~30 s each)."""
     perturbation, rom, S_A = case
-    q0 = phugoid_initial_condition(perturbation, S_A, Q11_SMALL)
+    q0 = phugoid_initial_condition(perturbation, S_A, Q11_SMALL, SEED_LITERAL_V2_PER_Q11)
     controllers = ("open", "linear", "nonlinear")
     runs = Parallel(n_jobs=2)(delayed(_run)(perturbation, rom, q0, name) for name in controllers)
     for run in runs:
@@ -90,7 +91,8 @@ def test_phugoid_initial_condition_is_the_scaled_unstable_phugoid(case):
     assert eigenvalue.real == pytest.approx(np.linalg.eigvals(S_A).real.max(), abs=1e-12)
     assert 0.02 < eigenvalue.real < 0.15 and 0.45 < eigenvalue.imag < 0.7
     q0 = phugoid_initial_condition(perturbation, S_A, 2.0)
-    assert S_C[V2] @ q0 == pytest.approx(1.2, rel=1e-12)  # seed: q11(0) = 2.0 <-> 1.2 m/s
+    assert S_C[V2] @ q0 == pytest.approx(-2.0, rel=1e-12)  # default: a speed loss of 1.0 m/s per q11 ([U15])
+    assert S_C[V2] @ phugoid_initial_condition(perturbation, S_A, 2.0, 0.6) == pytest.approx(1.2, rel=1e-12)
     # a real vector of the invariant plane of λ = a ± ib satisfies (S_A² − 2a S_A + |λ|²) q0 = 0
     residual = S_A @ (S_A @ q0) - 2 * eigenvalue.real * (S_A @ q0) + abs(eigenvalue) ** 2 * q0
     assert np.linalg.norm(residual) < 1e-8 * np.linalg.norm(S_A @ (S_A @ q0))
@@ -174,9 +176,11 @@ def test_inputs_stay_physical(case, small_disturbance):
 
 @pytest.fixture(scope="module")
 def large_disturbance(case):
-    """Linear- and nonlinear-MPC runs from q11(0) = 2.0 (v2(0) = 1.2 m/s, 10 % of V∞; run in parallel)."""
+    """Linear- and nonlinear-MPC runs from q11(0) = 2.0 (v2(0) = 1.2 m/s, 10 % of V∞; run in parallel). These
+    tests keep the seed's literal scaling (a speed gain); the default speed loss is tested in
+    tests/campaigns/test_seed_disturbance.py."""
     perturbation, rom, S_A = case
-    q0 = phugoid_initial_condition(perturbation, S_A, Q11_LARGE)
+    q0 = phugoid_initial_condition(perturbation, S_A, Q11_LARGE, SEED_LITERAL_V2_PER_Q11)
     controllers = ("linear", "nonlinear")
     runs = Parallel(n_jobs=2)(delayed(_run)(perturbation, rom, q0, name) for name in controllers)
     return dict(zip(controllers, runs, strict=True))

@@ -18,7 +18,14 @@ from typer.testing import CliRunner
 
 from tests.helpers import CONFIGS
 from vfapipe.campaigns.closed_loop import closed_loop, is_stable, phugoid_initial_condition
-from vfapipe.campaigns.mpc_campaigns import ClosedLoopPoint, largest_stable_v2, split_point_tokens
+from vfapipe.campaigns.mpc_campaigns import (
+    ClosedLoopPoint,
+    boundary_bracketed,
+    grid_cell_areas,
+    largest_stable_v2,
+    max_stable_amplitude,
+    split_point_tokens,
+)
 from vfapipe.cli import app
 from vfapipe.config.loader import load_config
 from vfapipe.control.mpc import MPCWeights
@@ -30,6 +37,7 @@ CONFIG = str(CONFIGS / "flying_wing.yaml")
 SHORT = [
     "--set", "control.duration_s=1.0",  # 5 control intervals of 0.2 s (the seed runs 25 s)
     "--set", "control.q11_amplitudes=[0.2]",  # seed: "nonlinear effects are small"
+    "--set", "control.v2_per_q11_m_s=-0.6",  # override of the default -1.0 ([U15]): v2(0) = -0.12 m/s
     "--set", "control.v2_amplitudes_m_s=[0.3,0.6]",  # a 1 x 2 Fig. 11 grid
     "--set", "control.M2_amplitudes_kNm=[2.0]",
 ]
@@ -70,13 +78,15 @@ def test_disturbance_json_contract(disturbance):
     for name in disturbance["controllers"]:
         (run,) = disturbance["runs"][name]
         assert run["q11"] == 0.2 and run["status"] == "completed" and isinstance(run["stable"], bool)
-        assert run["v2_0_m_s"] == pytest.approx(0.12, rel=1e-9)  # v2(0) = 0.6 q11(0) m/s ([U15])
+        assert run["v2_0_m_s"] == pytest.approx(-0.12, rel=1e-9)  # v2(0) = v2_per_q11_m_s q11(0) ([U15])
         assert run["final_time_s"] == pytest.approx(1.0)
         for key in ("delta_s_deg", "delta_d_deg", "F_s_N", "F_d_N"):
             low, high = run[key]
             assert low <= high, (name, key)
         assert set(run["peak_abs"]) == {"v2_m_s", "v3_m_s", "psi1_rad", "M2_kNm"}
         assert run["peak_abs"]["v2_m_s"] >= 0.12
+        assert disturbance["max_stable_q11"][name] == (0.2 if run["stable"] else None)
+        assert disturbance["input_ranges_at_q11_1"][name] is None  # q11(0) = 1 is not among the amplitudes
 
 
 def test_disturbance_artefact_matches_the_json(disturbance):
@@ -138,6 +148,11 @@ def test_stability_sweep_json_contract(stability):
         assert np.array(stability["status"][name]).shape == (1, 2)
         expected = [max((v for v, ok in zip([0.3, 0.6], row, strict=True) if ok), default=None) for row in stable]
         assert stability["largest_stable_v2_m_s"][name] == expected
+        assert stability["stable_area_fraction"][name] == pytest.approx(stable.mean())  # two equal half-cells
+    fractions = stability["stable_area_fraction"]
+    ratio = stability["area_ratio_nonlinear_to_linear"]
+    assert ratio == (pytest.approx(fractions["nonlinear"] / fractions["linear"]) if fractions["linear"] else None)
+    assert set(stability["unbracketed"]) <= {"linear", "nonlinear"}
 
 
 def test_stability_sweep_starts_from_the_requested_v2_and_M2(stability):
@@ -180,6 +195,25 @@ def test_point_tokens_round_trip_and_stay_out_of_the_config():
     config_overrides, parsed, digest = split_point_tokens(overrides)
     assert config_overrides == ["control.duration_s=1.0"] and parsed == point and digest == "abc123"
     assert split_point_tokens(ClosedLoopPoint("linear", q11=0.2).tokens())[1] == ClosedLoopPoint("linear", q11=0.2)
+
+
+def test_max_stable_amplitude_is_the_end_of_the_stable_run_from_the_smallest():
+    assert max_stable_amplitude([0.2, 0.6, 1.0, 2.0], [True, True, False, True]) == 0.6
+    assert max_stable_amplitude([2.0, 0.2], [True, True]) == 2.0
+    assert max_stable_amplitude([0.2, 0.6], [False, True]) is None
+
+
+def test_stable_area_fraction_weights_and_bracketing():
+    """Trapezoidal cell areas on a non-uniform grid: v2 = (0, 1, 3) -> widths (0.5, 1.5, 1); M2 = (0, 10) ->
+    (5, 5). A region stable for v2 <= 1 covers (0.5 + 1.5) / 3 of the area."""
+    areas = grid_cell_areas([0.0, 1.0, 3.0], [0.0, 10.0])
+    np.testing.assert_allclose(areas, [[2.5, 7.5, 5.0], [2.5, 7.5, 5.0]], rtol=1e-15)
+    assert areas.sum() == pytest.approx(3.0 * 10.0)  # the grid's rectangle
+    np.testing.assert_allclose(grid_cell_areas([3.0, 0.0, 1.0], [0.0]), [[1.0, 0.5, 1.5]], rtol=1e-15)
+    stable = np.array([[True, True, False], [True, False, False]])
+    assert boundary_bracketed(stable)
+    assert not boundary_bracketed(np.ones((2, 3), dtype=bool)) and not boundary_bracketed(~stable & False)
+    assert not boundary_bracketed(np.array([[True, True, True], [True, False, False]]))  # last column stable
 
 
 def test_largest_stable_v2_per_M2_row():

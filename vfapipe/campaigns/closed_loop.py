@@ -22,6 +22,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from vfapipe.config.schema import IntegratorConfig
+from vfapipe.control.constraints import InputBounds
 from vfapipe.control.mpc import MPCWeights, RelinearisingMPC
 from vfapipe.rom.discrete import relinearised_discrete_model
 from vfapipe.rom.quadratic import QuadraticROM
@@ -36,8 +37,10 @@ M2 = OUTPUT_NAMES.index("M2")  # symmetric root bending moment [kNm] (Table 3)
 SYMMETRIC_OUTPUTS = tuple(OUTPUT_NAMES.index(name) for name in ("M2", "v2", "v3", "omega1", "psi1"))
 ANTISYMMETRIC_OUTPUTS = tuple(OUTPUT_NAMES.index(name) for name in ("M1", "v1", "omega2", "omega3", "psi2"))
 
-VELOCITY_PER_Q11 = 0.6
-"""Forward-velocity change per unit q11(0) [m/s]: seed Section IV.C.2, q11(0) = 2.0 <-> 1.2 m/s ([U15])."""
+VELOCITY_PER_Q11 = -1.0
+"""Default forward-velocity change per unit q11(0) [m/s] (``control.v2_per_q11_m_s``): a speed loss of 2.0 m/s
+at q11(0) = 2 ("16.4 % of the reference velocity"); the seed's "q11(0) = 2.0 <-> 1.2 m/s" (+0.6) gives inputs
+~10x below the seed's Fig. 10 ([U15], issue 11)."""
 
 PLANT_INTEGRATOR = IntegratorConfig(method="DOP853", rtol=1e-7, atol=1e-9)
 
@@ -86,15 +89,18 @@ def symmetric_elastic_mode(S_A: FloatArray, S_C: FloatArray) -> tuple[complex, F
     return complex(eigenvalues[index]), shape / (S_C[M2] @ shape)
 
 
-def phugoid_initial_condition(perturbation: PerturbationModel, S_A: FloatArray, q11: float) -> FloatArray:
+def phugoid_initial_condition(
+    perturbation: PerturbationModel, S_A: FloatArray, q11: float, velocity_per_q11: float = VELOCITY_PER_Q11
+) -> FloatArray:
     """Perturbation state q0 (N_q,) of the seed's disturbance "q11(0)" ([U15]); S_A (N_q, N_q) at trim.
 
     The real phugoid shape of :func:`phugoid_mode` scaled so that the initial forward-velocity change is
-    v2(0) = S_C[v2] q0 = 0.6 q11 m/s (seed: q11(0) = 2 <-> 1.2 m/s). The phase choice (v2 real) makes v2(0) the
-    peak of the linear phugoid's v2 oscillation over its first cycle up to the slow growth.
+    v2(0) = S_C[v2] q0 = ``velocity_per_q11`` q11 m/s (default −1.0: a speed loss, :data:`VELOCITY_PER_Q11`).
+    The phase choice (v2 real) makes v2(0) the extremum of the linear phugoid's v2 oscillation over its first
+    cycle up to the slow growth.
     """
     _, shape = phugoid_mode(S_A, perturbation.outputs_matrix())
-    return VELOCITY_PER_Q11 * q11 * shape
+    return velocity_per_q11 * q11 * shape
 
 
 def combined_initial_condition(
@@ -130,6 +136,8 @@ class ClosedLoopResult:
     controller: str
     n_rhs: int
     wall_time_s: float
+    bounds_active: NDArray[np.bool_] | None = None
+    """(T,) whether the input bounds changed the MPC's plan at each sample (None: no bounds configured)."""
 
     @property
     def v2(self) -> FloatArray:
@@ -138,12 +146,13 @@ class ClosedLoopResult:
 
 
 def mpc_controller(
-    rom: QuadraticROM, dt: float, H: int, weights: MPCWeights, update: bool
+    rom: QuadraticROM, dt: float, H: int, weights: MPCWeights, update: bool, bounds: InputBounds | None = None
 ) -> RelinearisingMPC:
     """MPC of eq. (21) on the ROM: internal model (S̄_rA, S̄_rB) of eq. (20) re-linearised at s_T every step
-    (``update=True``, nonlinear MPC) or frozen at trim s = 0 (``update=False``, linear MPC; THEORY §9.3)."""
+    (``update=True``, nonlinear MPC) or frozen at trim s = 0 (``update=False``, linear MPC; THEORY §9.3);
+    optional input saturation / rate limits ``bounds``."""
     return RelinearisingMPC(
-        lambda s: relinearised_discrete_model(rom, s, dt), rom.C_r, weights, H, update=update
+        lambda s: relinearised_discrete_model(rom, s, dt), rom.C_r, weights, H, update=update, bounds=bounds
     )
 
 
@@ -157,6 +166,7 @@ def closed_loop(
     H: int = 15,
     weights: MPCWeights | None = None,
     integrator: IntegratorConfig | None = None,
+    bounds: InputBounds | None = None,
 ) -> ClosedLoopResult:
     """Full nonlinear plant from the perturbation state q0 (N_q,) under ``controller`` (seed Section IV.C.2).
 
@@ -166,6 +176,7 @@ def closed_loop(
     becomes non-finite or with |v2| > V∞ ends the run with status "diverged"; an MPC whose QP cannot be solved
     (the model re-linearised far from trim gives a numerically indefinite Hessian or non-finite matrices, or the
     command is non-finite) ends it with status "mpc_failed". Both are results: :func:`is_stable` is False.
+    With ``bounds`` the MPC enforces input saturation and rate limits (``bounds_active`` records when).
     """
     if controller not in ("nonlinear", "linear", "open"):
         raise ValueError(f"controller must be 'nonlinear', 'linear' or 'open', got {controller!r}")
@@ -173,8 +184,9 @@ def closed_loop(
     mpc = (
         None
         if controller == "open"
-        else mpc_controller(rom, dt, H, weights or MPCWeights.paper(), update=controller == "nonlinear")
+        else mpc_controller(rom, dt, H, weights or MPCWeights.paper(), update=controller == "nonlinear", bounds=bounds)
     )
+    saturated: list[bool] = []
     S_C = perturbation.outputs_matrix()
     speed_limit = abs(perturbation.trim_speed)
     system = perturbation.system
@@ -201,6 +213,7 @@ def closed_loop(
         times.append(k * dt)
         outputs.append(y)
         inputs.append(u)
+        saturated.append(bool(mpc is not None and mpc.bounds_active))
         if k == n_steps:
             break
         flaps, thrust = perturbation.inputs_to_full(u)
@@ -226,6 +239,7 @@ def closed_loop(
         controller=controller,
         n_rhs=n_rhs,
         wall_time_s=time.perf_counter() - started,
+        bounds_active=None if bounds is None else np.array(saturated, dtype=bool),
     )
 
 

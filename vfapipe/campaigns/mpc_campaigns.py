@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from vfapipe.campaigns.closed_loop import (
     M2,
     V2,
+    VELOCITY_PER_Q11,
     ClosedLoopResult,
     closed_loop,
     combined_initial_condition,
@@ -36,6 +37,7 @@ from vfapipe.campaigns.closed_loop import (
 )
 from vfapipe.config.errors import ConfigError
 from vfapipe.config.schema import ControlConfig, IntegratorConfig, ModelConfig
+from vfapipe.control.constraints import InputBounds
 from vfapipe.control.mpc import MPCWeights
 from vfapipe.io.artefacts import Dataset
 from vfapipe.rom.quadratic import QuadraticROM
@@ -59,6 +61,22 @@ def mpc_weights(control: ControlConfig) -> MPCWeights:
         return MPCWeights.paper()
     w = control.weights
     return MPCWeights(W1=np.diag(w.W1), W2=np.diag(w.W2), W3=np.diag(w.W3), W4=np.diag(w.W4))
+
+
+def input_bounds(control: ControlConfig, input_names: Sequence[str]) -> InputBounds | None:
+    """Box constraints of the MPC from `control.input_bounds` / `control.rate_bounds` (rates per second times
+    dt_s: bounds per control interval); None when both are empty (the seed's unconstrained MPC)."""
+    if not control.input_bounds and not control.rate_bounds:
+        return None
+    bounds = InputBounds.unbounded(len(input_names))
+    for k, name in enumerate(input_names):
+        if name in control.input_bounds:
+            bounds.lower[k], bounds.upper[k] = control.input_bounds[name].lower, control.input_bounds[name].upper
+        if name in control.rate_bounds:
+            bounds.rate_lower[k], bounds.rate_upper[k] = -control.rate_bounds[name] * control.dt_s, (
+                control.rate_bounds[name] * control.dt_s
+            )
+    return bounds
 
 
 def plant_integrator(control: ControlConfig) -> IntegratorConfig:
@@ -85,6 +103,11 @@ def check_control(cfg: ModelConfig, amplitudes: str) -> None:
         )
     if not getattr(control, amplitudes):
         raise ConfigError(f"control.{amplitudes}", "the list is empty", "give at least one amplitude")
+    for field in ("input_bounds", "rate_bounds"):
+        unknown = sorted(set(getattr(control, field)) - set(cfg.inputs))
+        if unknown:
+            raise ConfigError(f"control.{field}", f"unknown input channel(s) {unknown}",
+                              f"use channels of `inputs`: {', '.join(cfg.inputs)}")
 
 
 def parse_controllers(text: str) -> list[str]:
@@ -115,10 +138,12 @@ class ClosedLoopPoint:
         values = {"controller": self.controller, "q11": self.q11, "v2_m_s": self.v2_m_s, "M2_kNm": self.M2_kNm}
         return [f"{POINT_PREFIX}{name}={value}" for name, value in values.items() if value is not None]
 
-    def initial_state(self, perturbation: PerturbationModel, S_A: FloatArray) -> FloatArray:
-        """Perturbation state q0 (N_q,) of this point ([U15])."""
+    def initial_state(
+        self, perturbation: PerturbationModel, S_A: FloatArray, velocity_per_q11: float = VELOCITY_PER_Q11
+    ) -> FloatArray:
+        """Perturbation state q0 (N_q,) of this point ([U15]); v2(0) = ``velocity_per_q11`` q11 for a q11 point."""
         if self.q11 is not None:
-            return phugoid_initial_condition(perturbation, S_A, self.q11)
+            return phugoid_initial_condition(perturbation, S_A, self.q11, velocity_per_q11)
         return combined_initial_condition(perturbation, S_A, float(self.v2_m_s or 0.0), float(self.M2_kNm or 0.0))
 
 
@@ -167,16 +192,17 @@ class ClosedLoopCase:
     def run(self, point: ClosedLoopPoint) -> ClosedLoopResult:
         """Full nonlinear plant under the point's controller (:func:`closed_loop`)."""
         c = self.control
-        q0 = point.initial_state(self.perturbation, self.S_A)
+        q0 = point.initial_state(self.perturbation, self.S_A, c.v2_per_q11_m_s)
         return closed_loop(
             self.perturbation, self.rom, q0, point.controller,  # type: ignore[arg-type]
             duration=c.duration_s, dt=c.dt_s, H=c.horizon_steps, weights=mpc_weights(c), integrator=plant_integrator(c),
+            bounds=input_bounds(c, self.perturbation.input_names),
         )
 
     def run_linear_system(self, point: ClosedLoopPoint) -> ClosedLoopResult:
         """Linear plant under the linear MPC from the point's initial condition (:func:`linear_closed_loop`)."""
         c = self.control
-        q0 = point.initial_state(self.perturbation, self.S_A)
+        q0 = point.initial_state(self.perturbation, self.S_A, c.v2_per_q11_m_s)
         return linear_closed_loop(
             self.S_A, self.S_B, self.S_C, self.rom, q0, c.duration_s, c.dt_s, c.horizon_steps, mpc_weights(c)
         )
@@ -192,28 +218,25 @@ def run_record(result: ClosedLoopResult) -> dict[str, Any]:
         "outputs": result.outputs.tolist(),
         "inputs": result.inputs.tolist(),
         "n_rhs": int(result.n_rhs),
+        "bounds_reached": None if result.bounds_active is None else bool(result.bounds_active.any()),
+        "n_steps_bounds_active": None if result.bounds_active is None else int(result.bounds_active.sum()),
         "wall_time_s": float(result.wall_time_s),
     }
 
 
-@functools.lru_cache(maxsize=2)
-def _case_in_worker(config_path: str, overrides: tuple[str, ...], out_dir: str, rom_digest: str) -> ClosedLoopCase:
-    """The campaign case rebuilt in a sweep worker from the cached stages (once per process and rom.h5)."""
-    from vfapipe.config.loader import load_config
-    from vfapipe.pipeline import stage_reduce
-
-    cfg = load_config(config_path, list(overrides))
-    _, _, perturbation, result = stage_reduce(cfg, Path(out_dir), log=lambda message: None)
-    return case_from_artefact(perturbation, result.artefact, cfg.control)
+CaseBuilder = Callable[[str, tuple[str, ...], str, str], "ClosedLoopCase"]
+"""``build_case(config_path, config_overrides, out_dir, rom_digest) -> ClosedLoopCase``: given by the pipeline
+(which owns the cached stages) to the sweep workers; picklable (a module-level function)."""
 
 
-def case_from_artefact(perturbation: PerturbationModel, rom_artefact, control: ControlConfig) -> ClosedLoopCase:
-    """ClosedLoopCase from the perturbation model and the ``rom.h5`` artefact (full linear model and ROMs)."""
-    from vfapipe.pipeline import rom_from_artefact
-
+def case_from_artefact(
+    perturbation: PerturbationModel, rom: QuadraticROM, rom_artefact, control: ControlConfig
+) -> ClosedLoopCase:
+    """ClosedLoopCase from the perturbation model, the MPC's ROM and the ``rom.h5`` artefact (full linear
+    model S_A, S_B, S_C)."""
     return ClosedLoopCase(
         perturbation=perturbation,
-        rom=rom_from_artefact(rom_artefact, control.rom_size),
+        rom=rom,
         S_A=rom_artefact["S_A"],
         S_B=rom_artefact["S_B"],
         S_C=rom_artefact["S_C"],
@@ -221,13 +244,16 @@ def case_from_artefact(perturbation: PerturbationModel, rom_artefact, control: C
     )
 
 
-def closed_loop_point(config_path: str, overrides: list[str], out_dir: str) -> dict[str, Any]:
-    """Sweep worker: one closed-loop run from a config path and its override list with point tokens."""
+def closed_loop_point(
+    config_path: str, overrides: list[str], out_dir: str, build_case: CaseBuilder
+) -> dict[str, Any]:
+    """Sweep worker: one closed-loop run from a config path and its override list with point tokens; the case
+    comes from ``build_case`` (cached per process by the pipeline)."""
     from threadpoolctl import threadpool_limits
 
     config_overrides, point, rom_digest = split_point_tokens(overrides)
     with threadpool_limits(1, "blas"):
-        case = _case_in_worker(config_path, tuple(config_overrides), out_dir, rom_digest)
+        case = build_case(config_path, tuple(config_overrides), out_dir, rom_digest)
         result = case.run(point)
     record = run_record(result)
     sys.stderr.write(
@@ -243,6 +269,7 @@ def run_points(
     out_dir: Path,
     points: Sequence[ClosedLoopPoint],
     sweep_dir: Path,
+    build_case: CaseBuilder,
     n_jobs: int = 2,
     backend: str | None = None,
     force: bool = False,
@@ -251,7 +278,7 @@ def run_points(
     """Records of every point (cached ones read back, the others run in parallel) and the number computed.
 
     The point overrides are ``[*overrides, @rom=<rom.h5 content digest>, *point.tokens()]``; ``force`` discards
-    the cached records of these points first.
+    the cached records of these points first; ``build_case`` rebuilds the case in the workers.
     """
     from vfapipe.io.artefacts import read_content_digest
     from vfapipe.trim.sweep import point_key, run_sweep
@@ -264,7 +291,7 @@ def run_points(
             path.unlink(missing_ok=True)
     n_cached = sum(path.exists() for path in cached_files)
     log(f"closed loop: {len(points)} runs, {n_cached} cached, {len(points) - n_cached} to compute on {n_jobs} workers")
-    worker = functools.partial(closed_loop_point, out_dir=str(out_dir))
+    worker = functools.partial(closed_loop_point, out_dir=str(out_dir), build_case=build_case)
     records = run_sweep(worker, config_path, point_overrides, sweep_dir, n_jobs, backend=backend)
     return records, len(points) - n_cached
 
@@ -302,6 +329,24 @@ def output_peaks(outputs: FloatArray) -> dict[str, float | None]:
     return peaks
 
 
+def max_stable_amplitude(amplitudes: Sequence[float], stable: Sequence[bool]) -> float | None:
+    """Largest amplitude up to which every run is stable: the largest a with stable runs at every grid
+    amplitude <= a (seed Fig. 9: "stable up to q11(0) = ..."); None if the smallest amplitude is unstable."""
+    largest = None
+    for amplitude, ok in sorted(zip(amplitudes, stable, strict=True)):
+        if not ok:
+            break
+        largest = float(amplitude)
+    return largest
+
+
+def inputs_at(
+    group: Sequence[dict[str, Any]], amplitudes: Sequence[float], amplitude: float, n_samples: int, width: int
+) -> FloatArray:
+    """(T, width) input history of the run at ``amplitude`` (NaN after a divergence)."""
+    return padded([group[list(amplitudes).index(amplitude)]], "inputs", n_samples, width)[0]
+
+
 def disturbance_artefact(
     case: ClosedLoopCase, controllers: Sequence[str], records: Sequence[dict[str, Any]]
 ) -> tuple[dict[str, Dataset], dict[str, Any]]:
@@ -316,7 +361,7 @@ def disturbance_artefact(
     runs[LINEAR_SYSTEM] = reference
     datasets: dict[str, Dataset] = {
         "t": Dataset(control.dt_s * np.arange(n_samples), "s", "(T,) sample times t_k = k dt"),
-        "q11_amplitudes": Dataset(np.array(amplitudes), "", "(A,) phugoid amplitudes q11(0); v2(0) = 0.6 q11(0) m/s"),
+        "q11_amplitudes": Dataset(np.array(amplitudes), "", f"(A,) phugoid amplitudes q11(0); v2(0) = {control.v2_per_q11_m_s:g} q11(0) m/s"),
     }
     summary: dict[str, list[dict[str, Any]]] = {}
     for name, group in runs.items():
@@ -337,14 +382,22 @@ def disturbance_artefact(
                 "status": record["status"],
                 "stable": bool(record["stable"]),
                 "final_time_s": float(record["t"][-1]) if record["t"] else 0.0,
+                "bounds_reached": record.get("bounds_reached"),
                 **{key: value for key, value in input_ranges(inputs[k], input_names).items()
                    if key.rsplit("_", 1)[0] in LONGITUDINAL_INPUTS},
                 "peak_abs": output_peaks(outputs[k]),
             }
             for k, (q11, record) in enumerate(zip(amplitudes, group, strict=True))
         ]
+    stable_by_controller = {name: [bool(r["stable"]) for r in group] for name, group in runs.items()}
     attrs = {
         "controllers": list(runs),
+        "max_stable_q11": {name: max_stable_amplitude(amplitudes, flags) for name, flags in stable_by_controller.items()},
+        "input_ranges_at_q11_1": {
+            name: input_ranges(inputs_at(group, amplitudes, 1.0, n_samples, len(input_names)), input_names)
+            if 1.0 in amplitudes else None
+            for name, group in runs.items()
+        },
         "output_names": list(OUTPUT_NAMES),
         "input_names": input_names,
         "status": {name: [r["status"] for r in group] for name, group in runs.items()},
@@ -365,6 +418,31 @@ def largest_stable_v2(stable: NDArray[np.bool_], v2_amplitudes: Sequence[float])
     return [float(values[row].max()) if row.any() else None for row in np.asarray(stable, dtype=bool)]
 
 
+def grid_cell_areas(v2_grid: Sequence[float], m2_grid: Sequence[float]) -> FloatArray:
+    """(n_M2, n_v2) area of each grid point's cell on the rectangle spanned by the grid: the product of the
+    half-distances to the neighbouring grid values along each axis (the trapezoidal-rule weights; equal
+    weights for a uniform grid; a single value gets weight 1), so that the stable area fraction is
+    Σ w·stable / Σ w."""
+
+    def widths(values: Sequence[float]) -> FloatArray:
+        x = np.sort(np.asarray(values, dtype=float))
+        if x.size == 1:
+            return np.ones(1)
+        edges = np.concatenate([[x[0]], 0.5 * (x[1:] + x[:-1]), [x[-1]]])
+        ordered = np.diff(edges)
+        result = np.empty_like(ordered)
+        result[np.argsort(np.asarray(values, dtype=float))] = ordered
+        return result
+
+    return np.outer(widths(m2_grid), widths(v2_grid))
+
+
+def boundary_bracketed(stable: NDArray[np.bool_]) -> bool:
+    """Whether a (n_M2, n_v2) stable map brackets its stability boundary: it has stable points, and its largest
+    v2 column and largest M2 row (grids ascending) are not entirely stable."""
+    return bool(stable.any() and not stable[:, -1].all() and not stable[-1, :].all())
+
+
 def stability_artefact(
     control: ControlConfig, controllers: Sequence[str], records: Sequence[dict[str, Any]], input_names: Sequence[str]
 ) -> tuple[dict[str, Dataset], dict[str, Any]]:
@@ -382,7 +460,7 @@ def stability_artefact(
     }
     flap_channels = [k for k, name in enumerate(input_names) if not name.startswith("F_")]
     thrust_channels = [k for k, name in enumerate(input_names) if name.startswith("F_")]
-    stable_maps, status_maps, boundaries, flap_peaks, thrust_peaks = {}, {}, {}, {}, {}
+    stable_maps, status_maps, boundaries, flap_peaks, thrust_peaks, bounds_maps = {}, {}, {}, {}, {}, {}
     for k, name in enumerate(controllers):
         group = records[k * n_points : (k + 1) * n_points]
         outputs = padded(group, "outputs", n_samples, len(OUTPUT_NAMES))
@@ -400,13 +478,29 @@ def stability_artefact(
         flap_peaks[name], thrust_peaks[name] = _finite_or_none(flap_peak), _finite_or_none(thrust_peak)
         stable_maps[name] = stable.tolist()
         status_maps[name] = np.array([r["status"] for r in group]).reshape(shape).tolist()
+        bounds_maps[name] = np.array([r.get("bounds_reached") for r in group], dtype=object).reshape(shape).tolist()
         boundaries[name] = largest_stable_v2(stable, v2_grid)
+    weights = grid_cell_areas(v2_grid, m2_grid)
+    fractions = {name: float((weights * np.array(stable_maps[name], dtype=float)).sum() / weights.sum())
+                 for name in controllers}
+    has_both = "linear" in fractions and "nonlinear" in fractions
+    unbracketed = [name for name in controllers if not boundary_bracketed(np.array(stable_maps[name], dtype=bool))]
+    for name in unbracketed:
+        warnings.warn(f"stability sweep: the {name} MPC's stable region is not bracketed by the (v2, M2) grid "
+                      "(all points stable, none stable, or the outer row and column stable): widen "
+                      "control.v2_amplitudes_m_s / control.M2_amplitudes_kNm", stacklevel=2)
     attrs = {
         "controllers": list(controllers),
+        "stable_area_fraction": fractions,
+        "area_ratio_nonlinear_to_linear": (
+            fractions["nonlinear"] / fractions["linear"] if has_both and fractions["linear"] > 0 else None
+        ),
+        "unbracketed": unbracketed,
         "stable": stable_maps,
         "status": status_maps,
         "largest_stable_v2_m_s": boundaries,
         "peak_flap_deg": flap_peaks,
         "peak_thrust_N": thrust_peaks,
+        "bounds_reached": bounds_maps,
     }
     return datasets, attrs

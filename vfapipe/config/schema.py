@@ -500,6 +500,15 @@ class SimulationConfig:
 
 
 @dataclass(frozen=True)
+class ChannelBoundsConfig:
+    """Saturation of one input channel (Table 2) as bounds on its increment w.r.t. trim."""
+
+    lower: float = option("Lower bound of the channel increment w.r.t. trim (Table 2 units: rad, N per engine); "
+                          "<= 0.", max=0.0)
+    upper: float = option("Upper bound of the channel increment w.r.t. trim (Table 2 units); >= 0.", min=0.0)
+
+
+@dataclass(frozen=True)
 class MPCWeightDiagonals:
     """Explicit diagonal weights of the MPC cost (seed eq. (21a)); outputs in Table 3 order (M2, v2, v3, omega1,
     psi1, M1, v1, omega2, omega3, psi2), inputs in Table 2 order (delta_s, delta_d, F_s, F_d, delta_a, F_a)."""
@@ -518,7 +527,7 @@ class ControlConfig:
 
     The plant is the full nonlinear model, the MPC's internal model the ROM of size ``rom_size`` built by
     `vfa reduce` (it must be one of `reduction.roms`). The disturbance is an initial condition ([U15]): a phugoid
-    amplitude q11(0), v2(0) = 0.6 q11(0) m/s (Figs. 9–10), or combined phugoid + first symmetric bending shapes
+    amplitude q11(0), v2(0) = `v2_per_q11_m_s` q11(0) (Figs. 9–10), or combined phugoid + first symmetric bending shapes
     with the given v2(0) and M2(0) (Fig. 11).
     """
 
@@ -535,25 +544,49 @@ class ControlConfig:
         "W3 = 3 diag(20,20,.05,.05,20,.05), W4 = 300 W1) or explicit diagonals.",
         "paper",
     )
+    v2_per_q11_m_s: float = option(
+        "Initial forward-velocity change per unit phugoid amplitude q11(0) of `vfa disturbance` ([U15]): "
+        "v2(0) = v2_per_q11_m_s q11(0). Default -1.0 (a speed loss; '16.4 % of the reference velocity' at q11 = 2 "
+        "read as 2.0 m/s): the only sign for which the MPC commands the seed's mostly negative flap and positive "
+        "thrust at q11(0) = 1 (measured: delta_s -16.9...7.1 deg against the seed's -16.0...0.4 deg; +0.6, the "
+        "seed's '2.0 <-> 1.2 m/s' with a speed gain, gives -1.6...3.3 deg).",
+        -1.0,
+        unit="m/s",
+    )
     q11_amplitudes: list[float] = option(
-        "Phugoid initial amplitudes q11(0) of `vfa disturbance` (v2(0) = 0.6 q11(0) m/s, [U15]).",
+        "Phugoid initial amplitudes q11(0) of `vfa disturbance` (v2(0) = v2_per_q11_m_s q11(0), [U15]).",
         default_factory=lambda: [0.2, 0.4, 0.6, 0.8, 1.0, 1.5, 2.0],
         min=0.0,
         exclusive_min=True,
     )
     v2_amplitudes_m_s: list[float] = option(
-        "Initial forward-velocity changes v2(0) of the `vfa sweep-stability` grid (Fig. 11). The default brackets "
-        "the measured boundaries (nonlinear MPC: between 3 and 5 m/s at M2(0) = 0; linear: beyond 5 m/s).",
+        "Initial forward-velocity changes v2(0) of the `vfa sweep-stability` grid (Fig. 11), ascending. The default "
+        "(8 values) brackets the boundaries measured on a 4 x 4 grid (nonlinear MPC: between 3 and 5 m/s at "
+        "M2(0) = 0; linear: between 5 and 7 m/s); the sweep warns when a boundary is not bracketed.",
         unit="m/s",
-        default_factory=lambda: [1.0, 3.0, 5.0, 7.0],
+        default_factory=lambda: [0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0],
         min=0.0,
     )
     M2_amplitudes_kNm: list[float] = option(
-        "Initial root-bending-moment changes M2(0) of the `vfa sweep-stability` grid (Fig. 11). The default "
-        "brackets the measured boundaries at v2(0) = 1 m/s (nonlinear MPC: 15-40 kNm; linear: 40-80 kNm).",
+        "Initial root-bending-moment changes M2(0) of the `vfa sweep-stability` grid (Fig. 11), ascending. The "
+        "default (8 values) brackets the boundaries measured at v2(0) = 1 m/s on a 4 x 4 grid (nonlinear MPC: "
+        "20-40 kNm; linear: 40-60 kNm).",
         unit="kNm",
-        default_factory=lambda: [0.0, 20.0, 40.0, 60.0],
+        default_factory=lambda: [0.0, 5.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0],
         min=0.0,
+    )
+    input_bounds: dict[str, ChannelBoundsConfig] = option(
+        "Input saturation (beyond the seed, which has none): channel name (Table 2) -> {lower, upper} bounds of the "
+        "commanded increment w.r.t. trim (rad, N per engine), enforced in the MPC's QP (OSQP). Empty (default): "
+        "unconstrained, as the seed.",
+        default_factory=dict,
+    )
+    rate_bounds: dict[str, float] = option(
+        "Input rate limits: channel name -> largest |rate| of the commanded input (rad/s, N/s per engine), enforced "
+        "on the change per control interval (|nu_i - nu_(i-1)| <= rate dt_s). Empty (default): none.",
+        default_factory=dict,
+        min=0.0,
+        exclusive_min=True,
     )
     plant_rtol: float = option("Relative tolerance of the plant integration (DOP853).", 1e-7, min=0.0,
                                exclusive_min=True)

@@ -19,12 +19,15 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import block_diag, cho_factor, cho_solve
 from scipy.linalg.lapack import dpotrf
+
+if TYPE_CHECKING:
+    from vfapipe.control.constraints import InputBounds
 
 FloatArray = NDArray[np.float64]
 DiscreteModel = tuple[FloatArray, FloatArray]
@@ -432,6 +435,10 @@ class RelinearisingMPC:
     the seed's formulation; ill-conditioned with powers of an unstable A, kept for comparison). After a step,
     ``last_plan`` (H, n_u) is the optimal input sequence and ``last_prediction`` (H, n_x) the internal model's
     predicted states ξ_{T+1..T+H} under it (Riccati solver only; None with "condensed").
+
+    ``bounds`` (:class:`~vfapipe.control.constraints.InputBounds`, Riccati solver only) adds input saturation and
+    rate limits (:func:`~vfapipe.control.constraints.constrained_plan`); ``bounds_active`` then tells whether
+    the last step's plan was changed by them.
     """
 
     def __init__(
@@ -442,9 +449,14 @@ class RelinearisingMPC:
         H: int,
         update: bool,
         solver: Solver = "riccati",
+        bounds: InputBounds | None = None,
     ) -> None:
         if solver not in ("riccati", "condensed"):
             raise ValueError(f"solver must be 'riccati' or 'condensed', got {solver!r}")
+        if bounds is not None and solver != "riccati":
+            raise ValueError("input bounds need solver='riccati' (the constrained QP starts from its plan)")
+        self.bounds = bounds
+        self.bounds_active = False
         self.model_at = model_at
         self.C = np.asarray(C, dtype=float)
         self.weights = weights
@@ -475,7 +487,13 @@ class RelinearisingMPC:
         s_T = np.asarray(s_T, dtype=float)
         if self.update or self.qp is None:
             self.qp = self._build(s_T)
-        if isinstance(self.qp, RiccatiFactor):
+        if self.bounds is not None:
+            from vfapipe.control.constraints import constrained_plan
+
+            self.last_plan, self.last_prediction, self.bounds_active = constrained_plan(
+                self.qp, self.bounds, s_T, Y_ref, U_ref, self.u_prev, self.affine  # type: ignore[arg-type]
+            )
+        elif isinstance(self.qp, RiccatiFactor):
             self.last_plan, self.last_prediction = self.qp.solve(s_T, Y_ref, U_ref, self.u_prev, self.affine)
         else:
             self.last_plan = self.qp.solve(s_T, Y_ref, U_ref, self.u_prev)

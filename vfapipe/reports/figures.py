@@ -227,7 +227,8 @@ def plot_closed_loop_inputs(disturbance: Artefact, path: Path) -> Path:
 
 def plot_stability_regions(regions: Artefact, path: Path) -> Path:
     """Seed Fig. 11: stable (filled) and unstable (open) grid points of the (v2(0), M2(0)) initial conditions,
-    linear MPC black, nonlinear red, with the largest stable v2(0) on each M2(0) row joined by a line."""
+    linear MPC black, nonlinear red, with the largest stable v2(0) on each M2(0) row joined by a line; the
+    legend gives each controller's stable area fraction and the title the nonlinear / linear area ratio."""
     v2, m2 = regions["v2_amplitudes_m_s"], regions["M2_amplitudes_kNm"]
     style = {"linear": ("k", "s", -0.12), "nonlinear": ("C3", "o", 0.12), "open": ("C0", "^", 0.0)}
     spacing = np.min(np.diff(v2)) if v2.size > 1 else 1.0
@@ -236,14 +237,18 @@ def plot_stability_regions(regions: Artefact, path: Path) -> Path:
         color, marker, shift = style.get(name, ("C2", "d", 0.0))
         stable = regions[f"{name}/stable"]  # (n_M2, n_v2)
         V2, M2 = np.meshgrid(v2 + shift * spacing, m2)
-        ax.scatter(V2[stable], M2[stable], marker=marker, color=color, label=f"{name} MPC: stable")
+        fraction = regions.attrs.get("stable_area_fraction", {}).get(name)
+        area = "" if fraction is None else f" ({100 * fraction:.0f} % of the grid area)"
+        ax.scatter(V2[stable], M2[stable], marker=marker, color=color, label=f"{name} MPC: stable{area}")
         ax.scatter(V2[~stable], M2[~stable], marker=marker, facecolors="none", edgecolors=color,
                    label=f"{name} MPC: unstable")
         largest = [np.nan if value is None else value for value in regions.attrs["largest_stable_v2_m_s"][name]]
         ax.plot(np.array(largest, dtype=float) + shift * spacing, m2, "-", color=color, lw=1.2)
     ax.set_xlabel("initial forward-velocity change v2(0) [m/s]")
     ax.set_ylabel("initial root bending moment M2(0) [kNm]")
-    ax.set_title("Closed-loop stability regions (last-quarter decay of v2)", fontsize=10)
+    ratio = regions.attrs.get("area_ratio_nonlinear_to_linear")
+    ratio_text = "" if ratio is None else f"; area ratio nonlinear / linear = {ratio:.2f}"
+    ax.set_title(f"Closed-loop stability regions (last-quarter decay of v2){ratio_text}", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

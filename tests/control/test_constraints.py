@@ -1,0 +1,115 @@
+"""Input saturation and rate limits of the MPC (vfapipe.control.constraints), solved with OSQP.
+
+Reference: the box-constrained problem written as a bounded linear least-squares problem and solved by scipy's
+bounded-variable least squares (``lsq_linear(method="bvls")``, an active-set method, exact up to round-off), an
+algorithm independent of OSQP's operator splitting. With rate limits only, the increments Δ = D U − E1 u_{T-1}
+are the variables (U = cumulative sum), so the rate limits are again simple bounds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.linalg import block_diag, cholesky
+from scipy.optimize import lsq_linear
+
+from tests.control.test_mpc import N_INPUTS, _unstable_plant
+from vfapipe.control.constraints import InputBounds, constrained_plan
+from vfapipe.control.mpc import MPCWeights, RelinearisingMPC, prediction_matrices, riccati_factor
+
+H = 15
+
+
+def _least_squares_form(A, B, C, weights, s_T, u_prev):
+    """(M, b) with J(U) = ||M vec U − b||² (zero references; THEORY §9.2 condensed form, square-root weights)."""
+    calA, calB = prediction_matrices(A, B, H)
+    calC = np.kron(np.eye(H), C)
+    W_out = block_diag(*([weights.W1] * (H - 1)), weights.W4)
+    L_out = cholesky(W_out)  # upper: W = LᵀL
+    L2, L3 = cholesky(np.kron(np.eye(H), weights.W2)), cholesky(np.kron(np.eye(H), weights.W3))
+    D = np.eye(H * N_INPUTS) - np.eye(H * N_INPUTS, k=-N_INPUTS)
+    first = np.zeros(H * N_INPUTS)
+    first[:N_INPUTS] = u_prev
+    M = np.vstack([L_out @ calC @ calB, L2, L3 @ D])
+    b = np.concatenate([-L_out @ calC @ calA @ s_T, np.zeros(H * N_INPUTS), L3 @ first])
+    return M, b, D, first
+
+
+@pytest.fixture(scope="module")
+def problem():
+    A, B, C = _unstable_plant()
+    weights = MPCWeights.paper()
+    rng = np.random.default_rng(11)
+    s_T, u_prev = rng.standard_normal(6), 0.01 * rng.standard_normal(N_INPUTS)
+    factor = riccati_factor(A, B, C, weights, H)
+    U_free, _ = factor.solve(s_T, None, None, u_prev)
+    return A, B, C, weights, s_T, u_prev, factor, U_free
+
+
+def test_loose_bounds_return_the_unconstrained_optimum(problem):
+    _, _, _, _, s_T, u_prev, factor, U_free = problem
+    peak = np.abs(U_free).max(axis=0)
+    increments = np.abs(np.diff(np.vstack([u_prev, U_free]), axis=0)).max(axis=0)
+    loose = InputBounds(-1.01 * peak, 1.01 * peak, -1.01 * increments, 1.01 * increments)
+    U, X, active = constrained_plan(factor, loose, s_T, None, None, u_prev)
+    assert not active
+    np.testing.assert_array_equal(U, U_free)
+
+
+def test_input_saturation_matches_bounded_least_squares(problem):
+    A, B, C, weights, s_T, u_prev, factor, U_free = problem
+    half = 0.5 * np.abs(U_free).max(axis=0)
+    bounds = InputBounds(-half, half, np.full(N_INPUTS, -np.inf), np.full(N_INPUTS, np.inf))
+    U, X, active = constrained_plan(factor, bounds, s_T, None, None, u_prev)
+    assert active
+    assert np.all(U >= -half) and np.all(U <= half)  # no commanded input exceeds its bound
+    M, b, _, _ = _least_squares_form(A, B, C, weights, s_T, u_prev)
+    reference = lsq_linear(M, b, bounds=(np.tile(-half, H), np.tile(half, H)), method="bvls", tol=1e-14, max_iter=100_000).x
+    assert np.abs(U.ravel() - reference).max() <= 1e-6 * np.abs(reference).max()
+    at_bound = np.isclose(np.abs(U), half, rtol=0, atol=1e-12 * half.max())
+    assert at_bound.sum() >= 2  # the bounds are active (measured: channels saturate over several steps)
+    state, predicted = s_T, []
+    for nu in U:
+        state = A @ state + B @ nu
+        predicted.append(state)
+    np.testing.assert_allclose(X, predicted, rtol=1e-12, atol=1e-12)
+
+
+def test_rate_limits_match_bounded_least_squares_on_the_increments(problem):
+    A, B, C, weights, s_T, u_prev, factor, U_free = problem
+    increments = np.diff(np.vstack([u_prev, U_free]), axis=0)
+    limit = 0.3 * np.abs(increments).max(axis=0)
+    bounds = InputBounds(np.full(N_INPUTS, -np.inf), np.full(N_INPUTS, np.inf), -limit, limit)
+    U, _, active = constrained_plan(factor, bounds, s_T, None, None, u_prev)
+    assert active
+    applied = np.abs(np.diff(np.vstack([u_prev, U]), axis=0))
+    assert np.all(applied <= limit * (1 + 1e-12))  # no commanded increment exceeds its limit (to round-off)
+    M, b, D, first = _least_squares_form(A, B, C, weights, s_T, u_prev)
+    D_inv = np.linalg.inv(D)  # U = D⁻¹ (Δ + E1 u_{T-1}): block lower-triangular ones (cumulative sum)
+    reference_increments = lsq_linear(
+        M @ D_inv, b - M @ D_inv @ first, bounds=(np.tile(-limit, H), np.tile(limit, H)), method="bvls", tol=1e-14,
+        max_iter=100_000,
+    ).x
+    reference = D_inv @ (reference_increments + first)
+    assert np.abs(U.ravel() - reference).max() <= 1e-6 * np.abs(reference).max()
+
+
+def test_bounded_mpc_closed_loop_never_exceeds_the_bounds(problem):
+    """Linear MPC with a flap box of ±0.5 of the unconstrained peak on the unstable plant: every applied input
+    is within the bounds, the bounds are reached at the start, and the loop still regulates to zero."""
+    A, B, C, weights, _, _, _, _ = problem
+    state0 = np.ones(6)
+    free = RelinearisingMPC(lambda s: (A, B), C, weights, H=H, update=False)
+    peak = np.abs(free.step(state0))
+    bounds = InputBounds(-0.5 * peak, 0.5 * peak, np.full(N_INPUTS, -np.inf), np.full(N_INPUTS, np.inf))
+    controller = RelinearisingMPC(lambda s: (A, B), C, weights, H=H, update=False, bounds=bounds)
+    state, active = state0, []
+    for _ in range(100):
+        u = controller.step(state)
+        assert np.all(u >= bounds.lower) and np.all(u <= bounds.upper)
+        active.append(controller.bounds_active)
+        state = A @ state + B @ u
+    assert active[0] and not active[-1]
+    assert np.linalg.norm(state) < 1e-3 * np.linalg.norm(state0)
+    with pytest.raises(ValueError, match="lower <= 0 <= upper"):
+        InputBounds(np.ones(N_INPUTS), 2 * np.ones(N_INPUTS), -np.ones(N_INPUTS), np.ones(N_INPUTS))

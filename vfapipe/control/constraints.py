@@ -1,0 +1,158 @@
+"""Input saturation and rate limits for the MPC of eq. (21) (beyond the seed, which checks bounds a posteriori;
+THEORY §9.2, issue 11).
+
+The constrained problem is eq. (21) plus the box constraints
+
+    lower ≤ ν_i ≤ upper,    rate_lower ≤ ν_i − ν_{i-1} ≤ rate_upper    (i = T..T+H-1, ν_{T-1} = u_{T-1}),
+
+solved as a sparse QP in the stage-wise variables v = (U, X) = (ν_T..ν_{T+H-1}, ξ_{T+1}..ξ_{T+H}) with the
+dynamics (21b) as equality constraints (no power of an unstable A is formed) by OSQP (operator splitting with
+solution polishing, the field's standard real-time QP solver). :func:`constrained_plan` first solves the
+unconstrained problem by the Riccati recursion: if that plan satisfies the bounds it is the constrained optimum
+too (the QP is convex) and is returned unchanged, so loose bounds change nothing and OSQP only runs when a bound
+is reached.
+
+Array conventions as in :mod:`vfapipe.control.mpc`: n_x states, n_u inputs, H steps; U (H, n_u), X (H, n_x).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
+
+from vfapipe.control.mpc import MPCWeights, RiccatiFactor, _horizon_sequence
+
+FloatArray = NDArray[np.float64]
+
+FEASIBILITY_TOLERANCE = 1e-9
+"""Relative slack [fraction of the bound width] within which an unconstrained plan counts as feasible."""
+
+
+@dataclass(frozen=True, eq=False)
+class InputBounds:
+    """Box constraints on the inputs (n_u,) [Table 2 units] and on their increments per control step (n_u,)
+    [Table 2 units per step]; ±inf means unbounded. Every lower bound must be ≤ 0 ≤ the upper bound (the
+    inputs are increments w.r.t. trim, and u_{-1} = 0 must be admissible)."""
+
+    lower: FloatArray
+    upper: FloatArray
+    rate_lower: FloatArray
+    rate_upper: FloatArray
+
+    def __post_init__(self) -> None:
+        for name in ("lower", "upper", "rate_lower", "rate_upper"):
+            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=float))
+        if np.any(self.lower > 0) or np.any(self.upper < 0) or np.any(self.rate_lower > 0) or np.any(
+            self.rate_upper < 0
+        ):
+            raise ValueError("input and rate bounds must satisfy lower <= 0 <= upper (increments w.r.t. trim)")
+
+    @classmethod
+    def unbounded(cls, n_u: int) -> InputBounds:
+        return cls(np.full(n_u, -np.inf), np.full(n_u, np.inf), np.full(n_u, -np.inf), np.full(n_u, np.inf))
+
+    def violation(self, U: FloatArray, u_prev: FloatArray) -> float:
+        """Largest bound violation of the plan U (H, n_u) from u_{T-1} (n_u,), relative to the bound width
+        (finite widths; absolute for a one-sided bound); ≤ 0 if feasible."""
+        increments = np.diff(np.vstack([u_prev, U]), axis=0)
+        worst = -np.inf
+        for values, low, high in ((U, self.lower, self.upper), (increments, self.rate_lower, self.rate_upper)):
+            width = np.where(np.isfinite(high - low), high - low, 1.0)
+            with np.errstate(invalid="ignore"):
+                excess = np.maximum(values - high, low - values) / np.maximum(width, 1e-300)
+            worst = max(worst, float(np.nanmax(np.where(np.isfinite(excess), excess, -np.inf))))
+        return worst
+
+
+def _sparse_qp(
+    A: FloatArray,
+    B: FloatArray,
+    C: FloatArray,
+    weights: MPCWeights,
+    s_T: FloatArray,
+    Y_ref: FloatArray,
+    U_ref: FloatArray,
+    u_prev: FloatArray,
+    affine: FloatArray,
+    bounds: InputBounds,
+) -> tuple[sp.csc_matrix, FloatArray, sp.csc_matrix, FloatArray, FloatArray]:
+    """(P, q, A_c, l, u) of OSQP's ½vᵀPv + qᵀv s.t. l ≤ A_c v ≤ u for v = (vec U, vec X) (H (n_u + n_x),)."""
+    H, n_u = U_ref.shape
+    n_x = A.shape[0]
+    eye_H = sp.identity(H, format="csc")
+    rate = sp.identity(H * n_u, format="csc") - sp.eye(H * n_u, k=-n_u, format="csc")  # D of THEORY §9.2
+    W3_bar = sp.kron(eye_H, weights.W3, format="csc")
+    P_U = 2.0 * (sp.kron(eye_H, weights.W2) + rate.T @ W3_bar @ rate)
+    output_weights = [weights.W1] * (H - 1) + [weights.W4]
+    P_X = 2.0 * sp.block_diag([C.T @ W @ C for W in output_weights], format="csc")
+    P = sp.block_diag([P_U, P_X], format="csc")
+    first = np.zeros(H * n_u)
+    first[:n_u] = weights.W3 @ u_prev
+    q_U = -2.0 * ((U_ref @ weights.W2.T).ravel() + rate.T @ first)
+    q_X = -2.0 * np.concatenate([C.T @ W @ y for W, y in zip(output_weights, Y_ref, strict=True)])
+    dynamics = sp.hstack([
+        -sp.kron(eye_H, B),
+        sp.identity(H * n_x) - sp.kron(sp.eye(H, k=-1), A),
+    ])
+    rhs = np.tile(affine, H)
+    rhs[:n_x] += A @ s_T
+    input_rows = sp.hstack([sp.identity(H * n_u), sp.csc_matrix((H * n_u, H * n_x))])
+    rate_rows = sp.hstack([rate, sp.csc_matrix((H * n_u, H * n_x))])
+    shift = np.zeros(H * n_u)
+    shift[:n_u] = u_prev  # D U − E1 u_{T-1} stacks the increments
+    A_c = sp.vstack([dynamics, input_rows, rate_rows], format="csc")
+    lower = np.concatenate([rhs, np.tile(bounds.lower, H), np.tile(bounds.rate_lower, H) + shift])
+    upper = np.concatenate([rhs, np.tile(bounds.upper, H), np.tile(bounds.rate_upper, H) + shift])
+    return sp.triu(P, format="csc"), np.concatenate([q_U, q_X]), A_c, lower, upper
+
+
+def constrained_plan(
+    factor: RiccatiFactor,
+    bounds: InputBounds,
+    s_T: ArrayLike,
+    Y_ref: ArrayLike | None = None,
+    U_ref: ArrayLike | None = None,
+    u_prev: ArrayLike | None = None,
+    affine: ArrayLike | None = None,
+) -> tuple[FloatArray, FloatArray, bool]:
+    """(U* (H, n_u), X (H, n_x), bounds_active) of eq. (21) with the box constraints ``bounds``.
+
+    ``factor`` is the Riccati factorisation of the internal model (A, B, C, weights, H); the other arguments
+    as in :meth:`RiccatiFactor.solve`. ``bounds_active`` is False when the unconstrained optimum is feasible
+    (then returned unchanged). Otherwise OSQP solves the sparse QP (tolerances 1e-10, polished) and each ν_i is
+    projected on the interval admissible after ν_{i-1} (removing the solver's residual infeasibility of the
+    order of its tolerance, so that no input or increment exceeds a bound); the states are re-predicted from
+    the projected inputs. Raises
+    ``numpy.linalg.LinAlgError`` if OSQP does not solve the problem.
+    """
+    A, B, C, weights, H = factor.A, factor.B, factor.C, factor.weights, factor.horizon
+    n_x, n_u = B.shape
+    s_T = np.asarray(s_T, dtype=float)
+    previous = np.zeros(n_u) if u_prev is None else np.asarray(u_prev, dtype=float)
+    c = np.zeros(n_x) if affine is None else np.asarray(affine, dtype=float)
+    U, X = factor.solve(s_T, Y_ref, U_ref, previous, c)
+    if bounds.violation(U, previous) <= FEASIBILITY_TOLERANCE:
+        return U, X, False
+    import osqp  # optional at import time: only needed once a bound is reached
+
+    Y_ref = np.array(_horizon_sequence(Y_ref, H, C.shape[0], "Y_ref"))
+    U_ref = np.array(_horizon_sequence(U_ref, H, n_u, "U_ref"))
+    P, q, A_c, lower, upper = _sparse_qp(A, B, C, weights, s_T, Y_ref, U_ref, previous, c, bounds)
+    solver = osqp.OSQP()
+    solver.setup(P, q, A_c, lower, upper, eps_abs=1e-10, eps_rel=1e-10, max_iter=200_000, polishing=True,
+                 verbose=False)
+    solver.warm_start(x=np.concatenate([U.ravel(), X.ravel()]))
+    result = solver.solve(raise_error=False)
+    if result.info.status_val not in (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE):
+        raise np.linalg.LinAlgError(f"OSQP: {result.info.status}")
+    U = result.x[: H * n_u].reshape(H, n_u).copy()
+    states, state, applied = np.empty((H, n_x)), s_T, previous
+    for i in range(H):  # sequential projection on the interval admissible after ν_{i-1} (never empty)
+        low = np.maximum(bounds.lower, applied + bounds.rate_lower)
+        high = np.minimum(bounds.upper, applied + bounds.rate_upper)
+        applied = U[i] = np.clip(U[i], low, high)
+        state = states[i] = A @ state + B @ U[i] + c
+    return U, states, True
