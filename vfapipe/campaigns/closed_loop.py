@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from vfapipe.config.schema import IntegratorConfig
 from vfapipe.control.constraints import InputBounds
+from vfapipe.control.internal_models import MPCInternalModel
 from vfapipe.control.mpc import MPCWeights, RelinearisingMPC
 from vfapipe.rom.discrete import relinearised_discrete_model
 from vfapipe.rom.quadratic import QuadraticROM
@@ -138,6 +139,11 @@ class ClosedLoopResult:
     wall_time_s: float
     bounds_active: NDArray[np.bool_] | None = None
     """(T,) whether the input bounds changed the MPC's plan at each sample (None: no bounds configured)."""
+    predicted_outputs: FloatArray | None = None
+    """(T, H, 10) the internal model's predicted outputs y(t_k + (j+1)Δt | t_k) under the plan computed at t_k
+    (NaN where the solver gives no prediction; None for the open loop)."""
+    plant_states: FloatArray | None = None
+    """(T, n_full) full plant states at the samples (for the error-budget oracles)."""
 
     @property
     def v2(self) -> FloatArray:
@@ -167,6 +173,7 @@ def closed_loop(
     weights: MPCWeights | None = None,
     integrator: IntegratorConfig | None = None,
     bounds: InputBounds | None = None,
+    internal_model: MPCInternalModel | None = None,
 ) -> ClosedLoopResult:
     """Full nonlinear plant from the perturbation state q0 (N_q,) under ``controller`` (seed Section IV.C.2).
 
@@ -176,17 +183,26 @@ def closed_loop(
     becomes non-finite or with |v2| > V∞ ends the run with status "diverged"; an MPC whose QP cannot be solved
     (the model re-linearised far from trim gives a numerically indefinite Hessian or non-finite matrices, or the
     command is non-finite) ends it with status "mpc_failed". Both are results: :func:`is_stable` is False.
-    With ``bounds`` the MPC enforces input saturation and rate limits (``bounds_active`` records when).
+    With ``bounds`` the MPC enforces input saturation and rate limits (``bounds_active`` records when). With
+    ``internal_model`` (:class:`~vfapipe.control.internal_models.MPCInternalModel`, error-budget oracles) the
+    MPC uses that model and its feedback map instead of the ROM's eq. (19) and s = R q.
     """
     if controller not in ("nonlinear", "linear", "open"):
         raise ValueError(f"controller must be 'nonlinear', 'linear' or 'open', got {controller!r}")
     settings = integrator or PLANT_INTEGRATOR
-    mpc = (
-        None
-        if controller == "open"
-        else mpc_controller(rom, dt, H, weights or MPCWeights.paper(), update=controller == "nonlinear", bounds=bounds)
-    )
+    weights = weights or MPCWeights.paper()
+    feedback, C_internal = rom.R, rom.C_r
+    if controller == "open":
+        mpc = None
+    elif internal_model is None:
+        mpc = mpc_controller(rom, dt, H, weights, update=controller == "nonlinear", bounds=bounds)
+    else:
+        feedback, C_internal = internal_model.feedback, internal_model.C
+        mpc = RelinearisingMPC(internal_model.model_at, C_internal, weights, H, update=controller == "nonlinear",
+                               bounds=bounds)
     saturated: list[bool] = []
+    predictions: list[FloatArray] = []
+    plant_states: list[FloatArray] = []
     S_C = perturbation.outputs_matrix()
     speed_limit = abs(perturbation.trim_speed)
     system = perturbation.system
@@ -203,7 +219,7 @@ def closed_loop(
             status = "diverged"
             break
         try:
-            u = np.zeros(n_inputs) if mpc is None else mpc.step(rom.R @ q)
+            u = np.zeros(n_inputs) if mpc is None else mpc.step(feedback @ q)
         except (np.linalg.LinAlgError, ValueError):  # QP of the model re-linearised far from trim not solvable
             status = "mpc_failed"
             break
@@ -214,6 +230,9 @@ def closed_loop(
         outputs.append(y)
         inputs.append(u)
         saturated.append(bool(mpc is not None and mpc.bounds_active))
+        prediction = None if mpc is None else mpc.last_prediction
+        predictions.append(np.full((H, S_C.shape[0]), np.nan) if prediction is None else prediction @ C_internal.T)
+        plant_states.append(state)
         if k == n_steps:
             break
         flaps, thrust = perturbation.inputs_to_full(u)
@@ -240,6 +259,8 @@ def closed_loop(
         n_rhs=n_rhs,
         wall_time_s=time.perf_counter() - started,
         bounds_active=None if bounds is None else np.array(saturated, dtype=bool),
+        predicted_outputs=None if mpc is None else np.array(predictions).reshape(-1, H, S_C.shape[0]),
+        plant_states=np.array(plant_states).reshape(len(plant_states), -1),
     )
 
 

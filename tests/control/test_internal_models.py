@@ -1,0 +1,121 @@
+"""Error-budget internal models of the MPC (vfapipe.control.internal_models; issue 11 (a)–(e)).
+
+Oracle checks: (c) the full-order quadratic model in eq. (19) form equals the eq. (19) model of a QuadraticROM
+holding the same tensor with an identity projection (the ROM code path, THEORY §9.1), and its coefficients
+reproduce the quadratic right-hand side; (d) the successive-linearisation (Jacobian + affine term, exact ZOH)
+MPC on a linear plant is exactly the linear MPC (same plan to 1e-10); (e) the ROM's Jacobian form agrees with
+central differences and with the eq. (19) form in the first step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import expm
+
+from vfapipe.control.internal_models import (
+    affine_zoh,
+    central_jacobian,
+    jacobian_model,
+    quadratic_eq19_model,
+    quadratic_matrix,
+    rom_eq19_model,
+    rom_jacobian_model,
+)
+from vfapipe.control.mpc import MPCWeights, RelinearisingMPC
+from vfapipe.rom.quadratic import QuadraticROM
+
+DT = 0.2
+N_X, N_U, N_Y = 6, 6, 10
+
+
+def _random_system(seed: int = 5):
+    """Continuous (S_A (6, 6) with an unstable pair 0.06 ± 0.56i, S_B (6, 6), C (10, 6), Q (6, 6, 6) symmetric
+    in j, k)."""
+    rng = np.random.default_rng(seed)
+    modal = np.diag([-0.3, -0.45, -1.0, -2.0, 0.0, 0.0])
+    modal[4:6, 4:6] = [[0.06, 0.56], [-0.56, 0.06]]
+    similarity = rng.standard_normal((N_X, N_X)) + 3.0 * np.eye(N_X)
+    S_A = similarity @ modal @ np.linalg.inv(similarity)
+    Q = 0.1 * rng.standard_normal((N_X, N_X, N_X))
+    Q = 0.5 * (Q + Q.transpose(0, 2, 1))
+    return S_A, rng.standard_normal((N_X, N_U)), rng.standard_normal((N_Y, N_X)), Q
+
+
+def test_affine_zoh_is_the_exact_step_of_the_affine_ode():
+    S_A, S_B, _, _ = _random_system()
+    r = np.linspace(-1.0, 1.0, N_X)
+    A, B, c = affine_zoh(S_A, S_B, r, DT)
+    np.testing.assert_allclose(A, expm(DT * S_A), rtol=0, atol=1e-13)
+    # ∫₀^Δt e^{τA} dτ (B u + r) by a fine composite Simpson rule
+    tau = np.linspace(0.0, DT, 201)
+    values = np.array([expm(t * S_A) for t in tau])
+    weights = np.ones(tau.size)
+    weights[1:-1:2], weights[2:-1:2] = 4.0, 2.0
+    Phi1 = np.tensordot(weights, values, axes=1) * (tau[1] - tau[0]) / 3.0
+    np.testing.assert_allclose(B, Phi1 @ S_B, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(c, Phi1 @ r, rtol=0, atol=1e-10)
+
+
+def test_c_full_quadratic_eq19_equals_the_rom_code_path_with_identity_projection():
+    S_A, S_B, C, Q = _random_system()
+
+    def g(q, u):  # eq. (13) without projection: S_A q + Q(q, q) + S_B u
+        return S_A @ q + np.einsum("ijk,j,k->i", Q, q, q) + S_B @ u
+
+    rom = QuadraticROM(A_r=S_A, B_r=S_B, C_r=C, Q_r=Q, R=np.eye(N_X), R_pinv=np.eye(N_X))
+    x = np.random.default_rng(1).standard_normal(N_X)
+    np.testing.assert_allclose(quadratic_matrix(lambda q, _u: g(q, np.zeros(N_U)), S_A, x),
+                               np.einsum("ijk,j->ik", Q, x), rtol=1e-12, atol=1e-12)
+    A_c, B_c = quadratic_eq19_model(g, S_A, S_B, DT)(x)
+    A_r, B_r = rom_eq19_model(rom, DT)(x)
+    np.testing.assert_allclose(A_c, A_r, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(B_c, B_r, rtol=1e-12, atol=1e-12)
+    # the eq. (19) coefficients reproduce the quadratic RHS: (Ā − I) x = Φ1 g(x, 0) with Φ1 on the Jacobian
+    J = S_A + 2.0 * np.einsum("ijk,j->ik", Q, x)
+    Phi1_g = affine_zoh(J, S_B, g(x, np.zeros(N_U)), DT)[2]
+    np.testing.assert_allclose((A_c - np.eye(N_X)) @ x, Phi1_g, rtol=1e-12, atol=1e-12)
+
+
+def test_d_successive_linearisation_on_a_linear_plant_is_the_linear_mpc():
+    """(d) on f(x, u) = S_A x + S_B u: J = S_A, G = S_B and the affine term f(x, 0) − J x = 0, so the
+    model-updating MPC is the linear MPC; closed loops on the exact ZOH linear plant agree to 1e-10 with the
+    analytic Jacobian, and to 1e-8 with central-difference Jacobians (the QP's condition number, ~1e7 with
+    the paper weights, amplifies their 1e-16 round-off)."""
+    S_A, S_B, C, _ = _random_system()
+    A, B, _ = affine_zoh(S_A, S_B, np.zeros(N_X), DT)
+    weights = MPCWeights.paper()
+
+    def f(x, u):
+        return S_A @ x + S_B @ u
+
+    for jacobian, tolerance in (((lambda x, u: (S_A, S_B)), 1e-10), (None, 1e-8)):
+        linear = RelinearisingMPC(lambda s: (A, B), C, weights, H=15, update=False)
+        # central differences: state steps h·scale = 1 (exact for a linear f; a unit step minimises round-off)
+        oracle = RelinearisingMPC(jacobian_model(f, N_U, DT, jacobian=jacobian, scale=np.full(N_X, 1e6)),
+                                  C, weights, H=15, update=True)
+        x_lin = x_orc = np.ones(N_X)
+        for _ in range(50):  # 10 s
+            u_lin, u_orc = linear.step(x_lin), oracle.step(x_orc)
+            assert np.abs(u_orc - u_lin).max() <= tolerance * max(np.abs(u_lin).max(), 1e-3)
+            np.testing.assert_allclose(oracle.last_prediction, linear.last_prediction, rtol=0,
+                                       atol=tolerance * np.abs(linear.last_prediction).max())
+            x_lin, x_orc = A @ x_lin + B @ u_lin, A @ x_orc + B @ u_orc
+        assert np.abs(x_orc - x_lin).max() <= tolerance
+
+
+def test_e_rom_jacobian_form_agrees_with_central_differences_and_eq19_in_the_first_step():
+    S_A, S_B, C, Q = _random_system()
+    N = 0.05 * np.random.default_rng(2).standard_normal((N_X, N_X, N_U))
+    rom = QuadraticROM(A_r=S_A, B_r=S_B, C_r=C, Q_r=Q, R=np.eye(N_X), R_pinv=np.eye(N_X), N_r=N)
+    s = 0.5 * np.random.default_rng(3).standard_normal(N_X)
+    J, G = central_jacobian(rom.rhs, s, np.zeros(N_U), h=1e-5)
+    np.testing.assert_allclose(J, rom.jacobian(s, np.zeros(N_U)), rtol=0, atol=1e-8)
+    np.testing.assert_allclose(G, rom.input_matrix(s), rtol=0, atol=1e-8)
+    A_j, B_j, c_j = rom_jacobian_model(rom, DT)(s)
+    A_19, B_19 = rom_eq19_model(rom, DT)(s)
+    u = np.linspace(-0.2, 0.3, N_U)
+    # at ξ_T = s_T both forms are the exact ZOH step of the linearisation about s_T (THEORY §9.1)
+    np.testing.assert_allclose(A_j @ s + B_j @ u + c_j, A_19 @ s + B_19 @ u, rtol=1e-12, atol=1e-12)
+    # away from s_T they differ (state-dependent coefficient vs Jacobian): the reason (e) is a separate oracle
+    other = s + 0.3
+    assert np.abs((A_j @ other + c_j) - A_19 @ other).max() > 1e-3
