@@ -137,16 +137,16 @@ inputs:
   delta_s:   # uniform flap
     unit: rad
     flaps: {flap_left_outer: 1.0, flap_left_inner: 1.0, flap_right_inner: 1.0, flap_right_outer: 1.0}
-  delta_d:   # differential (inner vs outer) flap
+  delta_d:   # differential flap: outer TE down, inner TE up ([U7] sign fixed by the seed's Fig. 10, issue 11)
     unit: rad
-    flaps: {flap_left_outer: -1.0, flap_left_inner: 1.0, flap_right_inner: 1.0, flap_right_outer: -1.0}
+    flaps: {flap_left_outer: 1.0, flap_left_inner: -1.0, flap_right_inner: -1.0, flap_right_outer: 1.0}
   F_s:       # uniform thrust [N per engine]
     unit: N
     engines: {engine_left_outer: 1.0, engine_left_inner: 1.0, engine_centre: 1.0, engine_right_inner: 1.0,
               engine_right_outer: 1.0}
-  F_d:       # differential (outer vs inner) thrust
+  F_d:       # differential thrust: inner engines more, outer less ([U7] sign fixed by the seed's Fig. 10)
     unit: N
-    engines: {engine_left_outer: 1.0, engine_left_inner: -1.0, engine_right_inner: -1.0, engine_right_outer: 1.0}
+    engines: {engine_left_outer: -1.0, engine_left_inner: 1.0, engine_right_inner: 1.0, engine_right_outer: -1.0}
   delta_a:   # antisymmetric flap (right TE down)
     unit: rad
     flaps: {flap_left_outer: -1.0, flap_left_inner: -1.0, flap_right_inner: 1.0, flap_right_outer: 1.0}

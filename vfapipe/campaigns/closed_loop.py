@@ -144,6 +144,8 @@ class ClosedLoopResult:
     (NaN where the solver gives no prediction; None for the open loop)."""
     plant_states: FloatArray | None = None
     """(T, n_full) full plant states at the samples (for the error-budget oracles)."""
+    plans: FloatArray | None = None
+    """(T, H, 6) the MPC's optimal input sequence computed at each sample (None for the open loop)."""
 
     @property
     def v2(self) -> FloatArray:
@@ -203,6 +205,7 @@ def closed_loop(
     saturated: list[bool] = []
     predictions: list[FloatArray] = []
     plant_states: list[FloatArray] = []
+    plans: list[FloatArray] = []
     S_C = perturbation.outputs_matrix()
     speed_limit = abs(perturbation.trim_speed)
     system = perturbation.system
@@ -232,6 +235,7 @@ def closed_loop(
         saturated.append(bool(mpc is not None and mpc.bounds_active))
         prediction = None if mpc is None else mpc.last_prediction
         predictions.append(np.full((H, S_C.shape[0]), np.nan) if prediction is None else prediction @ C_internal.T)
+        plans.append(np.zeros((H, n_inputs)) if mpc is None else mpc.last_plan)
         plant_states.append(state)
         if k == n_steps:
             break
@@ -261,6 +265,7 @@ def closed_loop(
         bounds_active=None if bounds is None else np.array(saturated, dtype=bool),
         predicted_outputs=None if mpc is None else np.array(predictions).reshape(-1, H, S_C.shape[0]),
         plant_states=np.array(plant_states).reshape(len(plant_states), -1),
+        plans=None if mpc is None else np.array(plans).reshape(-1, H, n_inputs),
     )
 
 

@@ -1,0 +1,97 @@
+"""Speed of one MPC step (re-linearise + solve) on the flying wing's 15-state ROM, H = 15 (issue 11).
+
+Timed (median of single calls after warm-up, BLAS capped to one thread; the machine may be shared: compare the
+ratios within one run):
+  relinearise        eq. (19)-(20) at a state s (one expm of size 2 N_s + 6)
+  condensed          condensed QP of eq. (21) built and solved (the seed's formulation, the former default)
+  riccati            Riccati recursion of eq. (21) factorised and solved (the default solver)
+  nonlinear step     RelinearisingMPC.step, update=True (relinearise + solve), Riccati / condensed
+  linear step        RelinearisingMPC.step, update=False (solve only), Riccati / condensed
+  constrained step   linear MPC step with input bounds active (OSQP on the sparse QP)
+
+    python benchmarks/mpc_benchmarks.py [--case results/flying_wing] [--out results/mpc_benchmarks.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from vfapipe.config.loader import load_config  # noqa: E402
+from vfapipe.control.constraints import InputBounds  # noqa: E402
+from vfapipe.control.mpc import MPCWeights, RelinearisingMPC, condensed_qp, riccati_factor  # noqa: E402
+from vfapipe.pipeline import rom_from_artefact, stage_reduce  # noqa: E402
+from vfapipe.rom.discrete import relinearised_discrete_model  # noqa: E402
+
+DT, H = 0.2, 15
+
+
+def median_us(function, calls: int = 300) -> float:
+    for _ in range(10):
+        function()
+    times = []
+    for _ in range(calls):
+        started = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - started)
+    return 1e6 * statistics.median(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--case", type=Path, default=Path("results/flying_wing"))
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args()
+    threadpool_limits(1)
+    cfg = load_config(REPO / "configs" / "flying_wing.yaml")
+    _, _, _, reduced = stage_reduce(cfg, args.case, log=lambda message: None)
+    rom = rom_from_artefact(reduced.artefact, 15)
+    weights = MPCWeights.paper()
+    s = 0.05 * np.random.default_rng(0).standard_normal(rom.n_states)  # a state a few % off trim
+    A, B = relinearised_discrete_model(rom, s, DT)
+
+    def model_at(x):
+        return relinearised_discrete_model(rom, x, DT)
+
+    nonlinear = {name: RelinearisingMPC(model_at, rom.C_r, weights, H, update=True, solver=name)
+                 for name in ("riccati", "condensed")}
+    linear = {name: RelinearisingMPC(model_at, rom.C_r, weights, H, update=False, solver=name)
+              for name in ("riccati", "condensed")}
+    peak = np.abs(linear["riccati"].step(s))
+    linear["riccati"].reset()
+    bounds = InputBounds(-0.5 * peak, 0.5 * peak, np.full(6, -np.inf), np.full(6, np.inf))
+    constrained = RelinearisingMPC(model_at, rom.C_r, weights, H, update=False, bounds=bounds)
+    results = {
+        "relinearise_us": median_us(lambda: model_at(s)),
+        "condensed_build_solve_us": median_us(lambda: condensed_qp(A, B, rom.C_r, weights, H).solve(s)),
+        "riccati_factor_solve_us": median_us(lambda: riccati_factor(A, B, rom.C_r, weights, H).solve(s)),
+        "nonlinear_step_riccati_us": median_us(lambda: nonlinear["riccati"].step(s)),
+        "nonlinear_step_condensed_us": median_us(lambda: nonlinear["condensed"].step(s)),
+        "linear_step_riccati_us": median_us(lambda: linear["riccati"].step(s)),
+        "linear_step_condensed_us": median_us(lambda: linear["condensed"].step(s)),
+        "constrained_linear_step_us": median_us(lambda: (constrained.reset(), constrained.step(s)), calls=20),
+    }
+    constrained.reset()
+    constrained.step(s)
+    results["constrained_step_bounds_active"] = bool(constrained.bounds_active)
+    results["speedup_nonlinear_step"] = results["nonlinear_step_condensed_us"] / results["nonlinear_step_riccati_us"]
+    for key, value in results.items():
+        print(f"{key:32s} {value:10.1f}" if isinstance(value, float) else f"{key:32s} {value}")
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(results, indent=2))
+
+
+if __name__ == "__main__":
+    main()

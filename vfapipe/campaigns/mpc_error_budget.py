@@ -1,0 +1,121 @@
+"""Internal-model error budget of the re-linearising MPC (issue 11 (a)–(e); seed Section IV.C.2, THEORY §9).
+
+For a closed-loop run (:func:`~vfapipe.campaigns.closed_loop.closed_loop` with an
+:class:`~vfapipe.control.internal_models.MPCInternalModel`) the *horizon prediction error* at control step k is
+the internal model's predicted outputs over the H steps of its own plan, minus the full nonlinear plant's
+outputs when that plan is applied open loop from the plant state at step k (:func:`plan_prediction_error`).
+:func:`horizon_error_history` reports it at every (or every n-th) control step as the largest error over the
+horizon relative to the plant's peak |y| over the horizon, per Table 3 output; :func:`largest_stabilised`
+gives the largest stabilised q11(0) of a sequence of runs.
+
+Internal models (:func:`error_budget_model`): "rom_eq19" (a: the seed's 15-state ROM, or any size / the
+control-coupled ROM for (b)), "full_quadratic_eq19" (c), "full_jacobian" (d: exact full-order model
+re-linearised every step, Jacobian + affine term, exact ZOH), "rom_jacobian" (e).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vfapipe.campaigns.closed_loop import ClosedLoopResult, is_stable
+from vfapipe.config.schema import IntegratorConfig
+from vfapipe.control.internal_models import (
+    MPCInternalModel,
+    jacobian_model,
+    quadratic_eq19_model,
+    rom_eq19_model,
+    rom_jacobian_model,
+)
+from vfapipe.rom.quadratic import QuadraticROM, full_quadratic_rhs
+from vfapipe.structure.solvers import integrate_with
+from vfapipe.trim.perturbation import OUTPUT_NAMES, PerturbationModel
+
+FloatArray = NDArray[np.float64]
+
+MODEL_KINDS = ("rom_eq19", "rom_jacobian", "full_quadratic_eq19", "full_jacobian")
+
+
+def error_budget_model(
+    kind: str, perturbation: PerturbationModel, S_A: FloatArray, S_B: FloatArray, S_C: FloatArray, dt: float,
+    rom: QuadraticROM | None = None,
+) -> MPCInternalModel:
+    """Internal model ``kind`` (:data:`MODEL_KINDS`) of the error budget; the ROM kinds need ``rom``. The
+    full-order kinds work on the perturbation state q (N_q,) with C = S_C and feedback = I."""
+    if kind in ("rom_eq19", "rom_jacobian"):
+        if rom is None:
+            raise ValueError(f"internal model {kind!r} needs a ROM")
+        model_at = rom_eq19_model(rom, dt) if kind == "rom_eq19" else rom_jacobian_model(rom, dt)
+        return MPCInternalModel(kind, model_at, rom.C_r, rom.R)
+    scale = perturbation.state_scales()
+    if kind == "full_quadratic_eq19":
+        g = full_quadratic_rhs(perturbation.rhs, S_A, S_B, scale=scale)
+        model_at = quadratic_eq19_model(g, S_A, S_B, dt, scale=1e-3 * scale)
+    elif kind == "full_jacobian":
+        model_at = jacobian_model(lambda q, u: perturbation.rhs(q, u), S_B.shape[1], dt, scale=scale)
+    else:
+        raise ValueError(f"unknown internal model {kind!r}, use one of {MODEL_KINDS}")
+    return MPCInternalModel(kind, model_at, S_C, np.eye(S_A.shape[0]))
+
+
+def plant_outputs_under_plan(
+    perturbation: PerturbationModel, state: FloatArray, plan: FloatArray, dt: float, integrator: IntegratorConfig
+) -> FloatArray:
+    """(H, 10) outputs y(t_k + (j+1)Δt) of the full nonlinear plant from the full state ``state`` (n_full,) under
+    the input sequence ``plan`` (H, 6) held over each interval (ZOH); NaN after a failed integration step."""
+    S_C = perturbation.outputs_matrix()
+    outputs = np.full((plan.shape[0], S_C.shape[0]), np.nan)
+    for j, u in enumerate(plan):
+        flaps, thrust = perturbation.inputs_to_full(u)
+        history = integrate_with(
+            integrator,
+            lambda _t, x, flaps=flaps, thrust=thrust: perturbation.system.rhs(x, flaps, thrust),
+            state, dt, np.array([dt]) if integrator.method == "rk4" else None,  # type: ignore[arg-type]
+        )
+        if not history.success or history.y.shape[0] == 0:
+            break
+        state = history.y[-1]
+        outputs[j] = S_C @ perturbation.from_full(state)
+    return outputs
+
+
+def plan_prediction_error(
+    perturbation: PerturbationModel, result: ClosedLoopResult, k: int, dt: float, integrator: IntegratorConfig
+) -> tuple[FloatArray, FloatArray]:
+    """(predicted − plant (H, 10), plant (H, 10)) at control step k of ``result`` (which must hold plans,
+    predictions and plant states: a closed loop with an MPC)."""
+    if result.plans is None or result.predicted_outputs is None or result.plant_states is None:
+        raise ValueError("the run has no MPC plans (open loop)")
+    plant = plant_outputs_under_plan(perturbation, result.plant_states[k], result.plans[k], dt, integrator)
+    return result.predicted_outputs[k] - plant, plant
+
+
+def horizon_error_history(
+    perturbation: PerturbationModel,
+    result: ClosedLoopResult,
+    dt: float,
+    integrator: IntegratorConfig,
+    every: int = 1,
+    outputs: Sequence[str] = ("M2", "v2", "v3", "psi1"),
+) -> dict[str, FloatArray]:
+    """{"t": (K,) times, output: (K,) max_j |ŷ_j − y_j| / max_j |y_j|} at control steps 0, every, 2 every, …
+    (the horizon prediction error of the issue, relative to the plant's peak over the horizon)."""
+    steps = np.arange(0, result.t.size, every)
+    columns = [OUTPUT_NAMES.index(name) for name in outputs]
+    history = {"t": result.t[steps]} | {name: np.empty(steps.size) for name in outputs}
+    for i, k in enumerate(steps):
+        error, plant = plan_prediction_error(perturbation, result, int(k), dt, integrator)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            relative = np.nanmax(np.abs(error[:, columns]), axis=0) / np.nanmax(np.abs(plant[:, columns]), axis=0)
+        for name, value in zip(outputs, relative, strict=True):
+            history[name][i] = value
+    return history
+
+
+def largest_stabilised(amplitudes: Sequence[float], results: Sequence[ClosedLoopResult]) -> float | None:
+    """Largest q11(0) up to which every run (same order as ``amplitudes``) is stable (:func:`is_stable`)."""
+    from vfapipe.campaigns.mpc_campaigns import max_stable_amplitude
+
+    return max_stable_amplitude(amplitudes, [is_stable(r) for r in results])
