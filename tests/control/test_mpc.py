@@ -286,8 +286,11 @@ def _fast_unstable_plant(sigma: float, n_x: int = 15, seed: int = 3) -> tuple[np
 def _sparse_kkt_solution(A, B, C, weights, H, s_T, Y_ref, U_ref, u_prev, affine) -> np.ndarray:
     """Reference U* (H, n_u) of eq. (21) from the KKT system of the *sparse* form: variables (ν_0, ξ_1, ν_1, ξ_2,
     …), the dynamics (21b) as equality constraints with multipliers, one dense LU solve. No power of A is
-    formed, so its accuracy does not depend on the instability of A (an independent formulation)."""
-    n_x, n_u = B.shape
+    formed, so its accuracy does not depend on the instability of A (an independent formulation). A, B, affine
+    may be per-step stacks (H, ...) of a time-varying model."""
+    n_x, n_u = B.shape[-2:]
+    A_steps, B_steps = np.broadcast_to(A, (H, n_x, n_x)), np.broadcast_to(B, (H, n_x, n_u))
+    affine = np.broadcast_to(affine, (H, n_x))
     block = n_u + n_x
     N = H * block
     u_index = [slice(i * block, i * block + n_u) for i in range(H)]
@@ -308,12 +311,12 @@ def _sparse_kkt_solution(A, B, C, weights, H, s_T, Y_ref, U_ref, u_prev, affine)
     for i in range(H):
         rows = slice(i * n_x, (i + 1) * n_x)
         E[rows, x_index[i]] = np.eye(n_x)
-        E[rows, u_index[i]] = -B
-        b[rows] = affine
+        E[rows, u_index[i]] = -B_steps[i]
+        b[rows] = affine[i]
         if i == 0:
-            b[rows] += A @ s_T
+            b[rows] += A_steps[0] @ s_T
         else:
-            E[rows, x_index[i - 1]] = -A
+            E[rows, x_index[i - 1]] = -A_steps[i]
     kkt = np.block([[G, E.T], [E, np.zeros((H * n_x, H * n_x))]])
     solution = np.linalg.solve(kkt, np.concatenate([-g, b]))
     return np.array([solution[index] for index in u_index])
@@ -365,3 +368,24 @@ def test_relinearising_mpc_solvers_and_affine_model() -> None:
         RelinearisingMPC(lambda s: (A, B, np.zeros(6)), C, weights, H=15, update=False, solver="condensed")
     with pytest.raises(ValueError, match="solver"):
         RelinearisingMPC(lambda s: (A, B), C, weights, H=15, update=False, solver="osqp")  # type: ignore[arg-type]
+
+
+def test_time_varying_riccati_matches_sparse_kkt() -> None:
+    """A time-varying affine model (A_i, B_i, c_i), i = 0..H-1 (as linearised along a trajectory): the Riccati
+    optimum equals the sparse-KKT reference to 1e-8."""
+    H, weights = 15, MPCWeights.paper()
+    models = [_fast_unstable_plant(sigma, seed=seed) for seed, sigma in enumerate(np.linspace(0.06, 2.0, H))]
+    A = np.array([m[0] for m in models])
+    B = np.array([m[1] for m in models])
+    C = models[0][2]
+    rng = np.random.default_rng(8)
+    s_T, u_prev = rng.standard_normal(15), 0.1 * rng.standard_normal(N_INPUTS)
+    Y_ref, U_ref = 0.1 * rng.standard_normal((H, N_OUTPUTS)), 0.1 * rng.standard_normal((H, N_INPUTS))
+    affine = 0.1 * rng.standard_normal((H, 15))
+    reference = _sparse_kkt_solution(A, B, C, weights, H, s_T, Y_ref, U_ref, u_prev, affine)
+    U, X = riccati_factor(A, B, C, weights, H).solve(s_T, Y_ref, U_ref, u_prev, affine)
+    assert np.abs(U - reference).max() <= 1e-8 * np.abs(reference).max()
+    state = s_T
+    for i in range(H):
+        state = A[i] @ state + B[i] @ U[i] + affine[i]
+        np.testing.assert_allclose(X[i], state, rtol=0, atol=1e-7 * np.abs(X).max())

@@ -25,13 +25,14 @@ from vfapipe.config.schema import IntegratorConfig
 from vfapipe.control.constraints import InputBounds
 from vfapipe.control.internal_models import MPCInternalModel
 from vfapipe.control.mpc import MPCWeights, RelinearisingMPC
+from vfapipe.control.rti import RealTimeIterationMPC
 from vfapipe.rom.discrete import relinearised_discrete_model
 from vfapipe.rom.quadratic import QuadraticROM
 from vfapipe.structure.solvers import integrate_with
 from vfapipe.trim.perturbation import OUTPUT_NAMES, PerturbationModel
 
 FloatArray = NDArray[np.float64]
-Controller = Literal["nonlinear", "linear", "open"]
+Controller = Literal["nonlinear", "linear", "open", "rti"]
 
 V2 = OUTPUT_NAMES.index("v2")  # forward velocity change at the centre [m/s] (Table 3)
 M2 = OUTPUT_NAMES.index("M2")  # symmetric root bending moment [kNm] (Table 3)
@@ -179,7 +180,9 @@ def closed_loop(
 ) -> ClosedLoopResult:
     """Full nonlinear plant from the perturbation state q0 (N_q,) under ``controller`` (seed Section IV.C.2).
 
-    "nonlinear": MPC re-linearised at every step; "linear": MPC on the trim model; "open": u = 0. At t_k the
+    "nonlinear": MPC re-linearised at every step; "linear": MPC on the trim model; "rti": MPC on the ROM
+    linearised along its predicted trajectory (:class:`~vfapipe.control.rti.RealTimeIterationMPC`); "open":
+    u = 0. At t_k the
     controller sees s_k = R from_full(y(t_k)) (eq. (16)) and returns u_k; the plant is integrated over
     [t_k, t_k + Δt] with flaps = δ_e + G_δ u_k and thrust = F_e + G_F u_k (DOP853, rtol 1e-7). A state that
     becomes non-finite or with |v2| > V∞ ends the run with status "diverged"; an MPC whose QP cannot be solved
@@ -189,13 +192,19 @@ def closed_loop(
     ``internal_model`` (:class:`~vfapipe.control.internal_models.MPCInternalModel`, error-budget oracles) the
     MPC uses that model and its feedback map instead of the ROM's eq. (19) and s = R q.
     """
-    if controller not in ("nonlinear", "linear", "open"):
-        raise ValueError(f"controller must be 'nonlinear', 'linear' or 'open', got {controller!r}")
+    if controller not in ("nonlinear", "linear", "open", "rti"):
+        raise ValueError(f"controller must be 'nonlinear', 'linear', 'rti' or 'open', got {controller!r}")
     settings = integrator or PLANT_INTEGRATOR
     weights = weights or MPCWeights.paper()
     feedback, C_internal = rom.R, rom.C_r
+    mpc: RelinearisingMPC | RealTimeIterationMPC | None
     if controller == "open":
         mpc = None
+    elif controller == "rti":  # ROM linearised along the predicted trajectory (vfapipe.control.rti)
+        if bounds is not None:
+            raise ValueError("the 'rti' controller has no input bounds")
+        mpc = RealTimeIterationMPC(rom.rhs, lambda x, u: (rom.jacobian(x, u), rom.input_matrix(x)), rom.C_r,
+                                   weights, H, dt)
     elif internal_model is None:
         mpc = mpc_controller(rom, dt, H, weights, update=controller == "nonlinear", bounds=bounds)
     else:

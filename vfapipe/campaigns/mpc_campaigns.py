@@ -46,7 +46,7 @@ from vfapipe.trim.perturbation import OUTPUT_NAMES, PerturbationModel
 FloatArray = NDArray[np.float64]
 Log = Callable[[str], None]
 
-CONTROLLERS = ("nonlinear", "linear", "open")
+CONTROLLERS = ("nonlinear", "linear", "open", "rti")
 LINEAR_SYSTEM = "linear_system"
 """Label of the reference run: linear plant (S_A, S_B) under the linear MPC (seed Figs. 9–10 normalisation)."""
 POINT_PREFIX = "@"

@@ -129,6 +129,8 @@ def constrained_plan(
     ``numpy.linalg.LinAlgError`` if OSQP does not solve the problem.
     """
     A, B, C, weights, H = factor.A, factor.B, factor.C, factor.weights, factor.horizon
+    if A.ndim != 2 or B.ndim != 2:
+        raise ValueError("input bounds need a time-invariant internal model")
     n_x, n_u = B.shape
     s_T = np.asarray(s_T, dtype=float)
     previous = np.zeros(n_u) if u_prev is None else np.asarray(u_prev, dtype=float)

@@ -312,12 +312,12 @@ class RiccatiFactor:
     def first_step_gains(self) -> tuple[FloatArray, FloatArray]:
         """Gains K_s (n_u, n_x), K_u (n_u, n_u) of ν_T* = K_s s_T + K_u u_{T-1} at zero references (as
         :meth:`CondensedMPC.first_step_gains`)."""
-        n_x = self.A.shape[0]
+        n_x = self.A.shape[-1]
         return -self.Kz[0][:, :n_x], -self.Kz[0][:, n_x:]
 
     def first_input(self, s_T: ArrayLike, u_prev: ArrayLike | None = None) -> FloatArray:
         """ν_T* (n_u,) at zero references and no affine term: −Kz_0 (s_T, u_{T-1})."""
-        n_u = self.B.shape[1]
+        n_u = self.B.shape[-1]
         previous = np.zeros(n_u) if u_prev is None else np.asarray(u_prev, dtype=float)
         return -(self.Kz[0] @ np.concatenate([np.asarray(s_T, dtype=float), previous]))
 
@@ -330,26 +330,28 @@ class RiccatiFactor:
         affine: ArrayLike | None = None,
     ) -> tuple[FloatArray, FloatArray]:
         """(U* (H, n_u), predicted states ξ_{T+1..T+H} (H, n_x)) of eq. (21); arguments as in
-        :meth:`CondensedMPC.solve`, ``affine`` (n_x,) the constant term c of ξ_{i+1} = A ξ_i + B ν_i + c."""
-        A, B, C, w = self.A, self.B, self.C, self.weights
-        H, n_u, n_x = self.horizon, B.shape[1], A.shape[0]
+        :meth:`CondensedMPC.solve`, ``affine`` (n_x,) or (H, n_x) the constant term c_i of
+        ξ_{i+1} = A_i ξ_i + B_i ν_i + c_i."""
+        C, w = self.C, self.weights
+        H, n_u, n_x = self.horizon, self.B.shape[-1], self.A.shape[-1]
+        A = np.broadcast_to(self.A, (H, n_x, n_x))
+        B = np.broadcast_to(self.B, (H, n_x, n_u))
         Y_ref = _horizon_sequence(Y_ref, H, C.shape[0], "Y_ref")
         U_ref = _horizon_sequence(U_ref, H, n_u, "U_ref")
-        c = np.zeros(n_x) if affine is None else np.asarray(affine, dtype=float)
+        c = np.broadcast_to(np.zeros(n_x) if affine is None else np.asarray(affine, dtype=float), (H, n_x))
         feedforward = np.zeros((H, n_u))
         if np.any(Y_ref) or np.any(U_ref) or np.any(c):
             CtW1 = C.T @ w.W1
-            c_z = np.concatenate([c, np.zeros(n_u)])
             p = np.concatenate([-C.T @ w.W4 @ Y_ref[H - 1], np.zeros(n_u)])
             for i in range(H - 1, -1, -1):
-                e = p + self.P_next[i] @ c_z  # (n_z,)
-                m_u = B.T @ e[:n_x] + e[n_x:] - w.W2 @ U_ref[i]
+                e = p + self.P_next[i][:, :n_x] @ c[i]  # (n_z,): p + P (c_i, 0)
+                m_u = B[i].T @ e[:n_x] + e[n_x:] - w.W2 @ U_ref[i]
                 feedforward[i] = self.Muu_inv[i] @ m_u
                 if i > 0:
-                    p = np.concatenate([A.T @ e[:n_x] - CtW1 @ Y_ref[i - 1], np.zeros(n_u)])
+                    p = np.concatenate([A[i].T @ e[:n_x] - CtW1 @ Y_ref[i - 1], np.zeros(n_u)])
                     p -= self.Muz[i].T @ feedforward[i]
-        # closed-loop recursion z_{i+1} = (A_z − B_z Kz_i) z_i − B_z k_i + (c, 0), whose w part is ν_i
-        offsets = np.concatenate([c[None, :] - feedforward @ B.T, -feedforward], axis=1)  # (H, n_z)
+        # closed-loop recursion z_{i+1} = (A_z − B_z Kz_i) z_i − B_z k_i + (c_i, 0), whose w part is ν_i
+        offsets = np.concatenate([c - np.einsum("hij,hj->hi", B, feedforward), -feedforward], axis=1)  # (H, n_z)
         Z = np.empty((H, n_x + n_u))
         z = np.concatenate([np.asarray(s_T, dtype=float), np.zeros(n_u) if u_prev is None else u_prev])
         for i in range(H):
@@ -359,7 +361,8 @@ class RiccatiFactor:
 
 def riccati_factor(A: ArrayLike, B: ArrayLike, C: ArrayLike, weights: MPCWeights, H: int) -> RiccatiFactor:
     """Matrix part of the Riccati recursion of eq. (21) (:class:`RiccatiFactor`) for A (n_x, n_x), B (n_x, n_u),
-    C (n_y, n_x) and the horizon H.
+    C (n_y, n_x) and the horizon H; A (H, n_x, n_x) and B (H, n_x, n_u) give a time-varying model
+    ξ_{i+1} = A_i ξ_i + B_i ν_i (+ c_i), e.g. linearised along a predicted trajectory.
 
     Each step is one Cholesky factorisation of the whole stage Hessian M_i, ordered (ν, z), with its (z, z)
     block shifted by δI (δ = 1e-8 max diag M_i): L = chol(M_i + diag(0, δI)) gives the Schur complement as the
@@ -372,17 +375,20 @@ def riccati_factor(A: ArrayLike, B: ArrayLike, C: ArrayLike, weights: MPCWeights
     for W2 ≻ 0 and W1, W3, W4 ⪰ 0).
     """
     A, B, C = (np.asarray(M, dtype=float) for M in (A, B, C))
-    n_x, n_u = B.shape
+    n_x, n_u = B.shape[-2:]
     n_z = n_x + n_u
     if H < 1:
         raise ValueError("the horizon H must be >= 1")
-    if C.shape[0] != weights.n_outputs or n_u != weights.n_inputs or A.shape != (n_x, n_x):
+    if C.shape[0] != weights.n_outputs or n_u != weights.n_inputs or A.shape[-2:] != (n_x, n_x):
         raise ValueError("weights do not match the sizes of B and C")
+    if (A.ndim == 3 and A.shape[0] != H) or (B.ndim == 3 and B.shape[0] != H):
+        raise ValueError(f"time-varying A and B need H = {H} stages")
+    A_steps, B_steps = np.broadcast_to(A, (H, n_x, n_x)), np.broadcast_to(B, (H, n_x, n_u))
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
         raise np.linalg.LinAlgError("the internal model has non-finite entries")
     W3 = weights.W3
-    G = np.zeros((n_z, n_u + n_z))  # [B_z | A_z], columns ordered (ν, ξ, w)
-    G[:n_x, :n_u], G[n_x:, :n_u], G[:n_x, n_u : n_u + n_x] = B, np.eye(n_u), A
+    G = np.zeros((H, n_z, n_u + n_z))  # per step [B_z | A_z], columns ordered (ν, ξ, w)
+    G[:, :n_x, :n_u], G[:, n_x:, :n_u], G[:, :n_x, n_u : n_u + n_x] = B_steps, np.eye(n_u), A_steps
     stage = np.zeros((n_u + n_z, n_u + n_z))
     stage[:n_u, :n_u] = weights.W2 + W3
     stage[:n_u, n_u + n_x :] = stage[n_u + n_x :, :n_u] = -W3
@@ -396,7 +402,7 @@ def riccati_factor(A: ArrayLike, B: ArrayLike, C: ArrayLike, weights: MPCWeights
     P[:n_x, :n_x] = C.T @ weights.W4 @ C
     for i in range(H - 1, -1, -1):
         P_next[i] = P
-        M = G.T @ P @ G + (stage if i == 0 else stage_with_outputs)
+        M = G[i].T @ P @ G[i] + (stage if i == 0 else stage_with_outputs)
         Muu[i], Muz[i] = M[:n_u, :n_u], M[:n_u, n_u:]
         if i == 0:
             break
@@ -413,7 +419,7 @@ def riccati_factor(A: ArrayLike, B: ArrayLike, C: ArrayLike, weights: MPCWeights
         raise np.linalg.LinAlgError("Riccati step 0: stage Hessian not positive definite")
     gains = np.linalg.solve(Muu, np.concatenate([Muz, np.broadcast_to(np.eye(n_u), (H, n_u, n_u))], axis=2))
     Kz = gains[:, :, :n_z]
-    closed_loop = G[:, n_u:] - G[:, :n_u] @ Kz  # (H, n_z, n_z)
+    closed_loop = G[:, :, n_u:] - G[:, :, :n_u] @ Kz  # (H, n_z, n_z)
     return RiccatiFactor(A, B, C, weights, Kz, gains[:, :, n_z:], Muz, P_next, closed_loop)
 
 
