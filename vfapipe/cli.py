@@ -518,7 +518,8 @@ def simulate_cmd(
 
 
 ControllersOpt = Annotated[
-    str, typer.Option("--controllers", help="Comma list of MPCs on the full plant: nonlinear, linear (and open).")
+    str, typer.Option("--controllers", help="Comma list of MPCs on the full plant: nonlinear, linear, rti (trajectory-"
+                 "linearised, beyond the seed) and open.")
 ]
 JobsOpt = Annotated[int, typer.Option("--jobs", help="Parallel closed-loop runs (joblib workers).")]
 DaskOpt = Annotated[
