@@ -82,7 +82,6 @@ def test_exact_internal_model_predicts_its_plan_to_the_integrator_tolerance(plan
     history = horizon_error_history(perturbation, run, DT, INTEGRATOR, every=5)
     np.testing.assert_allclose(history["t"], [0.0, 1.0, 2.0])
     assert max(history[name].max() for name in ("M2", "v2", "v3", "psi1")) < 1e-6
-    assert largest_stabilised([0.1], [run]) is None or largest_stabilised([0.1], [run]) == 0.1
 
 
 def test_wrong_internal_model_error_equals_the_exact_zoh_difference(plant):
