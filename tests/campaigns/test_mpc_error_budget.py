@@ -14,7 +14,6 @@ from tests.control.test_internal_models import N_U, N_X, _random_system
 from vfapipe.campaigns.closed_loop import closed_loop
 from vfapipe.campaigns.mpc_error_budget import (
     horizon_error_history,
-    largest_stabilised,
     plan_prediction_error,
 )
 from vfapipe.config.schema import IntegratorConfig
