@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import block_diag, cho_factor, cho_solve
-from scipy.linalg.lapack import dpotrf
+from scipy.linalg.lapack import dpotrf, dpotrs
 
 if TYPE_CHECKING:
     from vfapipe.control.constraints import InputBounds
@@ -365,7 +365,8 @@ def riccati_factor(A: ArrayLike, B: ArrayLike, C: ArrayLike, weights: MPCWeights
     ξ_{i+1} = A_i ξ_i + B_i ν_i (+ c_i), e.g. linearised along a predicted trajectory.
 
     Each step is one Cholesky factorisation of the whole stage Hessian M_i, ordered (ν, z), with its (z, z)
-    block shifted by δI (δ = 1e-8 max diag M_i): L = chol(M_i + diag(0, δI)) gives the Schur complement as the
+    block shifted by δI (δ = 1e-8 of the largest weight, more if that factorisation fails):
+    L = chol(M_i + diag(0, δI)) gives the Schur complement as the
     product P_i = L_zz L_zzᵀ − δI = M_zz − M_zu M_uu⁻¹ M_uz. This square-root form is backward stable; the
     explicit difference M_zz − M_zu M_uu⁻¹ M_uz cancels catastrophically for an unstable A (tested: it loses
     5 digits at |eig A|^H = 8e3 where this form keeps 12). The shift keeps the factorisation defined when M_zz
@@ -395,29 +396,40 @@ def riccati_factor(A: ArrayLike, B: ArrayLike, C: ArrayLike, weights: MPCWeights
     stage[n_u + n_x :, n_u + n_x :] = W3
     stage_with_outputs = stage.copy()
     stage_with_outputs[n_u : n_u + n_x, n_u : n_u + n_x] = C.T @ weights.W1 @ C
-    z_diagonal = (n_u + n_z + 1) * np.arange(n_u, n_u + n_z)  # flat indices of the (z, z) diagonal of M
-    P_diagonal = (n_z + 1) * np.arange(n_z)
-    Muu, Muz, P_next = np.empty((H, n_u, n_u)), np.empty((H, n_u, n_z)), np.empty((H, n_z, n_z))
+    # fixed shift δ on the (z, z) block, relative to the largest stage / terminal weight; a step whose
+    # factorisation fails with it (value function grown far beyond that scale) retries with δ relative to M_i
+    terminal = C.T @ weights.W4 @ C
+    shift = 1e-8 * max(terminal.diagonal().max(), stage_with_outputs.diagonal().max())
+    shifted_stage = stage_with_outputs.copy()
+    shifted_stage[n_u:, n_u:] += shift * np.eye(n_z)
+    GT = np.ascontiguousarray(G.transpose(0, 2, 1))
+    gains, Muz, P_next = np.empty((H, n_u, n_z + n_u)), np.empty((H, n_u, n_z)), np.empty((H, n_z, n_z))
+    right_hand_side = np.zeros((n_u, n_z + n_u))
+    right_hand_side[:, n_z:] = np.eye(n_u)
     P = np.zeros((n_z, n_z))
-    P[:n_x, :n_x] = C.T @ weights.W4 @ C
+    P[:n_x, :n_x] = terminal
     for i in range(H - 1, -1, -1):
         P_next[i] = P
-        M = G[i].T @ P @ G[i] + (stage if i == 0 else stage_with_outputs)
-        Muu[i], Muz[i] = M[:n_u, :n_u], M[:n_u, n_u:]
+        M = GT[i] @ P @ G[i]
+        M += stage if i == 0 else shifted_stage
+        Muz[i] = right_hand_side[:, :n_z] = M[:n_u, n_u:]
         if i == 0:
-            break
-        shift = 1e-8 * M.diagonal().max()  # the largest |entry| of a positive semidefinite matrix is diagonal
-        M.reshape(-1)[z_diagonal] += shift
-        factor, info = dpotrf(M, lower=1, clean=1)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"Riccati step {i}: stage Hessian not positive definite")
-        L_zz = factor[n_u:, n_u:]
-        P = L_zz @ L_zz.T
-        P.reshape(-1)[P_diagonal] -= shift
-    _, info = dpotrf(Muu[0], lower=1, clean=0)
-    if info != 0:
-        raise np.linalg.LinAlgError("Riccati step 0: stage Hessian not positive definite")
-    gains = np.linalg.solve(Muu, np.concatenate([Muz, np.broadcast_to(np.eye(n_u), (H, n_u, n_u))], axis=2))
+            L_uu, info = dpotrf(M[:n_u, :n_u], lower=1, clean=1)
+            if info != 0:
+                raise np.linalg.LinAlgError("Riccati step 0: stage Hessian not positive definite")
+        else:
+            step_shift = shift
+            factor, info = dpotrf(M, lower=1, clean=1)  # LAPACK directly: numpy's wrapper costs 2x the call
+            if info != 0:
+                step_shift = shift + 1e-8 * M.diagonal().max()  # max |entry| of a semidefinite matrix: diagonal
+                M[n_u:, n_u:] += (step_shift - shift) * np.eye(n_z)
+                factor, info = dpotrf(M, lower=1, clean=1)
+                if info != 0:
+                    raise np.linalg.LinAlgError(f"Riccati step {i}: stage Hessian not positive definite")
+            L_uu, L_zz = factor[:n_u, :n_u], factor[n_u:, n_u:]
+            P = L_zz @ L_zz.T
+            P[np.diag_indices(n_z)] -= step_shift
+        gains[i], _ = dpotrs(L_uu, right_hand_side, lower=1)  # M_uu⁻¹ [M_uz | I] from the Cholesky factor
     Kz = gains[:, :, :n_z]
     closed_loop = G[:, :, n_u:] - G[:, :, :n_u] @ Kz  # (H, n_z, n_z)
     return RiccatiFactor(A, B, C, weights, Kz, gains[:, :, n_z:], Muz, P_next, closed_loop)
