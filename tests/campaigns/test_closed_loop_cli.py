@@ -22,6 +22,7 @@ from vfapipe.campaigns.mpc_campaigns import (
     ClosedLoopPoint,
     boundary_bracketed,
     grid_cell_areas,
+    input_bounds,
     largest_stable_v2,
     max_stable_amplitude,
     split_point_tokens,
@@ -179,6 +180,8 @@ def test_report_writes_the_closed_loop_figures(out_dir, disturbance, stability):
         (["--set", "control.rom_size=20"], "control.rom_size"),  # not among reduction.roms (15, 50)
         (["--set", "control.duration_s=0.4"], "control.duration_s"),  # fewer than 3 control intervals
         (["--set", "control.weights=optimal"], "control.weights"),
+        (["--set", "control.rate_bounds={delta_q: 1.0}"], "control.rate_bounds"),  # unknown channel
+        (["--set", "control.input_bounds={delta_s: {lower: 0.1, upper: 0.2}}"], "control.input_bounds.delta_s.lower"),
         (["--controllers", "pid"], "--controllers"),
     ],
 )
@@ -213,7 +216,18 @@ def test_stable_area_fraction_weights_and_bracketing():
     stable = np.array([[True, True, False], [True, False, False]])
     assert boundary_bracketed(stable)
     assert not boundary_bracketed(np.ones((2, 3), dtype=bool)) and not boundary_bracketed(~stable & False)
-    assert not boundary_bracketed(np.array([[True, True, True], [True, False, False]]))  # last column stable
+    assert not boundary_bracketed(np.array([[True, True, True], [True, False, True]]))  # largest v2 all stable
+
+
+def test_input_bounds_from_the_config_scale_rates_by_the_control_interval():
+    cfg = load_config(CONFIG, ["control.rate_bounds={delta_s: 0.5, F_s: 10.0}",
+                               "control.input_bounds={delta_d: {lower: -0.3, upper: 0.1}}"])
+    names = ["delta_s", "delta_d", "F_s", "F_d", "delta_a", "F_a"]
+    bounds = input_bounds(cfg.control, names)
+    np.testing.assert_allclose(bounds.rate_upper[[0, 2]], [0.5 * 0.2, 10.0 * 0.2], rtol=1e-15)  # per Δt = 0.2 s
+    np.testing.assert_allclose(bounds.rate_lower[[0, 2]], [-0.1, -2.0], rtol=1e-15)
+    assert (bounds.lower[1], bounds.upper[1]) == (-0.3, 0.1) and np.all(np.isinf(bounds.lower[[0, 2, 3, 4, 5]]))
+    assert input_bounds(load_config(CONFIG).control, names) is None  # off by default (the seed has none)
 
 
 def test_largest_stable_v2_per_M2_row():
