@@ -63,8 +63,8 @@ def main() -> None:
         f"{' --quick' if args.quick else ''})",
         "",
         f"Full nonlinear plant, re-linearising MPC, paper weights, v2(0) = v2_per_q11_m_s q11(0), {duration:g}-s runs;"
-        f" horizon prediction error = max over the 15-step plan of |predicted - plant| / max |plant| (plant driven"
-        f" open loop by the plan), evaluated every {every} control step(s): median / max over the run / last value.",
+        f" horizon prediction error = max over the 15-step plan of |predicted - plant| / (peak |y| of the run) (plant"
+        f" driven open loop by the plan), evaluated every {every} control step(s): median / max over the run / last value.",
         "",
         "| internal model | q11(0) | status | stable | " + " | ".join(f"{name} error med / max / last" for name in OUTPUTS)
         + " | wall [s] |",

@@ -100,15 +100,17 @@ def horizon_error_history(
     every: int = 1,
     outputs: Sequence[str] = ("M2", "v2", "v3", "psi1"),
 ) -> dict[str, FloatArray]:
-    """{"t": (K,) times, output: (K,) max_j |ŷ_j − y_j| / max_j |y_j|} at control steps 0, every, 2 every, …
-    (the horizon prediction error of the issue, relative to the plant's peak over the horizon)."""
+    """{"t": (K,) times, output: (K,) max_j |ŷ_j − y_j| / max_t |y(t)|} at control steps 0, every, 2 every, …:
+    the horizon prediction error of the issue relative to the output's peak over the whole closed-loop run (at
+    t = 0 about the horizon's peak; later it does not blow up as the response decays to trim)."""
     steps = np.arange(0, result.t.size, every)
     columns = [OUTPUT_NAMES.index(name) for name in outputs]
+    peaks = np.nanmax(np.abs(result.outputs[:, columns]), axis=0)
     history = {"t": result.t[steps]} | {name: np.empty(steps.size) for name in outputs}
     for i, k in enumerate(steps):
-        error, plant = plan_prediction_error(perturbation, result, int(k), dt, integrator)
+        error, _ = plan_prediction_error(perturbation, result, int(k), dt, integrator)
         with np.errstate(invalid="ignore", divide="ignore"):
-            relative = np.nanmax(np.abs(error[:, columns]), axis=0) / np.nanmax(np.abs(plant[:, columns]), axis=0)
+            relative = np.nanmax(np.abs(error[:, columns]), axis=0) / peaks
         for name, value in zip(outputs, relative, strict=True):
             history[name][i] = value
     return history
