@@ -273,7 +273,7 @@ def closed_loop(
         wall_time_s=time.perf_counter() - started,
         bounds_active=None if bounds is None else np.array(saturated, dtype=bool),
         predicted_outputs=None if mpc is None else np.array(predictions).reshape(-1, H, S_C.shape[0]),
-        plant_states=np.array(plant_states).reshape(len(plant_states), -1),
+        plant_states=np.array(plant_states).reshape(len(plant_states), np.size(state)),
         plans=None if mpc is None else np.array(plans).reshape(-1, H, n_inputs),
     )
 
