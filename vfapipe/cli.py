@@ -556,7 +556,8 @@ def simulate_cmd(
 
 
 ControllersOpt = Annotated[
-    str, typer.Option("--controllers", help="Comma list of MPCs on the full plant: nonlinear, linear (and open).")
+    str, typer.Option("--controllers", help="Comma list of MPCs on the full plant: nonlinear, linear, rti (trajectory-"
+                 "linearised, beyond the seed) and open.")
 ]
 JobsOpt = Annotated[int, typer.Option("--jobs", help="Parallel closed-loop runs (joblib workers).")]
 DaskOpt = Annotated[
@@ -619,6 +620,8 @@ def disturbance_cmd(
         "q11_amplitudes": art["q11_amplitudes"].tolist(),
         "controllers": art.attrs["controllers"],
         "runs": summary,
+        "max_stable_q11": art.attrs["max_stable_q11"],
+        "input_ranges_at_q11_1": art.attrs["input_ranges_at_q11_1"],
         "artefact": str(art.path),
         "recomputed": result.recomputed,
         "runs_computed": computed,
@@ -672,6 +675,10 @@ def sweep_stability_cmd(
         "largest_stable_v2_m_s": art.attrs["largest_stable_v2_m_s"],
         "peak_flap_deg": art.attrs["peak_flap_deg"],
         "peak_thrust_N": art.attrs["peak_thrust_N"],
+        "stable_area_fraction": art.attrs["stable_area_fraction"],
+        "area_ratio_nonlinear_to_linear": art.attrs["area_ratio_nonlinear_to_linear"],
+        "unbracketed": art.attrs["unbracketed"],
+        "bounds_reached": art.attrs["bounds_reached"],
         "artefact": str(art.path),
         "recomputed": result.recomputed,
         "runs_computed": computed,

@@ -19,10 +19,15 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import block_diag, cho_factor, cho_solve
+from scipy.linalg.lapack import dpotrf, dpotrs
+
+if TYPE_CHECKING:
+    from vfapipe.control.constraints import InputBounds
 
 FloatArray = NDArray[np.float64]
 DiscreteModel = tuple[FloatArray, FloatArray]
@@ -271,37 +276,227 @@ def condensed_qp(A: ArrayLike, B: ArrayLike, C: ArrayLike, weights: MPCWeights, 
     )
 
 
+@dataclass(frozen=True, eq=False)
+class RiccatiFactor:
+    """Backward Riccati recursion of eq. (21) on the state z_i = (ξ_i, ν_{i-1}) (n_z = n_x + n_u) augmented with
+    the previous input, which turns the rate term of (21a) with (21d) into a stage cost (THEORY §9.2).
+
+    Augmented dynamics z_{i+1} = A_z z_i + B_z ν_i + (c, 0) with A_z = [[A, 0], [0, 0]], B_z = [[B], [I]] (c the
+    optional affine term of a Jacobian model); stage cost of (21a) at step i = 0..H-1 (step T+i):
+    ||C ξ_i − y_ref(i)||²_{W1} (i ≥ 1; the i = 0 term is constant) + ||ν_i − u_ref(i)||²_{W2} + ||ν_i − ν_{i-1}||²_{W3};
+    terminal cost ||C ξ_H − y_ref(H)||²_{W4}. The value function is V_i(z) = zᵀP_i z + 2p_iᵀz + const and the
+    stage Hessian of (ν, z) is M_i = G_zᵀ P_{i+1} G_z + S with G_z = [B_z | A_z]: the recursion multiplies
+    (n_z, n_z) matrices only and never forms powers of A, so it is sound for an unstable A where the condensed
+    Hessian (powers A^k, k ≤ H) loses positive definiteness in floating point.
+
+    Stored per step i (leading axis H): ``Kz`` (n_u, n_z) = M_uu⁻¹ M_uz, ``Muu_inv`` (n_u, n_u), ``Muz``
+    (n_u, n_z), the next value matrix ``P_next`` (n_z, n_z) = P_{i+1} and ``closed_loop`` (n_z, n_z) =
+    A_z − B_z Kz_i. The optimal input is
+    ν_i = −(Kz_i z_i + Muu_inv_i m_u,i), m_u,i from the linear (reference / affine) recursion of :meth:`solve`.
+    """
+
+    A: FloatArray
+    B: FloatArray
+    C: FloatArray
+    weights: MPCWeights
+    Kz: FloatArray
+    Muu_inv: FloatArray
+    Muz: FloatArray
+    P_next: FloatArray
+    closed_loop: FloatArray
+
+    @property
+    def horizon(self) -> int:
+        return self.Kz.shape[0]
+
+    def first_step_gains(self) -> tuple[FloatArray, FloatArray]:
+        """Gains K_s (n_u, n_x), K_u (n_u, n_u) of ν_T* = K_s s_T + K_u u_{T-1} at zero references (as
+        :meth:`CondensedMPC.first_step_gains`)."""
+        n_x = self.A.shape[-1]
+        return -self.Kz[0][:, :n_x], -self.Kz[0][:, n_x:]
+
+    def first_input(self, s_T: ArrayLike, u_prev: ArrayLike | None = None) -> FloatArray:
+        """ν_T* (n_u,) at zero references and no affine term: −Kz_0 (s_T, u_{T-1})."""
+        n_u = self.B.shape[-1]
+        previous = np.zeros(n_u) if u_prev is None else np.asarray(u_prev, dtype=float)
+        return -(self.Kz[0] @ np.concatenate([np.asarray(s_T, dtype=float), previous]))
+
+    def solve(
+        self,
+        s_T: ArrayLike,
+        Y_ref: ArrayLike | None = None,
+        U_ref: ArrayLike | None = None,
+        u_prev: ArrayLike | None = None,
+        affine: ArrayLike | None = None,
+    ) -> tuple[FloatArray, FloatArray]:
+        """(U* (H, n_u), predicted states ξ_{T+1..T+H} (H, n_x)) of eq. (21); arguments as in
+        :meth:`CondensedMPC.solve`, ``affine`` (n_x,) or (H, n_x) the constant term c_i of
+        ξ_{i+1} = A_i ξ_i + B_i ν_i + c_i."""
+        C, w = self.C, self.weights
+        H, n_u, n_x = self.horizon, self.B.shape[-1], self.A.shape[-1]
+        A = np.broadcast_to(self.A, (H, n_x, n_x))
+        B = np.broadcast_to(self.B, (H, n_x, n_u))
+        Y_ref = _horizon_sequence(Y_ref, H, C.shape[0], "Y_ref")
+        U_ref = _horizon_sequence(U_ref, H, n_u, "U_ref")
+        c = np.broadcast_to(np.zeros(n_x) if affine is None else np.asarray(affine, dtype=float), (H, n_x))
+        feedforward = np.zeros((H, n_u))
+        if np.any(Y_ref) or np.any(U_ref) or np.any(c):
+            CtW1 = C.T @ w.W1
+            p = np.concatenate([-C.T @ w.W4 @ Y_ref[H - 1], np.zeros(n_u)])
+            for i in range(H - 1, -1, -1):
+                e = p + self.P_next[i][:, :n_x] @ c[i]  # (n_z,): p + P (c_i, 0)
+                m_u = B[i].T @ e[:n_x] + e[n_x:] - w.W2 @ U_ref[i]
+                feedforward[i] = self.Muu_inv[i] @ m_u
+                if i > 0:
+                    p = np.concatenate([A[i].T @ e[:n_x] - CtW1 @ Y_ref[i - 1], np.zeros(n_u)])
+                    p -= self.Muz[i].T @ feedforward[i]
+        # closed-loop recursion z_{i+1} = (A_z − B_z Kz_i) z_i − B_z k_i + (c_i, 0), whose w part is ν_i
+        offsets = np.concatenate([c - np.einsum("hij,hj->hi", B, feedforward), -feedforward], axis=1)  # (H, n_z)
+        Z = np.empty((H, n_x + n_u))
+        z = np.concatenate([np.asarray(s_T, dtype=float), np.zeros(n_u) if u_prev is None else u_prev])
+        for i in range(H):
+            z = Z[i] = self.closed_loop[i] @ z + offsets[i]
+        return Z[:, n_x:], Z[:, :n_x]
+
+
+def riccati_factor(A: ArrayLike, B: ArrayLike, C: ArrayLike, weights: MPCWeights, H: int) -> RiccatiFactor:
+    """Matrix part of the Riccati recursion of eq. (21) (:class:`RiccatiFactor`) for A (n_x, n_x), B (n_x, n_u),
+    C (n_y, n_x) and the horizon H; A (H, n_x, n_x) and B (H, n_x, n_u) give a time-varying model
+    ξ_{i+1} = A_i ξ_i + B_i ν_i (+ c_i), e.g. linearised along a predicted trajectory.
+
+    Each step is one Cholesky factorisation of the whole stage Hessian M_i, ordered (ν, z), with its (z, z)
+    block shifted by δI (δ = 1e-8 of the largest weight, more if that factorisation fails):
+    L = chol(M_i + diag(0, δI)) gives the Schur complement as the
+    product P_i = L_zz L_zzᵀ − δI = M_zz − M_zu M_uu⁻¹ M_uz. This square-root form is backward stable; the
+    explicit difference M_zz − M_zu M_uu⁻¹ M_uz cancels catastrophically for an unstable A (tested: it loses
+    5 digits at |eig A|^H = 8e3 where this form keeps 12). The shift keeps the factorisation defined when M_zz
+    is only semidefinite (C of rank < n_x) and is removed exactly. LAPACK ``dpotrf`` is called directly (numpy's
+    wrapper costs twice the factorisation). Raises ``numpy.linalg.LinAlgError`` if the model has non-finite
+    entries or a stage Hessian is not positive definite in floating point (not possible in exact arithmetic
+    for W2 ≻ 0 and W1, W3, W4 ⪰ 0).
+    """
+    A, B, C = (np.asarray(M, dtype=float) for M in (A, B, C))
+    n_x, n_u = B.shape[-2:]
+    n_z = n_x + n_u
+    if H < 1:
+        raise ValueError("the horizon H must be >= 1")
+    if C.shape[0] != weights.n_outputs or n_u != weights.n_inputs or A.shape[-2:] != (n_x, n_x):
+        raise ValueError("weights do not match the sizes of B and C")
+    if (A.ndim == 3 and A.shape[0] != H) or (B.ndim == 3 and B.shape[0] != H):
+        raise ValueError(f"time-varying A and B need H = {H} stages")
+    A_steps, B_steps = np.broadcast_to(A, (H, n_x, n_x)), np.broadcast_to(B, (H, n_x, n_u))
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+        raise np.linalg.LinAlgError("the internal model has non-finite entries")
+    W3 = weights.W3
+    G = np.zeros((H, n_z, n_u + n_z))  # per step [B_z | A_z], columns ordered (ν, ξ, w)
+    G[:, :n_x, :n_u], G[:, n_x:, :n_u], G[:, :n_x, n_u : n_u + n_x] = B_steps, np.eye(n_u), A_steps
+    stage = np.zeros((n_u + n_z, n_u + n_z))
+    stage[:n_u, :n_u] = weights.W2 + W3
+    stage[:n_u, n_u + n_x :] = stage[n_u + n_x :, :n_u] = -W3
+    stage[n_u + n_x :, n_u + n_x :] = W3
+    stage_with_outputs = stage.copy()
+    stage_with_outputs[n_u : n_u + n_x, n_u : n_u + n_x] = C.T @ weights.W1 @ C
+    # fixed shift δ on the (z, z) block, relative to the largest stage / terminal weight; a step whose
+    # factorisation fails with it (value function grown far beyond that scale) retries with δ relative to M_i
+    terminal = C.T @ weights.W4 @ C
+    shift = 1e-8 * max(terminal.diagonal().max(), stage_with_outputs.diagonal().max())
+    shifted_stage = stage_with_outputs.copy()
+    shifted_stage[n_u:, n_u:] += shift * np.eye(n_z)
+    GT = np.ascontiguousarray(G.transpose(0, 2, 1))
+    gains, Muz, P_next = np.empty((H, n_u, n_z + n_u)), np.empty((H, n_u, n_z)), np.empty((H, n_z, n_z))
+    right_hand_side = np.zeros((n_u, n_z + n_u))
+    right_hand_side[:, n_z:] = np.eye(n_u)
+    P = np.zeros((n_z, n_z))
+    P[:n_x, :n_x] = terminal
+    for i in range(H - 1, -1, -1):
+        P_next[i] = P
+        M = GT[i] @ P @ G[i]
+        M += stage if i == 0 else shifted_stage
+        Muz[i] = right_hand_side[:, :n_z] = M[:n_u, n_u:]
+        if i == 0:
+            L_uu, info = dpotrf(M[:n_u, :n_u], lower=1, clean=1)
+            if info != 0:
+                raise np.linalg.LinAlgError("Riccati step 0: stage Hessian not positive definite")
+        else:
+            step_shift = shift
+            factor, info = dpotrf(M, lower=1, clean=1)  # LAPACK directly: numpy's wrapper costs 2x the call
+            if info != 0:
+                step_shift = shift + 1e-8 * M.diagonal().max()  # max |entry| of a semidefinite matrix: diagonal
+                M[n_u:, n_u:] += (step_shift - shift) * np.eye(n_z)
+                factor, info = dpotrf(M, lower=1, clean=1)
+                if info != 0:
+                    raise np.linalg.LinAlgError(f"Riccati step {i}: stage Hessian not positive definite")
+            L_uu, L_zz = factor[:n_u, :n_u], factor[n_u:, n_u:]
+            P = L_zz @ L_zz.T
+            P[np.diag_indices(n_z)] -= step_shift
+        gains[i], _ = dpotrs(L_uu, right_hand_side, lower=1)  # M_uu⁻¹ [M_uz | I] from the Cholesky factor
+    Kz = gains[:, :, :n_z]
+    closed_loop = G[:, :, n_u:] - G[:, :, :n_u] @ Kz  # (H, n_z, n_z)
+    return RiccatiFactor(A, B, C, weights, Kz, gains[:, :, n_z:], Muz, P_next, closed_loop)
+
+
+Solver = Literal["riccati", "condensed"]
+InternalModel = tuple[FloatArray, FloatArray] | tuple[FloatArray, FloatArray, FloatArray]
+
+
 class RelinearisingMPC:
     """Receding-horizon controller u_T = ν_T* of eq. (21) (THEORY §9.3).
 
     ``model_at(s) -> (A_bar, B_bar)`` returns the discrete model of eq. (20) linearised at the reduced state s
-    (n_x,). With ``update=True`` (nonlinear, model-updating MPC) the QP is rebuilt from ``model_at(s_T)`` at
-    every step; with ``update=False`` (linear MPC) it is built once from ``model_at(0)`` (trim) at
-    construction and reused. The previous applied input u_{T-1} of (21d) starts at zero (trim) and is updated
-    by :meth:`step`.
+    (n_x,), or ``(A_bar, B_bar, c)`` with an affine term c (n_x,) (Jacobian form ξ_{i+1} = A ξ_i + B ν_i + c).
+    With ``update=True`` (nonlinear, model-updating MPC) the QP is rebuilt from ``model_at(s_T)`` at every step;
+    with ``update=False`` (linear MPC) it is built once from ``model_at(0)`` (trim) at construction and reused.
+    The previous applied input u_{T-1} of (21d) starts at zero (trim) and is updated by :meth:`step`.
+
+    ``solver``: "riccati" (default) solves eq. (21) by the Riccati recursion of :func:`riccati_factor`, sound for
+    unstable re-linearised models; "condensed" is the dense condensed form of :func:`condensed_qp` (THEORY §9.2,
+    the seed's formulation; ill-conditioned with powers of an unstable A, kept for comparison). After a step,
+    ``last_plan`` (H, n_u) is the optimal input sequence and ``last_prediction`` (H, n_x) the internal model's
+    predicted states ξ_{T+1..T+H} under it (Riccati solver only; None with "condensed").
+
+    ``bounds`` (:class:`~vfapipe.control.constraints.InputBounds`, Riccati solver only) adds input saturation and
+    rate limits (:func:`~vfapipe.control.constraints.constrained_plan`); ``bounds_active`` then tells whether
+    the last step's plan was changed by them.
     """
 
     def __init__(
         self,
-        model_at: Callable[[FloatArray], DiscreteModel],
+        model_at: Callable[[FloatArray], InternalModel],
         C: ArrayLike,
         weights: MPCWeights,
         H: int,
         update: bool,
+        solver: Solver = "riccati",
+        bounds: InputBounds | None = None,
     ) -> None:
+        if solver not in ("riccati", "condensed"):
+            raise ValueError(f"solver must be 'riccati' or 'condensed', got {solver!r}")
+        if bounds is not None and solver != "riccati":
+            raise ValueError("input bounds need solver='riccati' (the constrained QP starts from its plan)")
+        self.bounds = bounds
+        self.bounds_active = False
         self.model_at = model_at
         self.C = np.asarray(C, dtype=float)
         self.weights = weights
         self.horizon = H
         self.update = update
+        self.solver = solver
         self.n_states = self.C.shape[1]
         self.u_prev = np.zeros(weights.n_inputs)
-        self.qp: CondensedMPC | None = None if update else self._build(np.zeros(self.n_states))
+        self.affine: FloatArray | None = None
+        self.qp: CondensedMPC | RiccatiFactor | None = None if update else self._build(np.zeros(self.n_states))
         self.last_plan: FloatArray | None = None
+        self.last_prediction: FloatArray | None = None
 
-    def _build(self, s: FloatArray) -> CondensedMPC:
-        A_bar, B_bar = self.model_at(s)
-        return condensed_qp(A_bar, B_bar, self.C, self.weights, self.horizon)
+    def _build(self, s: FloatArray) -> CondensedMPC | RiccatiFactor:
+        model = self.model_at(s)
+        A_bar, B_bar = model[0], model[1]
+        self.affine = None if len(model) == 2 else np.asarray(model[2], dtype=float)  # type: ignore[misc]
+        if self.solver == "condensed":
+            if self.affine is not None:
+                raise ValueError("the condensed solver has no affine term: use solver='riccati'")
+            return condensed_qp(A_bar, B_bar, self.C, self.weights, self.horizon)
+        return riccati_factor(A_bar, B_bar, self.C, self.weights, self.horizon)
 
     def step(
         self, s_T: ArrayLike, Y_ref: ArrayLike | None = None, U_ref: ArrayLike | None = None
@@ -310,7 +505,16 @@ class RelinearisingMPC:
         s_T = np.asarray(s_T, dtype=float)
         if self.update or self.qp is None:
             self.qp = self._build(s_T)
-        self.last_plan = self.qp.solve(s_T, Y_ref, U_ref, self.u_prev)
+        if self.bounds is not None:
+            from vfapipe.control.constraints import constrained_plan
+
+            self.last_plan, self.last_prediction, self.bounds_active = constrained_plan(
+                self.qp, self.bounds, s_T, Y_ref, U_ref, self.u_prev, self.affine  # type: ignore[arg-type]
+            )
+        elif isinstance(self.qp, RiccatiFactor):
+            self.last_plan, self.last_prediction = self.qp.solve(s_T, Y_ref, U_ref, self.u_prev, self.affine)
+        else:
+            self.last_plan = self.qp.solve(s_T, Y_ref, U_ref, self.u_prev)
         self.u_prev = self.last_plan[0].copy()
         return self.u_prev.copy()
 
@@ -318,3 +522,4 @@ class RelinearisingMPC:
         """Forget the previous input (u_{T-1} = 0, trim) and the last plan; a linear MPC keeps its QP."""
         self.u_prev = np.zeros(self.weights.n_inputs)
         self.last_plan = None
+        self.last_prediction = None
