@@ -309,7 +309,8 @@ def stage_simulation(
     provenance = Provenance.make(
         "simulate",
         {"simulation": config_section_dict(cfg, "simulation"), "model": model_name, "size": size if uses_rom else None,
-         "channel": channel, "amplitude": amplitude},
+         "channel": channel, "amplitude": amplitude,
+         "integrator": config_section_dict(cfg, "integrator") if model_name == "full" else None},
         {"rom.h5": art.path},
     )
 
@@ -317,7 +318,7 @@ def stage_simulation(
         t_eval = np.arange(0.0, sim.duration_s + 0.5 * sim.output_dt_s, sim.output_dt_s)
         u = input_history(names.index(channel), amplitude, len(names), sim.pulse_start_s, sim.pulse_duration_s)
         response = simulate(model_name, perturbation, (art["S_A"], art["S_B"], art["S_C"]), rom, u, t_eval,
-                            control_coupling=cfg.reduction.control_coupling)
+                            control_coupling=cfg.reduction.control_coupling, integrator=cfg.integrator)
         datasets = {
             "t": Dataset(response.t, "s", "(T,) output times"),
             "outputs": Dataset(response.outputs, "Table 3 units", "(T, 10) outputs relative to trim (Table 3)"),
@@ -357,7 +358,8 @@ def _closed_loop_campaign(
     _, _, perturbation, rom_result = stage_reduce(cfg, out_dir, force=False, log=log)
     provenance = Provenance.make(
         stage,
-        {"control": config_section_dict(cfg, "control"), "controllers": controllers},
+        {"control": config_section_dict(cfg, "control"), "controllers": controllers,
+         "integrator": config_section_dict(cfg, "integrator")},
         {"rom.h5": rom_result.artefact.path},
     )
     computed = [0]
@@ -367,7 +369,7 @@ def _closed_loop_campaign(
         records, computed[0] = run_points(
             config_path, overrides, out_dir, points, out_dir / "sweeps" / stage, n_jobs, backend, force, log
         )
-        case = case_from_artefact(perturbation, rom_result.artefact, cfg.control)
+        case = case_from_artefact(perturbation, rom_result.artefact, cfg.control, cfg.integrator)
         return assemble_artefact(case, controllers, records)
 
     artefact, recomputed = run_stage(stage, out_dir / "closed_loop" / filename, provenance, compute, force, log)

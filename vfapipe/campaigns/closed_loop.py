@@ -21,6 +21,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from vfapipe.campaigns.open_loop import plant_linearisation
 from vfapipe.config.schema import IntegratorConfig
 from vfapipe.control.mpc import MPCWeights, RelinearisingMPC
 from vfapipe.rom.discrete import relinearised_discrete_model
@@ -39,7 +40,8 @@ ANTISYMMETRIC_OUTPUTS = tuple(OUTPUT_NAMES.index(name) for name in ("M1", "v1", 
 VELOCITY_PER_Q11 = 0.6
 """Forward-velocity change per unit q11(0) [m/s]: seed Section IV.C.2, q11(0) = 2.0 <-> 1.2 m/s ([U15])."""
 
-PLANT_INTEGRATOR = IntegratorConfig(method="DOP853", rtol=1e-7, atol=1e-9)
+PLANT_INTEGRATOR = IntegratorConfig()
+"""Plant integrator when none is given: the configuration default (the `integrator` section of a config)."""
 
 
 # ---------------------------------------------------------------------------------------------- initial states
@@ -178,6 +180,7 @@ def closed_loop(
     S_C = perturbation.outputs_matrix()
     speed_limit = abs(perturbation.trim_speed)
     system = perturbation.system
+    linearisation = plant_linearisation(system, perturbation.trim)  # J and its step matrices: once per run
     n_steps = int(round(duration / dt))
     n_inputs = perturbation.n_inputs
     started = time.perf_counter()
@@ -204,20 +207,19 @@ def closed_loop(
         if k == n_steps:
             break
         flaps, thrust = perturbation.inputs_to_full(u)
-        # adaptive methods keep every step (t_eval=None): a run stopped before Δt by the divergence event or a
-        # step-size failure then still returns its samples (with t_eval=[Δt] scipy returns none and y = [])
         history = integrate_with(
             settings,
             lambda _t, x, flaps=flaps, thrust=thrust: system.rhs(x, flaps, thrust),
             state,
             dt,
-            np.array([dt]) if settings.method == "rk4" else None,  # type: ignore[arg-type]
+            np.array([dt]),
+            jacobian=linearisation,
         )
         n_rhs += history.n_rhs
-        if not history.success or history.y.shape[0] == 0:
+        if not history.success:
             status = "diverged"
             break
-        state = history.y[-1]
+        state = history.y_end
     return ClosedLoopResult(
         t=np.array(times),
         outputs=np.array(outputs).reshape(-1, S_C.shape[0]),

@@ -61,11 +61,6 @@ def mpc_weights(control: ControlConfig) -> MPCWeights:
     return MPCWeights(W1=np.diag(w.W1), W2=np.diag(w.W2), W3=np.diag(w.W3), W4=np.diag(w.W4))
 
 
-def plant_integrator(control: ControlConfig) -> IntegratorConfig:
-    """DOP853 with the configured tolerances for the full-order plant."""
-    return IntegratorConfig(method="DOP853", rtol=control.plant_rtol, atol=control.plant_atol)
-
-
 def check_control(cfg: ModelConfig, amplitudes: str) -> None:
     """Cross-field checks of the `control` section for a campaign over ``amplitudes`` (a ControlConfig list
     field name); raises ConfigError naming the field."""
@@ -163,6 +158,7 @@ class ClosedLoopCase:
     S_B: FloatArray
     S_C: FloatArray
     control: ControlConfig
+    integrator: IntegratorConfig = IntegratorConfig()  # the plant integrator: the config's `integrator` section
 
     def run(self, point: ClosedLoopPoint) -> ClosedLoopResult:
         """Full nonlinear plant under the point's controller (:func:`closed_loop`)."""
@@ -170,7 +166,7 @@ class ClosedLoopCase:
         q0 = point.initial_state(self.perturbation, self.S_A)
         return closed_loop(
             self.perturbation, self.rom, q0, point.controller,  # type: ignore[arg-type]
-            duration=c.duration_s, dt=c.dt_s, H=c.horizon_steps, weights=mpc_weights(c), integrator=plant_integrator(c),
+            duration=c.duration_s, dt=c.dt_s, H=c.horizon_steps, weights=mpc_weights(c), integrator=self.integrator,
         )
 
     def run_linear_system(self, point: ClosedLoopPoint) -> ClosedLoopResult:
@@ -204,11 +200,14 @@ def _case_in_worker(config_path: str, overrides: tuple[str, ...], out_dir: str, 
 
     cfg = load_config(config_path, list(overrides))
     _, _, perturbation, result = stage_reduce(cfg, Path(out_dir), log=lambda message: None)
-    return case_from_artefact(perturbation, result.artefact, cfg.control)
+    return case_from_artefact(perturbation, result.artefact, cfg.control, cfg.integrator)
 
 
-def case_from_artefact(perturbation: PerturbationModel, rom_artefact, control: ControlConfig) -> ClosedLoopCase:
-    """ClosedLoopCase from the perturbation model and the ``rom.h5`` artefact (full linear model and ROMs)."""
+def case_from_artefact(
+    perturbation: PerturbationModel, rom_artefact, control: ControlConfig, integrator: IntegratorConfig | None = None
+) -> ClosedLoopCase:
+    """ClosedLoopCase from the perturbation model and the ``rom.h5`` artefact (full linear model and ROMs) with the
+    plant ``integrator`` (default: the `integrator` section's defaults)."""
     from vfapipe.pipeline import rom_from_artefact
 
     return ClosedLoopCase(
@@ -218,6 +217,7 @@ def case_from_artefact(perturbation: PerturbationModel, rom_artefact, control: C
         S_B=rom_artefact["S_B"],
         S_C=rom_artefact["S_C"],
         control=control,
+        integrator=integrator or IntegratorConfig(),
     )
 
 

@@ -8,6 +8,7 @@ import numpy as np
 
 from vfapipe.aero.model import AeroelasticSystem
 from vfapipe.config.schema import IntegratorConfig
+from vfapipe.structure.exponential import Linearisation, finite_difference_rhs_jacobian
 from vfapipe.structure.solvers import TimeHistory, integrate_with
 from vfapipe.trim.state import TrimState
 
@@ -25,6 +26,20 @@ def smooth_pulse(amplitude: float, start: float = 1.0, duration: float = 4.0) ->
     return value
 
 
+def plant_jacobian(system: AeroelasticSystem, flaps: np.ndarray, thrust: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+    """y (n,) -> ∂f/∂y (n, n) of the full-order model at fixed inputs: the linear part of the "exponential" plant
+    integrator. The system's analytic Jacobian when it has one, else forward differences (n RHS calls)."""
+    if hasattr(system, "jacobian"):  # analytic Jacobian (issue 10): AeroelasticSystem.jacobian(y, flaps, thrust)
+        return lambda y: system.jacobian(y, flaps, thrust)
+    return lambda y: finite_difference_rhs_jacobian(lambda _t, x: system.rhs(x, flaps, thrust), y)
+
+
+def plant_linearisation(system: AeroelasticSystem, trim: TrimState) -> Linearisation:
+    """Reusable linear part for the plant integrator, evaluated lazily at the first integrated state with the
+    trim inputs (:class:`~vfapipe.structure.exponential.Linearisation`)."""
+    return Linearisation(plant_jacobian(system, trim.flaps, trim.thrust))
+
+
 def simulate_full(
     system: AeroelasticSystem,
     trim: TrimState,
@@ -37,10 +52,11 @@ def simulate_full(
     integrator: IntegratorConfig | None = None,
 ) -> TimeHistory:
     """Integrate the full nonlinear model with flaps = trim + G_delta u(t), thrust = trim + G_thrust u(t)."""
-    settings = integrator or IntegratorConfig(method="DOP853", rtol=1e-7, atol=1e-9)
+    settings = integrator or IntegratorConfig()
 
     def rhs(t: float, y: np.ndarray) -> np.ndarray:
         u = inputs(t)
         return system.rhs(y, trim.flaps + g_delta @ u, trim.thrust + g_thrust @ u)
 
-    return integrate_with(settings, rhs, trim.state.copy() if y0 is None else y0, t_end, t_eval)
+    return integrate_with(settings, rhs, trim.state.copy() if y0 is None else y0, t_end, t_eval,
+                          jacobian=plant_linearisation(system, trim))

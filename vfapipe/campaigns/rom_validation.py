@@ -21,6 +21,7 @@ import scipy.integrate
 
 from vfapipe.aero.model import AeroelasticSystem
 from vfapipe.campaigns.open_loop import simulate_full, smooth_pulse
+from vfapipe.config.schema import IntegratorConfig
 from vfapipe.rom.quadratic import QuadraticROM, full_quadratic_rhs
 from vfapipe.trim.perturbation import PerturbationModel
 
@@ -68,14 +69,17 @@ def simulate(
     u: Callable[[float], np.ndarray],
     t_eval: np.ndarray,
     control_coupling: bool = False,
+    integrator: IntegratorConfig | None = None,
 ) -> Response:
-    """Response of one model (see the module docstring); ``control_coupling`` for "full-quadratic"."""
+    """Response of one model (see the module docstring); ``control_coupling`` for "full-quadratic";
+    ``integrator`` the plant integrator of "full" (default: the `integrator` section's defaults)."""
     S_A, S_B, S_C = linear
     inputs = np.array([u(t) for t in t_eval])
     if model == "full":
         system: AeroelasticSystem = perturbation.system
         history = simulate_full(
-            system, perturbation.trim, perturbation.G_delta, perturbation.G_thrust, u, float(t_eval[-1]), t_eval
+            system, perturbation.trim, perturbation.G_delta, perturbation.G_thrust, u, float(t_eval[-1]), t_eval,
+            integrator=integrator,
         )
         states = np.array([perturbation.from_full(y) for y in history.y])
         if states.shape[0] < t_eval.size:

@@ -365,11 +365,24 @@ class StaticSolverConfig:
 class IntegratorConfig:
     """Time integration of the full-order state."""
 
-    method: Literal["DOP853", "RK45", "Radau", "BDF", "LSODA", "rk4"] = option(
-        "scipy solve_ivp method, or 'rk4' for the classical fixed-step Runge–Kutta.", "DOP853"
+    method: Literal["exponential", "DOP853", "RK45", "Radau", "BDF", "LSODA", "rk4"] = option(
+        "'exponential': exponential Runge–Kutta (ETDRK4) propagating the dynamics linearised at the initial state "
+        "(trim) exactly, with embedded error control (docs/plant_integrator.md); a scipy solve_ivp method "
+        "(DOP853: explicit, limited to ~3-ms steps by the stiff structural modes of the full aircraft); or 'rk4' "
+        "for the classical fixed-step Runge–Kutta.",
+        "exponential",
     )
-    rtol: float = option("Relative tolerance (adaptive methods).", 1e-8, min=0.0, exclusive_min=True)
-    atol: float = option("Absolute tolerance (adaptive methods).", 1e-10, min=0.0, exclusive_min=True)
+    rtol: float | None = option(
+        "Relative tolerance (adaptive methods); None: the method's default, 1e-3 for 'exponential' (on the error "
+        "estimate of its second-order companion; the propagated fourth-order solution is ~100x more accurate, see "
+        "docs/plant_integrator.md), 1e-8 for the scipy methods.",
+        None, min=0.0, exclusive_min=True,
+    )
+    atol: float | None = option(
+        "Absolute tolerance (adaptive methods); None: the method's default, 1e-5 for 'exponential', 1e-10 for the "
+        "scipy methods.",
+        None, min=0.0, exclusive_min=True,
+    )
     max_step_s: float | None = option("Largest step (adaptive methods).", None, unit="s", min=0.0, exclusive_min=True)
     fixed_step_s: float = option("Step of the fixed-step 'rk4' method.", 1e-3, unit="s", min=0.0, exclusive_min=True)
 
@@ -555,7 +568,3 @@ class ControlConfig:
         default_factory=lambda: [0.0, 20.0, 40.0, 60.0],
         min=0.0,
     )
-    plant_rtol: float = option("Relative tolerance of the plant integration (DOP853).", 1e-7, min=0.0,
-                               exclusive_min=True)
-    plant_atol: float = option("Absolute tolerance of the plant integration (DOP853).", 1e-9, min=0.0,
-                               exclusive_min=True)

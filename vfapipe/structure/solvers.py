@@ -19,6 +19,7 @@ import scipy.integrate
 
 from vfapipe.errors import NumericalFailure
 from vfapipe.structure.dynamics import StructuralSystem
+from vfapipe.structure.exponential import Linearisation, finite_difference_rhs_jacobian, integrate_exponential
 
 Log = Callable[[str], None]
 
@@ -147,32 +148,48 @@ class TimeHistory:
     success: bool
     message: str
     n_rhs: int
+    y_end: np.ndarray | None = None  # (n_state,) state where the run stopped (also when it stopped before t_eval)
+    t_end: float | None = None  # time of y_end [s]
 
 
 def integrate(
     rhs: Callable[[float, np.ndarray], np.ndarray],
     y0: np.ndarray,
     t_end: float,
-    t_eval: np.ndarray,
+    t_eval: np.ndarray | None,
     method: str = "DOP853",
     rtol: float = 1e-8,
     atol: float = 1e-10,
     max_step: float | None = None,
     fixed_step: float = 1e-3,
     divergence_limit: float = 1e8,
+    jacobian: Callable[[np.ndarray], np.ndarray] | Linearisation | None = None,
 ) -> TimeHistory:
-    """Integrate dy/dt = rhs(t, y).
+    """Integrate dy/dt = rhs(t, y); samples at ``t_eval`` (every step if None).
 
-    ``method`` is a scipy ``solve_ivp`` method (default DOP853: an explicit 8th-order pair, efficient at the
-    tight tolerances energy conservation needs; use "Radau"/"BDF" when many stiff high modes are kept) or
-    "rk4" (classical fixed step ``fixed_step``).  A state whose norm exceeds ``divergence_limit`` stops the
-    run with success=False and message "diverged": a divergent simulation is a result, not a crash.
+    ``method`` is a scipy ``solve_ivp`` method (DOP853: an explicit 8th-order pair, efficient at the tight
+    tolerances energy conservation needs, but limited to millisecond steps by lightly damped high modes),
+    "exponential" (:mod:`vfapipe.structure.exponential`: ETDRK4 with the linear part J y propagated exactly;
+    ``jacobian`` is J's callable y -> (n, n) or a reusable :class:`Linearisation`, by default finite differences
+    of ``rhs`` at y0) or "rk4" (classical fixed step ``fixed_step``). A state whose norm exceeds
+    ``divergence_limit`` stops the run with success=False and message "diverged": a divergent simulation is a
+    result, not a crash. A run that stops early returns the samples reached; ``y_end`` / ``t_end`` always hold
+    the state where it stopped.
     """
     counter = [0]
 
     def counted(t, y):
         counter[0] += 1
         return rhs(t, y)
+
+    if method == "exponential":
+        if not isinstance(jacobian, Linearisation):
+            jacobian = Linearisation(jacobian or (lambda y: finite_difference_rhs_jacobian(rhs, y)))
+        run = integrate_exponential(
+            rhs, y0, t_end, t_eval, jacobian, rtol=rtol, atol=atol, max_step=max_step,
+            divergence_limit=divergence_limit,
+        )
+        return TimeHistory(run.t, run.y, run.success, run.message, run.n_rhs, run.y_end, run.t_end)
 
     if method == "rk4":
         n_steps = int(np.ceil(t_end / fixed_step))
@@ -193,40 +210,75 @@ def integrate(
                 ok, message = False, "diverged"
                 break
         traj = np.array(out)
-        idx = np.clip(np.searchsorted(ts[: len(traj)], t_eval), 0, len(traj) - 1)
-        return TimeHistory(ts[idx], traj[idx], ok, message, counter[0])
+        if t_eval is None:
+            return TimeHistory(ts[: len(traj)], traj, ok, message, counter[0], traj[-1], float(ts[len(traj) - 1]))
+        reached = np.asarray(t_eval)[np.asarray(t_eval) <= ts[len(traj) - 1] + 1e-12]
+        idx = np.clip(np.searchsorted(ts[: len(traj)], reached), 0, len(traj) - 1)
+        return TimeHistory(ts[idx], traj[idx], ok, message, counter[0], traj[-1], float(ts[len(traj) - 1]))
 
-    def diverged(t, y):
-        return divergence_limit - np.max(np.abs(y))
+    return _integrate_scipy(counted, y0, t_end, t_eval, method, rtol, atol, max_step, divergence_limit, counter)
 
-    diverged.terminal = True
-    sol = scipy.integrate.solve_ivp(
-        counted,
-        (0.0, t_end),
-        y0,
-        method=method,
-        t_eval=t_eval,
-        rtol=rtol,
-        atol=atol,
-        max_step=np.inf if max_step is None else max_step,
-        events=diverged,
-    )
-    message = "diverged" if sol.status == 1 else ("completed" if sol.success else sol.message)
-    return TimeHistory(sol.t, sol.y.T, sol.status == 0, message, counter[0])
+
+def _integrate_scipy(counted, y0, t_end, t_eval, method, rtol, atol, max_step, divergence_limit, counter
+                     ) -> TimeHistory:
+    """The scipy ``OdeSolver`` stepped by hand (as ``solve_ivp`` does, dense output only on steps holding output
+    times) so that a run stopping early — divergence (max|y| > ``divergence_limit`` after a step) or a step-size
+    failure — still returns its samples and the state where it stopped."""
+    solver_class = getattr(scipy.integrate, method)  # the public OdeSolver classes: DOP853, RK45, Radau, ...
+    solver = solver_class(counted, 0.0, np.array(y0, float), t_end, rtol=rtol, atol=atol,
+                          max_step=np.inf if max_step is None else max_step)
+    times = None if t_eval is None else np.sort(np.asarray(t_eval, float))
+    ts: list[float] = [0.0] if times is None else list(times[times <= 0.0])
+    ys: list[np.ndarray] = [solver.y.copy() for _ in ts]
+    next_index = len(ts)
+    message = "completed"
+    while solver.status == "running":
+        failure = solver.step()
+        if solver.status == "failed":
+            message = failure or "step failed"
+            break
+        if not np.all(np.isfinite(solver.y)) or np.max(np.abs(solver.y)) > divergence_limit:
+            message = "diverged"
+            break
+        if times is None:
+            ts.append(solver.t)
+            ys.append(solver.y.copy())
+            continue
+        stop = np.searchsorted(times, solver.t, side="right")
+        if stop > next_index:
+            dense = solver.dense_output()
+            ts.extend(times[next_index:stop])
+            ys.extend(np.atleast_2d(dense(times[next_index:stop]).T))
+            next_index = stop
+    y = np.array(ys).reshape(-1, np.size(y0))
+    return TimeHistory(np.array(ts), y, message == "completed", message, counter[0], solver.y.copy(), solver.t)
+
+
+DEFAULT_TOLERANCES = {"exponential": (1e-3, 1e-5)}
+"""(rtol, atol) of a method when the config leaves them None (scipy methods: (1e-8, 1e-10)); the exponential
+method's estimate is that of its second-order companion (docs/plant_integrator.md)."""
 
 
 def integrate_with(
-    settings, rhs: Callable[[float, np.ndarray], np.ndarray], y0: np.ndarray, t_end: float, t_eval: np.ndarray
+    settings,
+    rhs: Callable[[float, np.ndarray], np.ndarray],
+    y0: np.ndarray,
+    t_end: float,
+    t_eval: np.ndarray | None,
+    jacobian: Callable[[np.ndarray], np.ndarray] | Linearisation | None = None,
 ) -> TimeHistory:
-    """:func:`integrate` with the method and tolerances of an :class:`~vfapipe.config.schema.IntegratorConfig`."""
+    """:func:`integrate` with the method and tolerances of an :class:`~vfapipe.config.schema.IntegratorConfig`
+    (``jacobian``: the linear part of the "exponential" method, see :func:`integrate`)."""
+    default_rtol, default_atol = DEFAULT_TOLERANCES.get(settings.method, (1e-8, 1e-10))
     return integrate(
         rhs,
         y0,
         t_end,
         t_eval,
         method=settings.method,
-        rtol=settings.rtol,
-        atol=settings.atol,
+        rtol=default_rtol if settings.rtol is None else settings.rtol,
+        atol=default_atol if settings.atol is None else settings.atol,
         max_step=settings.max_step_s,
         fixed_step=settings.fixed_step_s,
+        jacobian=jacobian,
     )

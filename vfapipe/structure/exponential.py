@@ -1,0 +1,280 @@
+"""Exponential Runge–Kutta plant integrator: the linearised dynamics exactly, the nonlinear remainder explicitly.
+
+The full-order aeroelastic state y (n,) obeys y' = f(t, y). With J (n, n) the Jacobian of f at an anchor state
+(the trim) the system is split as y' = J y + N(t, y), N = f − J y. The stiff part — the lightly damped structural
+modes up to ~590 rad/s of the flying wing, which limit an explicit method to millisecond steps — is linear to
+within the remainder and is propagated exactly through the φ-functions of hJ,
+
+    φ0(z) = e^z,   φ_{k+1}(z) = (φ_k(z) − 1/k!) / z,
+
+so the high modes keep their own frequency and damping (no numerical damping, no stability limit from them);
+only N is sampled, and N varies on the slow flight-dynamic and control time scales. The scheme is the fourth-
+order method of Cox & Matthews (J. Comput. Phys. 176, 2002, "ETDRK4") written with D(Y) = N(Y) − N(y_n)
+(Hochbruck & Ostermann, Acta Numerica 19, 2010, eq. (2.42)); a second-order solution from the same four stages
+(ETD2 with the end-point stage) gives the embedded error estimate. Steps are h = L / 2^k on each output segment
+of length L (the 0.2-s ZOH control interval in the closed loop), so only a ladder of a few step sizes occurs and
+the φ-matrices are computed once per run (Taylor series of hJ / 2^s and the doubling formulas of Skaflestad &
+Wright, Appl. Numer. Math. 59, 2009) and reused for every interval: restarting at an input jump costs nothing.
+When the state moves far from the anchor the remainder becomes stiff, the step controller halves the step, and
+J is re-evaluated at the current state once the steps fall below ``refresh_substeps`` per segment.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from math import factorial
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+Rhs = Callable[[float, FloatArray], FloatArray]
+Jacobian = Callable[[FloatArray], FloatArray]
+
+
+def finite_difference_rhs_jacobian(rhs: Rhs, y: FloatArray, t: float = 0.0, rel_step: float = 1e-7) -> FloatArray:
+    """Forward-difference Jacobian ∂f/∂y (n, n) of ``rhs`` at (t, y (n,)): one RHS call per state, steps
+    ``rel_step`` · max(1, |y_i|)."""
+    y = np.asarray(y, dtype=float)
+    f0 = rhs(t, y)
+    h = rel_step * np.maximum(1.0, np.abs(y))
+    columns = [(rhs(t, y + h[k] * e) - f0) / h[k] for k, e in enumerate(np.eye(y.size))]
+    return np.column_stack(columns)
+
+
+def phi_taylor(B: FloatArray, order: int = 3, terms: int = 14) -> list[FloatArray]:
+    """[φ0(B), …, φ_order(B)] (each (n, n)) by the truncated Taylor series φ_k(B) = Σ_j B^j / (j + k)!; accurate
+    to round-off for ‖B‖ ≤ 1/4 with the default 14 terms."""
+    n = B.shape[0]
+    powers = [np.eye(n)]
+    for _ in range(1, terms):
+        powers.append(powers[-1] @ B)
+    return [sum(P / factorial(j + k) for j, P in enumerate(powers)) for k in range(order + 1)]
+
+
+def phi_double(phis: list[FloatArray]) -> list[FloatArray]:
+    """φ_k(2B) from φ_0..φ_3(B) (k = 0..3): φ_k(2B) = 2^-k [φ0(B) φ_k(B) + Σ_{j=1..k} φ_j(B) / (k − j)!]
+    (Skaflestad & Wright 2009, eq. (2.6))."""
+    p0, p1, p2, p3 = phis
+    return [
+        p0 @ p0,
+        0.5 * (p0 @ p1 + p1),
+        0.25 * (p0 @ p2 + p1 + p2),
+        0.125 * (p0 @ p3 + 0.5 * p1 + p2 + p3),
+    ]
+
+
+@dataclass(frozen=True)
+class StepMatrices:
+    """The matrices of one ETDRK4 step of size h for y' = J y + N: ``half`` = (h/2) φ1(hJ/2), ``full`` = h φ1(hJ),
+    ``b2`` = h (2φ2 − 4φ3)(hJ) (weight of the two midpoint stages, also the error-estimate matrix),
+    ``b4`` = h (−φ2 + 4φ3)(hJ) (weight of the end-point stage); all (n, n)."""
+
+    half: FloatArray
+    full: FloatArray
+    b2: FloatArray
+    b4: FloatArray
+
+
+def step_ladder(J: FloatArray, h: float, levels: int) -> dict[int, StepMatrices]:
+    """StepMatrices for h / 2^k, k = 0..levels−1 (J (n, n)): Taylor series at hJ / 2^s with ‖hJ / 2^s‖₁ ≤ 1/4,
+    then s doublings; every level is a by-product of the doublings of the coarsest one."""
+    norm = float(np.abs(h * J).sum(axis=0).max())
+    s = max(levels + 1, int(np.ceil(np.log2(max(norm, 1e-300) / 0.25))) + 1)
+    phis = phi_taylor(h * J / 2.0**s)
+    by_scale: dict[int, list[FloatArray]] = {}
+    for level in range(s, -1, -1):  # phis = φ(hJ / 2^level)
+        if level <= levels:
+            by_scale[level] = phis
+        if level > 0:
+            phis = phi_double(phis)
+    ladder = {}
+    for k in range(levels):
+        step = h / 2.0**k
+        _, p1, p2, p3 = by_scale[k]
+        ladder[k] = StepMatrices(
+            half=(step / 2) * by_scale[k + 1][1], full=step * p1, b2=step * (2 * p2 - 4 * p3), b4=step * (-p2 + 4 * p3)
+        )
+    return ladder
+
+
+@dataclass
+class Linearisation:
+    """The linear part J of the split y' = J y + N(t, y) and its cached step matrices.
+
+    ``jacobian`` y (n,) -> J (n, n); J is evaluated at the first state integrated (the trim, for the plant) and
+    re-evaluated only on a refresh. ``ladder`` caches :class:`StepMatrices` by (segment length, level). Reuse one
+    Linearisation for all intervals of a run (the closed loop) so the matrices are computed once.
+    """
+
+    jacobian: Jacobian
+    levels: int = 7
+    J: FloatArray | None = None
+    anchor: FloatArray | None = None
+    refreshes: int = 0
+    hint: int = 0
+    base_level: int = 0
+    ladder: dict[tuple[float, int], StepMatrices] = field(default_factory=dict)
+
+    def ensure(self, y: FloatArray) -> None:
+        if self.J is None:
+            self.refresh(y)
+
+    def refresh(self, y: FloatArray) -> None:
+        """Re-evaluate J at y (n,) and drop the cached matrices."""
+        self.J = np.asarray(self.jacobian(np.asarray(y, dtype=float)), dtype=float)
+        self.anchor = np.array(y, dtype=float)
+        self.ladder = {}
+        self.refreshes += 1
+
+    def matrices(self, length: float, level: int) -> StepMatrices:
+        key = (round(length, 12), level)
+        if key not in self.ladder:
+            assert self.J is not None
+            top = max(0, level - self.levels + 1)  # coarsest level of the batch that contains ``level``
+            batch = step_ladder(self.J, length / 2.0**top, self.levels)
+            self.ladder.update({(key[0], top + k): m for k, m in batch.items()})
+        return self.ladder[key]
+
+
+def etdrk4_step(rhs: Rhs, J: FloatArray, m: StepMatrices, t: float, h: float, y: FloatArray, fy: FloatArray
+                ) -> tuple[FloatArray, FloatArray]:
+    """One ETDRK4 step of size h from (t, y (n,)) with fy = f(t, y); returns (y_{n+1}, error estimate), both (n,).
+
+    With D(Y) = f(Y) − fy − J (Y − y):  a = y + ½h φ1(½hJ) fy,  b = a + ½h φ1(½hJ) D(a),
+    c = a + ½h φ1(½hJ) (f(a) + 2 D(b) − D(a)),  y_{n+1} = y + h φ1 fy + h(2φ2 − 4φ3)(D(a) + D(b))
+    + h(−φ2 + 4φ3) D(c); the embedded ETD2 solution y + h φ1 fy + h φ2 D(c) differs by h(2φ2 − 4φ3)(D(a) + D(b)
+    − D(c)).
+    """
+
+    def remainder(tau: float, Y: FloatArray) -> tuple[FloatArray, FloatArray]:
+        fY = rhs(tau, Y)
+        return fY, fY - fy - J @ (Y - y)
+
+    a = y + m.half @ fy
+    fa, Da = remainder(t + h / 2, a)
+    b = a + m.half @ Da
+    _, Db = remainder(t + h / 2, b)
+    c = a + m.half @ (fa + 2 * Db - Da)
+    _, Dc = remainder(t + h, c)
+    y_new = y + m.full @ fy + m.b2 @ (Da + Db) + m.b4 @ Dc
+    return y_new, m.b2 @ (Da + Db - Dc)
+
+
+@dataclass
+class ExponentialRun:
+    """Raw result of :func:`integrate_exponential`: samples ``t`` (T,), ``y`` (T, n); ``y_end`` (n,) the state
+    where the run stopped at ``t_end``; ``steps`` accepted and ``rejected`` steps; ``n_rhs`` RHS calls."""
+
+    t: FloatArray
+    y: FloatArray
+    t_end: float
+    y_end: FloatArray
+    success: bool
+    message: str
+    n_rhs: int
+    steps: int
+    rejected: int
+
+
+def _segments(t_end: float, t_eval: FloatArray | None, max_step: float | None) -> list[float]:
+    """Segment end points in (0, t_end]: the output times, each gap split into equal pieces ≤ ``max_step``."""
+    points = [0.0] + ([] if t_eval is None else sorted(float(t) for t in t_eval if 0.0 < t < t_end)) + [t_end]
+    ends = []
+    for start, stop in zip(points[:-1], points[1:], strict=True):
+        pieces = 1 if max_step is None else max(1, int(np.ceil((stop - start) / max_step - 1e-9)))
+        ends.extend(start + (stop - start) * np.arange(1, pieces + 1) / pieces)
+    return ends
+
+
+def integrate_exponential(
+    rhs: Rhs,
+    y0: FloatArray,
+    t_end: float,
+    t_eval: FloatArray | None,
+    linearisation: Linearisation,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    max_step: float | None = None,
+    divergence_limit: float = 1e8,
+    refresh_levels: int = 3,
+    max_level: int = 40,
+) -> ExponentialRun:
+    """Integrate y' = rhs(t, y) from y0 (n,) over [0, t_end] with ETDRK4 (:func:`etdrk4_step`).
+
+    Each segment between output times (``t_eval``; every accepted step if None) is covered by 2^k equal steps;
+    k starts from the previous segment's, grows by one on a rejected step (RMS of error / (atol + rtol |y|) > 1)
+    and falls by one when the error is below 1/10 and the position allows the doubled step. When k exceeds the
+    level reached just after the last Jacobian evaluation by ``refresh_levels``, J is re-evaluated at the
+    segment start (once per segment). A non-finite state or max|y| > ``divergence_limit`` ends the run with
+    success False and message "diverged"; k > ``max_level`` ends it with "step size too small".
+    """
+    lin = linearisation
+    y = np.array(y0, dtype=float)
+    fresh = lin.J is None
+    lin.ensure(y)
+    counter = [0]
+
+    def f(t: float, x: FloatArray) -> FloatArray:
+        counter[0] += 1
+        return rhs(t, x)
+
+    samples_t: list[float] = []
+    samples_y: list[FloatArray] = []
+    if t_eval is not None and np.any(np.isclose(t_eval, 0.0, atol=1e-14)):
+        samples_t.append(0.0)
+        samples_y.append(y.copy())
+    t, level, steps, rejected = 0.0, lin.hint, 0, 0
+    success, message = True, "completed"
+    for stop in _segments(t_end, t_eval, max_step):
+        start, length, refreshed = t, stop - t, fresh
+        fresh = False
+        position = 0  # steps of the current size done in this segment
+        if level > lin.base_level + refresh_levels:
+            lin.refresh(y)
+            refreshed, level = True, lin.base_level
+        fy = f(t, y)
+        while True:
+            h = length / 2.0**level
+            assert lin.J is not None
+            y_new, err = etdrk4_step(f, lin.J, lin.matrices(length, level), t, h, y, fy)
+            scale = atol + rtol * np.maximum(np.abs(y), np.abs(y_new))
+            norm = float(np.sqrt(np.mean((err / scale) ** 2)))
+            if not np.isfinite(norm) or norm > 1.0:
+                rejected += 1
+                level, position = level + 1, 2 * position
+                if level > max_level:
+                    success, message = False, "step size too small"
+                    break
+                if level > lin.base_level + refresh_levels and not refreshed and position == 0:
+                    lin.refresh(y)
+                    refreshed, level = True, lin.base_level
+                continue
+            steps += 1
+            position += 1
+            t, y = start + length * position / 2.0**level, y_new
+            if t_eval is None:
+                samples_t.append(t)
+                samples_y.append(y.copy())
+            if not np.all(np.isfinite(y)) or np.max(np.abs(y)) > divergence_limit:
+                success, message = False, "diverged"
+                break
+            if position == 2**level:
+                break
+            if norm < 0.1 and level > 0 and position % 2 == 0:
+                level, position = level - 1, position // 2
+            fy = f(t, y)
+        if refreshed:
+            lin.base_level = level
+        lin.hint = level
+        if not success:
+            break
+        t = stop
+        if t_eval is not None and np.any(np.isclose(t_eval, stop, rtol=0.0, atol=1e-12 * max(1.0, stop))):
+            samples_t.append(stop)
+            samples_y.append(y.copy())
+    n = y.size
+    return ExponentialRun(
+        np.array(samples_t), np.array(samples_y).reshape(-1, n), t, y, success, message, counter[0], steps, rejected
+    )
