@@ -21,7 +21,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from vfapipe.campaigns.open_loop import plant_linearisation
+from vfapipe.campaigns.open_loop import PLANT_METHOD, plant_linearisation
 from vfapipe.config.schema import IntegratorConfig
 from vfapipe.control.mpc import MPCWeights, RelinearisingMPC
 from vfapipe.rom.discrete import relinearised_discrete_model
@@ -164,7 +164,8 @@ def closed_loop(
 
     "nonlinear": MPC re-linearised at every step; "linear": MPC on the trim model; "open": u = 0. At t_k the
     controller sees s_k = R from_full(y(t_k)) (eq. (16)) and returns u_k; the plant is integrated over
-    [t_k, t_k + Δt] with flaps = δ_e + G_δ u_k and thrust = F_e + G_F u_k (DOP853, rtol 1e-7). A state that
+    [t_k, t_k + Δt] with flaps = δ_e + G_δ u_k and thrust = F_e + G_F u_k by ``integrator`` (default: the
+    exponential integrator with its default tolerances, J evaluated once at trim and reused). A state that
     becomes non-finite or with |v2| > V∞ ends the run with status "diverged"; an MPC whose QP cannot be solved
     (the model re-linearised far from trim gives a numerically indefinite Hessian or non-finite matrices, or the
     command is non-finite) ends it with status "mpc_failed". Both are results: :func:`is_stable` is False.
@@ -214,6 +215,7 @@ def closed_loop(
             dt,
             np.array([dt]),
             jacobian=linearisation,
+            auto=PLANT_METHOD,
         )
         n_rhs += history.n_rhs
         if not history.success:

@@ -26,6 +26,10 @@ def smooth_pulse(amplitude: float, start: float = 1.0, duration: float = 4.0) ->
     return value
 
 
+PLANT_METHOD = "exponential"
+"""What `integrator.method: auto` means for the full aeroelastic plant (measurements: docs/plant_integrator.md)."""
+
+
 def plant_jacobian(system: AeroelasticSystem, flaps: np.ndarray, thrust: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
     """y (n,) -> ∂f/∂y (n, n) of the full-order model at fixed inputs: the linear part of the "exponential" plant
     integrator. The system's analytic Jacobian when it has one, else forward differences (n RHS calls)."""
@@ -59,4 +63,4 @@ def simulate_full(
         return system.rhs(y, trim.flaps + g_delta @ u, trim.thrust + g_thrust @ u)
 
     return integrate_with(settings, rhs, trim.state.copy() if y0 is None else y0, t_end, t_eval,
-                          jacobian=plant_linearisation(system, trim))
+                          jacobian=plant_linearisation(system, trim), auto=PLANT_METHOD)

@@ -365,12 +365,14 @@ class StaticSolverConfig:
 class IntegratorConfig:
     """Time integration of the full-order state."""
 
-    method: Literal["exponential", "DOP853", "RK45", "Radau", "BDF", "LSODA", "rk4"] = option(
+    method: Literal["auto", "exponential", "DOP853", "RK45", "Radau", "BDF", "LSODA", "rk4"] = option(
         "'exponential': exponential Runge–Kutta (ETDRK4) propagating the dynamics linearised at the initial state "
         "(trim) exactly, with embedded error control (docs/plant_integrator.md); a scipy solve_ivp method "
-        "(DOP853: explicit, limited to ~3-ms steps by the stiff structural modes of the full aircraft); or 'rk4' "
-        "for the classical fixed-step Runge–Kutta.",
-        "exponential",
+        "(DOP853: explicit, limited to ~3-ms steps by the stiff structural modes of the full aircraft); 'rk4' "
+        "for the classical fixed-step Runge–Kutta; 'auto': 'exponential' for the full aeroelastic plant "
+        "(`vfa simulate --model full`, `vfa disturbance`, `vfa sweep-stability`), 'DOP853' for the structure-only "
+        "free vibration of `vfa vibrate` (non-stiff, energy-conserving to its tolerance).",
+        "auto",
     )
     rtol: float | None = option(
         "Relative tolerance (adaptive methods); None: the method's default, 1e-3 for 'exponential' (on the error "

@@ -266,16 +266,19 @@ def integrate_with(
     t_end: float,
     t_eval: np.ndarray | None,
     jacobian: Callable[[np.ndarray], np.ndarray] | Linearisation | None = None,
+    auto: str = "DOP853",
 ) -> TimeHistory:
     """:func:`integrate` with the method and tolerances of an :class:`~vfapipe.config.schema.IntegratorConfig`
-    (``jacobian``: the linear part of the "exponential" method, see :func:`integrate`)."""
-    default_rtol, default_atol = DEFAULT_TOLERANCES.get(settings.method, (1e-8, 1e-10))
+    (``jacobian``: the linear part of the "exponential" method, see :func:`integrate`; ``auto``: the method that
+    ``method: auto`` stands for at this call — "exponential" for the aeroelastic plant)."""
+    method = auto if settings.method == "auto" else settings.method
+    default_rtol, default_atol = DEFAULT_TOLERANCES.get(method, (1e-8, 1e-10))
     return integrate(
         rhs,
         y0,
         t_end,
         t_eval,
-        method=settings.method,
+        method=method,
         rtol=default_rtol if settings.rtol is None else settings.rtol,
         atol=default_atol if settings.atol is None else settings.atol,
         max_step=settings.max_step_s,
