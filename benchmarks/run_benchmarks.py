@@ -6,6 +6,9 @@
    right-hand side ``StructuralSystem.rhs`` with gravity (strain integration, eqs. (5)–(8)).
    Criterion: nodal >= 20x faster than dense at the largest mode count (exit status 1 on FAIL).
 2. Stage timings: ``build_structural_model`` at 120 and all modes, Gamma1 + Gamma2 assembly at 120 modes.
+3. Plant integrator (issue 10): a 25-s closed loop of the full flying wing (nonlinear MPC, q11(0) = 1) with the old
+   DOP853 path and the exponential integrator in the same run (``closed_loop_25s_wall_s``, with the speed-up), and
+   a 500-s open-loop flight from level trim with the exponential integrator (``flight_500s_wall_s``).
 
 Timing: ``time.perf_counter``; each figure is the median over >= 5 repeats of an inner loop sized to
 take >= 0.2 s, after warm-up calls.  BLAS is capped to one thread (recorded in the JSON).
@@ -279,6 +282,11 @@ def print_report(report: dict) -> None:
         f"   gamma1 + gamma2         N = {g['n_modes']:>4}: {g['total_s']:8.2f}  "
         f"(gamma1 {g['gamma1_s']:.2f}, gamma2 {g['gamma2_s']:.2f})"
     )
+    c, f = report["closed_loop_25s_wall_s"], report["flight_500s_wall_s"]
+    print(f"\nplant integrator: {c['duration_s']:g}-s closed loop (nonlinear MPC, q11(0) = 1): DOP853 "
+          f"{c['dop853']:.1f} s ({c['n_rhs']['dop853']} RHS), exponential {c['exponential']:.1f} s "
+          f"({c['n_rhs']['exponential']} RHS), speed-up {c['speedup']:.1f}x; {f['duration_s']:g}-s open-loop "
+          f"flight: {f['exponential']:.1f} s ({f['status']} at {f['reached_s']:.1f} s, {f['n_rhs']} RHS)")
     print(f"\ntotal benchmark wall time {report['total_wall_s']:.1f} s")
 
 
@@ -360,6 +368,63 @@ def rom_case(quick: bool) -> dict:
     return record
 
 
+def machine() -> dict:
+    """The machine a figure was measured on (with the load average at the time: the machine may be shared)."""
+    return {"cpu_model": cpu_model(), "n_cpus": os.cpu_count(), "platform": platform.platform(),
+            "load_average": load_average(), "blas_thread_limit": 1}
+
+
+def plant_integrator_case(quick: bool) -> dict:
+    """Issue 10: the full-order plant (shipped flying wing, 227 kg trim) under the old (DOP853, rtol 1e-7) and the
+    exponential plant integrator: a 25-s closed loop (nonlinear MPC, q11(0) = 1) with each in the same run, and a
+    500-s open-loop flight from level trim (δs 1-cos pulse of 2 deg over 1-5 s) with the exponential one."""
+    import tempfile
+
+    from vfapipe.campaigns.closed_loop import closed_loop, phugoid_initial_condition
+    from vfapipe.campaigns.open_loop import simulate_full
+    from vfapipe.campaigns.rom_validation import input_history, nrmse
+    from vfapipe.config.schema import IntegratorConfig
+    from vfapipe.pipeline import rom_from_artefact, stage_reduce
+
+    with tempfile.TemporaryDirectory() as tmp:
+        _, _, perturbation, result = stage_reduce(load_config(FLYING_WING, []), Path(tmp), log=lambda m: None)
+        rom = rom_from_artefact(result.artefact, 15)
+        S_A = np.asarray(result.artefact["S_A"])
+    q0 = phugoid_initial_condition(perturbation, S_A, 1.0)
+    duration = 2.0 if quick else 25.0
+    runs = {
+        name: closed_loop(perturbation, rom, q0, "nonlinear", duration=duration, integrator=settings)
+        for name, settings in (("dop853", IntegratorConfig(method="DOP853", rtol=1e-7, atol=1e-9)),
+                               ("exponential", IntegratorConfig(method="exponential")))
+    }
+    old, new = runs["dop853"], runs["exponential"]
+    closed = {
+        "duration_s": duration,
+        "dop853": old.wall_time_s,
+        "exponential": new.wall_time_s,
+        "speedup": old.wall_time_s / new.wall_time_s,
+        "n_rhs": {"dop853": int(old.n_rhs), "exponential": int(new.n_rhs)},
+        "status": {"dop853": old.status, "exponential": new.status},
+        "nrmse_exponential_vs_dop853_max": float(np.nanmax(nrmse(new.outputs, old.outputs))),
+        "machine": machine(),
+    }
+    flight_duration = 20.0 if quick else 500.0
+    u = input_history(perturbation.input_names.index("delta_s"), np.deg2rad(2.0), perturbation.n_inputs)
+    t_eval = np.arange(0.0, flight_duration + 1e-9, 0.5)
+    flight_s, history = wall_time(lambda: simulate_full(
+        perturbation.system, perturbation.trim, perturbation.G_delta, perturbation.G_thrust, u, flight_duration,
+        t_eval, integrator=IntegratorConfig(method="exponential")))
+    flight = {
+        "duration_s": flight_duration,
+        "exponential": flight_s,
+        "status": history.message,
+        "reached_s": float(history.t_end) if history.t_end is not None else None,
+        "n_rhs": int(history.n_rhs),
+        "machine": machine(),
+    }
+    return {"closed_loop_25s_wall_s": closed, "flight_500s_wall_s": flight}
+
+
 def run(quick: bool) -> dict:
     start = time.perf_counter()
     rng = np.random.default_rng(SEED)
@@ -384,7 +449,9 @@ def run(quick: bool) -> dict:
     gamma = timed_gamma_assembly(gamma_model)
     aero = aeroelastic_case(quick)
     rom = rom_case(quick)
+    plant = plant_integrator_case(quick)
     return {
+        **plant,
         "aeroelastic": aero,
         "rom": rom,
         "quadratic_terms": cases,

@@ -334,7 +334,11 @@ class ModelConfig:
     )
     modes: ModesConfig = option("Normal-mode settings.", default_factory=ModesConfig)
     static: StaticSolverConfig = option("Static nonlinear solver.", default_factory=lambda: StaticSolverConfig())
-    integrator: IntegratorConfig = option("Time integrator.", default_factory=lambda: IntegratorConfig())
+    integrator: IntegratorConfig = option(
+        "Time integrator of every full-order simulation: the plant of `vfa simulate --model full`, `vfa disturbance` "
+        "and `vfa sweep-stability`, and `vfa vibrate`.",
+        default_factory=lambda: IntegratorConfig(),
+    )
     vibration: VibrationConfig = option("Free-vibration case.", default_factory=lambda: VibrationConfig())
     trim: TrimConfig = option("Trim solver.", default_factory=lambda: TrimConfig())
     aerodynamics: AerodynamicsConfig = option("Strip-theory options.", default_factory=lambda: AerodynamicsConfig())
