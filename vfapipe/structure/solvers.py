@@ -182,6 +182,8 @@ def integrate(
         counter[0] += 1
         return rhs(t, y)
 
+    if method == "auto":  # the config's `auto` outside the plant (see integrate_with)
+        method = "DOP853"
     if method == "exponential":
         if not isinstance(jacobian, Linearisation):
             jacobian = Linearisation(jacobian or (lambda y: finite_difference_rhs_jacobian(rhs, y)))
