@@ -8,7 +8,7 @@
 2. Stage timings: ``build_structural_model`` at 120 and all modes, Gamma1 + Gamma2 assembly at 120 modes.
 3. Plant integrator (issue 10): a 25-s closed loop of the full flying wing (nonlinear MPC, q11(0) = 1) with the old
    DOP853 path and the exponential integrator in the same run (``closed_loop_25s_wall_s``, with the speed-up), and
-   a 500-s open-loop flight from level trim with the exponential integrator (``flight_500s_wall_s``).
+   a 500-s open-loop flight from level trim (inputs at trim) with the exponential integrator (``flight_500s_wall_s``).
 
 Timing: ``time.perf_counter``; each figure is the median over >= 5 repeats of an inner loop sized to
 take >= 0.2 s, after warm-up calls.  BLAS is capped to one thread (recorded in the JSON).
@@ -377,14 +377,16 @@ def machine() -> dict:
 def plant_integrator_case(quick: bool) -> dict:
     """Issue 10: the full-order plant (shipped flying wing, 227 kg trim) under the old (DOP853, rtol 1e-7) and the
     exponential plant integrator: a 25-s closed loop (nonlinear MPC, q11(0) = 1) with each in the same run, and a
-    500-s open-loop flight from level trim (δs 1-cos pulse of 2 deg over 1-5 s) with the exponential one."""
+    500-s open-loop flight from level trim (inputs at trim) with the exponential one: the unstable phugoid grows
+    from round-off and leaves the linear range after ~300 s (``first_time_abs_v2_above_1_m_s``)."""
     import tempfile
 
     from vfapipe.campaigns.closed_loop import closed_loop, phugoid_initial_condition
     from vfapipe.campaigns.open_loop import simulate_full
-    from vfapipe.campaigns.rom_validation import input_history, nrmse
+    from vfapipe.campaigns.rom_validation import nrmse
     from vfapipe.config.schema import IntegratorConfig
     from vfapipe.pipeline import rom_from_artefact, stage_reduce
+    from vfapipe.trim.perturbation import OUTPUT_NAMES
 
     with tempfile.TemporaryDirectory() as tmp:
         _, _, perturbation, result = stage_reduce(load_config(FLYING_WING, []), Path(tmp), log=lambda m: None)
@@ -409,17 +411,21 @@ def plant_integrator_case(quick: bool) -> dict:
         "machine": machine(),
     }
     flight_duration = 20.0 if quick else 500.0
-    u = input_history(perturbation.input_names.index("delta_s"), np.deg2rad(2.0), perturbation.n_inputs)
     t_eval = np.arange(0.0, flight_duration + 1e-9, 0.5)
     flight_s, history = wall_time(lambda: simulate_full(
-        perturbation.system, perturbation.trim, perturbation.G_delta, perturbation.G_thrust, u, flight_duration,
-        t_eval, integrator=IntegratorConfig(method="exponential")))
+        perturbation.system, perturbation.trim, perturbation.G_delta, perturbation.G_thrust,
+        lambda t: np.zeros(perturbation.n_inputs), flight_duration, t_eval,
+        integrator=IntegratorConfig(method="exponential")))
+    S_C = perturbation.outputs_matrix()
+    v2 = np.array([S_C[OUTPUT_NAMES.index("v2")] @ perturbation.from_full(y) for y in history.y])
     flight = {
         "duration_s": flight_duration,
         "exponential": flight_s,
         "status": history.message,
         "reached_s": float(history.t_end) if history.t_end is not None else None,
         "n_rhs": int(history.n_rhs),
+        "first_time_abs_v2_above_1_m_s": float(t_eval[np.argmax(np.abs(v2) > 1.0)]) if np.any(np.abs(v2) > 1.0)
+        else None,
         "machine": machine(),
     }
     return {"closed_loop_25s_wall_s": closed, "flight_500s_wall_s": flight}
