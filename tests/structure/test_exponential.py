@@ -97,7 +97,8 @@ def test_a_reused_linearisation_evaluates_the_jacobian_once():
     y = np.ones(4)
     for k in range(5):  # five ZOH intervals with a different constant input each
         b = np.full(4, float(k))
-        history = integrate_with(IntegratorConfig(), lambda t, x, b=b: A @ x + b, y, 0.2, np.array([0.2]),
+        history = integrate_with(IntegratorConfig(method="exponential"), lambda t, x, b=b: A @ x + b, y, 0.2,
+                                 np.array([0.2]),
                                  jacobian=linearisation)
         y = history.y_end
     assert len(calls) == 1 and linearisation.refreshes == 1
@@ -129,3 +130,14 @@ def test_samples_before_a_divergence_are_kept(method):
     assert history.message == "diverged"
     assert np.array_equal(history.t, t_eval[: history.t.size]) and history.t[-1] in (5.0, 6.0)
     assert np.allclose(history.y[:, 0], np.exp(history.t), rtol=1e-5)
+
+
+def test_method_auto_is_exponential_only_where_the_caller_says_so():
+    """`integrator.method: auto` (the default) is DOP853 for `vfa vibrate` and "exponential" for the plant
+    (callers pass auto="exponential"): only the latter evaluates the Jacobian."""
+    A = _oscillators(np.array([5.0, 500.0]), 1e-2)
+    for auto, expected_calls in (("DOP853", 0), ("exponential", 1)):
+        linearisation = Linearisation(lambda y: A)
+        integrate_with(IntegratorConfig(), lambda t, x: A @ x, np.ones(4), 0.2, np.array([0.2]),
+                       jacobian=linearisation, auto=auto)
+        assert linearisation.refreshes == expected_calls
