@@ -27,7 +27,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from vfapipe.campaigns.closed_loop import closed_loop, is_stable, phugoid_initial_condition  # noqa: E402
-from vfapipe.campaigns.mpc_campaigns import mpc_weights, plant_integrator  # noqa: E402
+from vfapipe.campaigns.mpc_campaigns import mpc_weights  # noqa: E402
 from vfapipe.campaigns.mpc_error_budget import (  # noqa: E402
     error_budget_model,
     horizon_error_history,
@@ -86,9 +86,9 @@ def main() -> None:
             q0 = phugoid_initial_condition(perturbation, art["S_A"], q11, control.v2_per_q11_m_s)
             run = closed_loop(perturbation, rom or rom_from_artefact(art, 15), q0, "nonlinear", duration=duration,
                               dt=control.dt_s, H=control.horizon_steps, weights=mpc_weights(control),
-                              integrator=plant_integrator(control), internal_model=internal)
+                              integrator=cfg.integrator, internal_model=internal)
             results.append(run)
-            errors = horizon_error_history(perturbation, run, control.dt_s, plant_integrator(control), every,
+            errors = horizon_error_history(perturbation, run, control.dt_s, cfg.integrator, every,
                                            OUTPUTS) if run.t.size else None
             cells = []
             for name in OUTPUTS:

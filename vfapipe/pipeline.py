@@ -319,7 +319,8 @@ def stage_simulation(
     provenance = Provenance.make(
         "simulate",
         {"simulation": config_section_dict(cfg, "simulation"), "model": model_name, "size": size if uses_rom else None,
-         "channel": channel, "amplitude": amplitude},
+         "channel": channel, "amplitude": amplitude,
+         "integrator": config_section_dict(cfg, "integrator") if model_name == "full" else None},
         {"rom.h5": art.path},
     )
 
@@ -327,7 +328,7 @@ def stage_simulation(
         t_eval = np.arange(0.0, sim.duration_s + 0.5 * sim.output_dt_s, sim.output_dt_s)
         u = input_history(names.index(channel), amplitude, len(names), sim.pulse_start_s, sim.pulse_duration_s)
         response = simulate(model_name, perturbation, (art["S_A"], art["S_B"], art["S_C"]), rom, u, t_eval,
-                            control_coupling=cfg.reduction.control_coupling)
+                            control_coupling=cfg.reduction.control_coupling, integrator=cfg.integrator)
         datasets = {
             "t": Dataset(response.t, "s", "(T,) output times"),
             "outputs": Dataset(response.outputs, "Table 3 units", "(T, 10) outputs relative to trim (Table 3)"),
@@ -353,7 +354,7 @@ def closed_loop_case(config_path: str, overrides: tuple[str, ...], out_dir: str,
     cfg = load_config(config_path, list(overrides))
     _, _, perturbation, result = stage_reduce(cfg, Path(out_dir), log=lambda message: None)
     rom = rom_from_artefact(result.artefact, cfg.control.rom_size)
-    return case_from_artefact(perturbation, rom, result.artefact, cfg.control)
+    return case_from_artefact(perturbation, rom, result.artefact, cfg.control, cfg.integrator)
 
 
 def _closed_loop_campaign(
@@ -380,7 +381,8 @@ def _closed_loop_campaign(
     _, _, perturbation, rom_result = stage_reduce(cfg, out_dir, force=False, log=log)
     provenance = Provenance.make(
         stage,
-        {"control": config_section_dict(cfg, "control"), "controllers": controllers},
+        {"control": config_section_dict(cfg, "control"), "controllers": controllers,
+         "integrator": config_section_dict(cfg, "integrator")},
         {"rom.h5": rom_result.artefact.path},
     )
     computed = [0]
@@ -392,7 +394,7 @@ def _closed_loop_campaign(
             force, log,
         )
         rom = rom_from_artefact(rom_result.artefact, cfg.control.rom_size)
-        case = case_from_artefact(perturbation, rom, rom_result.artefact, cfg.control)
+        case = case_from_artefact(perturbation, rom, rom_result.artefact, cfg.control, cfg.integrator)
         return assemble_artefact(case, controllers, records)
 
     artefact, recomputed = run_stage(stage, out_dir / "closed_loop" / filename, provenance, compute, force, log)

@@ -21,6 +21,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from vfapipe.campaigns.open_loop import PLANT_METHOD, plant_linearisation
 from vfapipe.config.schema import IntegratorConfig
 from vfapipe.control.constraints import InputBounds
 from vfapipe.control.internal_models import MPCInternalModel
@@ -44,7 +45,8 @@ VELOCITY_PER_Q11 = -1.0
 at q11(0) = 2 ("16.4 % of the reference velocity"); the seed's "q11(0) = 2.0 <-> 1.2 m/s" (+0.6) gives inputs
 ~10x below the seed's Fig. 10 ([U15], issue 11)."""
 
-PLANT_INTEGRATOR = IntegratorConfig(method="DOP853", rtol=1e-7, atol=1e-9)
+PLANT_INTEGRATOR = IntegratorConfig()
+"""Plant integrator when none is given: the configuration default (the `integrator` section of a config)."""
 
 
 # ---------------------------------------------------------------------------------------------- initial states
@@ -184,7 +186,8 @@ def closed_loop(
     linearised along its predicted trajectory (:class:`~vfapipe.control.rti.RealTimeIterationMPC`); "open":
     u = 0. At t_k the
     controller sees s_k = R from_full(y(t_k)) (eq. (16)) and returns u_k; the plant is integrated over
-    [t_k, t_k + Δt] with flaps = δ_e + G_δ u_k and thrust = F_e + G_F u_k (DOP853, rtol 1e-7). A state that
+    [t_k, t_k + Δt] with flaps = δ_e + G_δ u_k and thrust = F_e + G_F u_k by ``integrator`` (default: the
+    exponential integrator with its default tolerances, J evaluated once at trim and reused). A state that
     becomes non-finite or with |v2| > V∞ ends the run with status "diverged"; an MPC whose QP cannot be solved
     (the model re-linearised far from trim gives a numerically indefinite Hessian or non-finite matrices, or the
     command is non-finite) ends it with status "mpc_failed". Both are results: :func:`is_stable` is False.
@@ -218,6 +221,7 @@ def closed_loop(
     S_C = perturbation.outputs_matrix()
     speed_limit = abs(perturbation.trim_speed)
     system = perturbation.system
+    linearisation = plant_linearisation(system, perturbation.trim)  # J and its step matrices: once per run
     n_steps = int(round(duration / dt))
     n_inputs = perturbation.n_inputs
     started = time.perf_counter()
@@ -249,20 +253,20 @@ def closed_loop(
         if k == n_steps:
             break
         flaps, thrust = perturbation.inputs_to_full(u)
-        # adaptive methods keep every step (t_eval=None): a run stopped before Δt by the divergence event or a
-        # step-size failure then still returns its samples (with t_eval=[Δt] scipy returns none and y = [])
         history = integrate_with(
             settings,
             lambda _t, x, flaps=flaps, thrust=thrust: system.rhs(x, flaps, thrust),
             state,
             dt,
-            np.array([dt]) if settings.method == "rk4" else None,  # type: ignore[arg-type]
+            np.array([dt]),
+            jacobian=linearisation,
+            auto=PLANT_METHOD,
         )
         n_rhs += history.n_rhs
-        if not history.success or history.y.shape[0] == 0:
+        if not history.success:
             status = "diverged"
             break
-        state = history.y[-1]
+        state = history.y_end
     return ClosedLoopResult(
         t=np.array(times),
         outputs=np.array(outputs).reshape(-1, S_C.shape[0]),

@@ -79,11 +79,6 @@ def input_bounds(control: ControlConfig, input_names: Sequence[str]) -> InputBou
     return bounds
 
 
-def plant_integrator(control: ControlConfig) -> IntegratorConfig:
-    """DOP853 with the configured tolerances for the full-order plant."""
-    return IntegratorConfig(method="DOP853", rtol=control.plant_rtol, atol=control.plant_atol)
-
-
 def check_control(cfg: ModelConfig, amplitudes: str) -> None:
     """Cross-field checks of the `control` section for a campaign over ``amplitudes`` (a ControlConfig list
     field name); raises ConfigError naming the field."""
@@ -188,6 +183,7 @@ class ClosedLoopCase:
     S_B: FloatArray
     S_C: FloatArray
     control: ControlConfig
+    integrator: IntegratorConfig = IntegratorConfig()  # the plant integrator: the config's `integrator` section
 
     def run(self, point: ClosedLoopPoint) -> ClosedLoopResult:
         """Full nonlinear plant under the point's controller (:func:`closed_loop`)."""
@@ -195,7 +191,7 @@ class ClosedLoopCase:
         q0 = point.initial_state(self.perturbation, self.S_A, c.v2_per_q11_m_s)
         return closed_loop(
             self.perturbation, self.rom, q0, point.controller,  # type: ignore[arg-type]
-            duration=c.duration_s, dt=c.dt_s, H=c.horizon_steps, weights=mpc_weights(c), integrator=plant_integrator(c),
+            duration=c.duration_s, dt=c.dt_s, H=c.horizon_steps, weights=mpc_weights(c), integrator=self.integrator,
             bounds=input_bounds(c, self.perturbation.input_names),
         )
 
@@ -230,10 +226,14 @@ CaseBuilder = Callable[[str, tuple[str, ...], str, str], "ClosedLoopCase"]
 
 
 def case_from_artefact(
-    perturbation: PerturbationModel, rom: QuadraticROM, rom_artefact, control: ControlConfig
+    perturbation: PerturbationModel,
+    rom: QuadraticROM,
+    rom_artefact,
+    control: ControlConfig,
+    integrator: IntegratorConfig | None = None,
 ) -> ClosedLoopCase:
     """ClosedLoopCase from the perturbation model, the MPC's ROM and the ``rom.h5`` artefact (full linear
-    model S_A, S_B, S_C)."""
+    model S_A, S_B, S_C), with the plant ``integrator`` (default: the `integrator` section's defaults)."""
     return ClosedLoopCase(
         perturbation=perturbation,
         rom=rom,
@@ -241,6 +241,7 @@ def case_from_artefact(
         S_B=rom_artefact["S_B"],
         S_C=rom_artefact["S_C"],
         control=control,
+        integrator=integrator or IntegratorConfig(),
     )
 
 
