@@ -8,7 +8,7 @@ import numpy as np
 
 from vfapipe.aero.model import AeroelasticSystem
 from vfapipe.config.schema import IntegratorConfig
-from vfapipe.structure.exponential import Linearisation, finite_difference_rhs_jacobian
+from vfapipe.structure.exponential import Linearisation
 from vfapipe.structure.solvers import TimeHistory, integrate_with
 from vfapipe.trim.state import TrimState
 
@@ -32,10 +32,8 @@ PLANT_METHOD = "exponential"
 
 def plant_jacobian(system: AeroelasticSystem, flaps: np.ndarray, thrust: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
     """y (n,) -> ∂f/∂y (n, n) of the full-order model at fixed inputs: the linear part of the "exponential" plant
-    integrator. The system's analytic Jacobian when it has one, else forward differences (n RHS calls)."""
-    if hasattr(system, "jacobian"):  # analytic Jacobian (issue 10): AeroelasticSystem.jacobian(y, flaps, thrust)
-        return lambda y: system.jacobian(y, flaps, thrust)
-    return lambda y: finite_difference_rhs_jacobian(lambda _t, x: system.rhs(x, flaps, thrust), y)
+    integrator: the system's closed-form Jacobian (:meth:`AeroelasticSystem.jacobian`, still air)."""
+    return lambda y: system.jacobian(y, flaps, thrust)
 
 
 def plant_linearisation(system: AeroelasticSystem, trim: TrimState) -> Linearisation:
