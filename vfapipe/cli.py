@@ -642,6 +642,40 @@ def sweep_stability_cmd(
     _emit_json(payload, json_)
 
 
+@app.command("turns")
+@command
+def turns_cmd(
+    config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_: JsonOpt = False, force: ForceOpt = False
+) -> None:
+    """Steady climbing-turn trim library over the `turns` grid, by continuation from level trim (turns.h5)."""
+    from vfapipe.pipeline import case_directory, stage_turns
+
+    cfg = _load(config, set_)
+    start = time.perf_counter()
+    _, library, result = stage_turns(cfg, case_directory(cfg, out), force=force, log=_log)
+    a = result.artefact.attrs
+    j0 = int(np.flatnonzero(library.v_T == 0.0)[0])
+    rows = [
+        ("grid omega_T x v_T", f"{library.omega_T.size} x {library.v_T.size}"),
+        ("converged points", f"{a['n_converged']} / {a['n_points']}"),
+        ("bank at the largest left turn, level [deg]", f"{np.degrees(library.bank[-1, j0]):.3f}"),
+        ("build time [s]", f"{a['build_time_s']:.1f}"),
+    ] + _stage_rows(result, start)
+    console.print(_table(f"{cfg.name}: steady-turn library", rows))
+    payload = {
+        "omega_T_rad_s": library.omega_T.tolist(),
+        "v_T_m_s": library.v_T.tolist(),
+        "converged": library.converged.tolist(),
+        "bank_deg": [[None if not np.isfinite(b) else float(np.degrees(b)) for b in row] for row in library.bank],
+        "n_converged": a["n_converged"],
+        "n_points": a["n_points"],
+        "build_time_s": a["build_time_s"],
+        "artefact": str(result.artefact.path),
+        "recomputed": result.recomputed,
+    }
+    _emit_json(payload, json_)
+
+
 @app.command("report")
 @command
 def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_: JsonOpt = False) -> None:

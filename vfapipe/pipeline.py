@@ -421,3 +421,38 @@ def stage_stability_regions(
         "stability_regions", "stability_regions.h5", cfg, config_path, overrides, out_dir, controllers,
         stability_points, assemble, "v2_amplitudes_m_s", n_jobs, backend, force, log,
     )
+
+
+TURNS_SECTIONS = TRIM_SECTIONS + ("turns",)
+
+
+def stage_turns(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):
+    """Steady climbing-turn trim library over the `turns` grid (``turns.h5``; THEORY §9.5).
+
+    Returns (perturbation model at the level trim, library, stage result).
+    """
+    from vfapipe.trim.turns import (
+        build_turn_library,
+        check_grid,
+        level_speed,
+        library_datasets,
+        library_from_artefact,
+    )
+
+    omegas = check_grid(cfg.turns.omega_T_rad_s, "turns.omega_T_rad_s")
+    climbs = check_grid(cfg.turns.v_T_m_s, "turns.v_T_m_s")
+    _, _, perturbation, trim_result = perturbation_model_at_trim(cfg, out_dir, force, log)
+    provenance = Provenance.make(
+        "turns", config_section_dict(cfg, *TURNS_SECTIONS), {"trim.h5": trim_result.artefact.path}
+    )
+
+    def compute():
+        library, stats = build_turn_library(
+            perturbation, omegas, climbs, list(cfg.turns.channels), cfg.trim.tolerance, cfg.trim.max_iterations, log
+        )
+        attrs = stats | {"channels": list(cfg.turns.channels), "input_names": list(perturbation.input_names),
+                         "speed_m_s": level_speed(perturbation), "gravity_m_s2": float(cfg.flight.gravity)}
+        return library_datasets(library), attrs
+
+    artefact, recomputed = run_stage("turns", out_dir / "turns.h5", provenance, compute, force=force, log=log)
+    return perturbation, library_from_artefact(artefact), StageResult(artefact, recomputed)

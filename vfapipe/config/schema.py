@@ -343,6 +343,10 @@ class ModelConfig:
     control: ControlConfig = option(
         "Closed-loop MPC campaigns (`vfa disturbance`, `vfa sweep-stability`).", default_factory=lambda: ControlConfig()
     )
+    turns: TurnsConfig = option("Steady-turn trim library (`vfa turns`).", default_factory=lambda: TurnsConfig())
+    tracking: TrackingConfig = option(
+        "Trajectory-tracking flights (`vfa track`).", default_factory=lambda: TrackingConfig()
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -559,3 +563,44 @@ class ControlConfig:
                                exclusive_min=True)
     plant_atol: float = option("Absolute tolerance of the plant integration (DOP853).", 1e-9, min=0.0,
                                exclusive_min=True)
+
+
+@dataclass(frozen=True)
+class TurnsConfig:
+    """Library of steady coordinated climbing-turn trims for the tracking guidance (seed Section IV.C.3;
+    THEORY §9.5). Newton tolerance and iteration limit are those of `trim`."""
+
+    omega_T_rad_s: list[float] = option(
+        "Turn-rate grid (increasing, must contain 0; > 0 turns left, counter-clockwise seen from above).",
+        unit="rad/s",
+        default_factory=lambda: [round(-0.1 + 0.01 * k, 2) for k in range(21)],
+    )
+    v_T_m_s: list[float] = option(
+        "Climb-rate grid (increasing, must contain 0).", unit="m/s",
+        default_factory=lambda: [-1.0, -0.5, 0.0, 0.5, 1.0],
+    )
+    channels: list[str] = option(
+        "The four input channels solved for (symmetric flap, antisymmetric flap, symmetric thrust, antisymmetric "
+        "thrust); the others stay at their level-trim values.",
+        default_factory=lambda: ["delta_s", "delta_a", "F_s", "F_a"],
+        length=4,
+    )
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    """Trajectory-tracking flights of the full plant under the MPC (seed Section IV.C.3, Figs. 13–16). MPC
+    interval, horizon, weights and plant tolerances are those of `control`."""
+
+    guidance_radius_m: float = option("Guidance circle radius R_g (seed: 200 m).", 200.0, unit="m", min=0.0,
+                                      exclusive_min=True)
+    omega_limit_rad_s: float = option("Largest commanded turn rate |omega_T| (seed: 0.1 rad/s).", 0.1,
+                                      unit="rad/s", min=0.0, exclusive_min=True)
+    laps: float = option("Flight length in laps of the path (circle or closed polyline).", 1.0, min=0.0,
+                         exclusive_min=True)
+    max_duration_s: float | None = option("Cap on the simulated time of a flight (None: laps of the path).", None,
+                                          unit="s", min=0.0, exclusive_min=True)
+    six_dof_rom_size: int | None = option(
+        "Balanced size of the 6-DOF MPC model (None: the full rigid-body quadratic model, no reduction).", None,
+        min=1,
+    )

@@ -110,8 +110,9 @@ def normal_modes(mesh: BeamMesh, fe: FEModel, n_modes: int) -> NormalModes:
     vec = vec / np.sqrt(mu)  # mass-normalise
     n_rigid = 0 if mesh.clamped else N_RIGID_FREE
     n_modes = min(n_modes, vec.shape[1])
-    if n_modes <= n_rigid:
-        raise ModalAnalysisError(f"n_modes must exceed the {n_rigid} rigid-body modes of a free structure")
+    if n_modes < n_rigid or n_modes == 0:
+        # n_modes == 6 on a free structure is the rigid-body (6-DOF) model: no q2, undeformed geometry
+        raise ModalAnalysisError(f"n_modes must be at least the {n_rigid} rigid-body modes of a free structure")
     if n_rigid:
         # zero test: relative to the first elastic eigenvalue, but never below the round-off floor of the
         # pencil (eps x largest eigenvalue: stiff axial members leave |omega^2| ~ 1e-7 on the rigid modes)
@@ -133,6 +134,8 @@ def normal_modes(mesh: BeamMesh, fe: FEModel, n_modes: int) -> NormalModes:
     else:
         rigid_red = np.zeros((t.shape[1], 0))
         basis = vec[:, :n_modes]
+    if basis.shape[1] == 0:  # rigid-only model
+        return NormalModes(omega=np.zeros(n_rigid), shapes=t @ rigid_red, n_rigid=n_rigid, fe_omega_squared=omega_sq)
     # Rayleigh–Ritz: exact orthonormality and diagonal stiffness on the projected space.
     k_small = basis.T @ k_red @ basis
     m_small = basis.T @ m_red @ basis

@@ -257,8 +257,11 @@ class PerturbationModel:
         basis = self.system.structure.basis
         node0 = basis.velocity.reshape(basis.n_modes, -1, 6)[:, 0, :].T  # (6, N): (v1, v2, v3, w1, w2, w3)
         right, left = self.root_element_pair or root_elements(self.system)
-        force = basis.force.reshape(basis.n_elastic, -1, 6)
-        root_moment = 0.5 * (force[:, right, 3:] + force[:, left, 3:]).T / _KILO  # (3, N_el): (M1, M2, M3)
+        if basis.n_elastic == 0:  # rigid-body (6-DOF) model: no root moments, the M1, M2 rows are zero
+            root_moment = np.zeros((3, 0))
+        else:
+            force = basis.force.reshape(basis.n_elastic, -1, 6)
+            root_moment = 0.5 * (force[:, right, 3:] + force[:, left, 3:]).T / _KILO  # (3, N_el): (M1, M2, M3)
         S_C = np.zeros((len(OUTPUT_NAMES), self.size))
         velocity_rows = {"v1": 0, "v2": 1, "v3": 2, "omega1": 3, "omega2": 4, "omega3": 5}
         for row, name in enumerate(OUTPUT_NAMES):  # ten fixed channels
