@@ -456,3 +456,13 @@ def stage_turns(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log =
 
     artefact, recomputed = run_stage("turns", out_dir / "turns.h5", provenance, compute, force=force, log=log)
     return perturbation, library_from_artefact(artefact), StageResult(artefact, recomputed)
+
+
+def stage_six_dof(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):
+    """The 6-DOF MPC's internal model (:mod:`vfapipe.control.six_dof`): the same stages with six modes, cached
+    under ``<out>/six_dof/``. Returns (its perturbation model at its own trim, its quadratic ROM, stage result)."""
+    from vfapipe.control.six_dof import six_dof_config
+
+    six = six_dof_config(cfg)
+    _, _, perturbation, result = stage_reduce(six, out_dir / "six_dof", force=force, log=log)
+    return perturbation, rom_from_artefact(result.artefact, six.reduction.roms[0].size), result

@@ -1,0 +1,321 @@
+"""Trajectory tracking of the full nonlinear aircraft under the MPC with the guidance of seed Fig. 12 (seed
+Section IV.C.3, Figs. 13–16; THEORY §9.4–9.5).
+
+Every control step (Δt, zero-order hold) the guidance (:class:`~vfapipe.control.guidance.PathFollower`,
+R_g, |ω_T| limit) turns the aircraft's inertial position and course into commands (ω_T, v_T); the steady-turn
+library (:mod:`vfapipe.trim.turns`) turns them into y_ref (Table 3) and u_ref (Table 2), increments w.r.t. the
+level trim, held constant over the horizon; the MPC (``RelinearisingMPC.step(s_T, Y_ref, U_ref)``) returns the
+six input increments; the plant is integrated over Δt.
+
+Inertial position and heading come from the plant state itself: r0 (position of the reference node) and the
+attitude quaternion of T0 are states of eq. (2) with ṙ0 = T0 v0 and the quaternion kinematics (THEORY §3.1), so
+nothing is reconstructed. The course χ is that of the horizontal inertial velocity T0 v0 of the reference node
+(guidance [U12]); the actual turn rate is the inertial yaw rate e3·(T0 ω0).
+
+Paths (documented start): the aircraft starts at level trim at the origin flying +y (north).
+
+* circle of radius R: centre (−R, 0), counter-clockwise (left turns): the origin is on the circle and +y is its
+  tangent there (:class:`~vfapipe.control.guidance.CirclePath`);
+* square of side L: corners (0, 0), (0, L), (−L, L), (−L, 0), left turns (seed's 1500-m square,
+  :meth:`~vfapipe.control.guidance.PolylinePath.square`).
+
+Controllers (THEORY §9.3): "nonlinear" (ROM of size ``control.rom_size`` re-linearised every step), "linear"
+(the same ROM at trim, never re-linearised), "6dof" (:mod:`vfapipe.control.six_dof`, re-linearised every step).
+The MPC state of the flexible ROM is s = R q with ψ3 := 0 (no state depends on the heading, THEORY §7.1; the
+heading is the guidance's business).
+
+Status: "completed", "diverged" (non-finite state, |v2| > V∞ or an integration failure) or "mpc_failed" (the QP
+of the re-linearised model cannot be solved or returns a non-finite command), as in the other campaigns.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vfapipe.campaigns.closed_loop import V2, mpc_controller
+from vfapipe.config.schema import IntegratorConfig
+from vfapipe.control.guidance import CirclePath, PathFollower, PolylinePath, ReferencePath, course_angle
+from vfapipe.control.mpc import MPCWeights, RelinearisingMPC
+from vfapipe.control.six_dof import SixDofFeedback, zero_moment_weights
+from vfapipe.rom.quadratic import QuadraticROM
+from vfapipe.structure.rotations import euler_zyx_from_matrix, quat_normalise, quat_to_matrix
+from vfapipe.structure.solvers import integrate_with
+from vfapipe.trim.perturbation import PerturbationModel
+from vfapipe.trim.turns import PSI3, TurnLibrary, level_speed
+
+FloatArray = NDArray[np.float64]
+CONTROLLERS = ("nonlinear", "linear", "6dof")
+TRAJECTORIES = ("circle", "square")
+
+
+# ---------------------------------------------------------------------------------------------- plant kinematics
+@dataclass(frozen=True)
+class FlightState:
+    """Inertial kinematics of the reference node: position r0 (3,) [m], velocity T0 v0 (3,) [m/s], course χ and
+    heading ψ3 [rad] (counter-clockwise from +y), inertial yaw rate e3·T0 ω0 [rad/s]."""
+
+    position: FloatArray
+    velocity: FloatArray
+    course: float
+    heading: float
+    yaw_rate: float
+
+
+def flight_state(perturbation: PerturbationModel, y: FloatArray) -> FlightState:
+    """:class:`FlightState` of the full state y (size,), read from its r0 and quaternion blocks."""
+    structure = perturbation.system.structure
+    layout = structure.layout
+    T0 = quat_to_matrix(quat_normalise(y[layout.quat]))
+    node0 = structure.basis.nodal_velocities(y[layout.q1])[0]
+    velocity = T0 @ node0[:3]
+    heading = float(euler_zyx_from_matrix(T0)[PSI3])
+    return FlightState(y[layout.r0].copy(), velocity, course_angle(velocity), heading, float((T0 @ node0[3:])[2]))
+
+
+def fit_circle(points_xy: FloatArray) -> tuple[FloatArray, float]:
+    """Least-squares (algebraic, Kåsa) circle through points (n, 2): (centre (2,), radius)."""
+    x, y = points_xy[:, 0], points_xy[:, 1]
+    design = np.column_stack([x, y, np.ones_like(x)])
+    (a, b, c), *_ = np.linalg.lstsq(design, x**2 + y**2, rcond=None)
+    centre = np.array([0.5 * a, 0.5 * b])
+    return centre, float(np.sqrt(c + centre @ centre))
+
+
+def integrate_interval(
+    perturbation: PerturbationModel, y: FloatArray, u: FloatArray, dt: float, settings: IntegratorConfig
+):
+    """Plant over [0, Δt] with the input increments u (6,) held (ZOH); returns the integrator history."""
+    flaps, thrust = perturbation.inputs_to_full(u)
+    system = perturbation.system
+    return integrate_with(
+        settings,
+        lambda _t, x: system.rhs(x, flaps, thrust),
+        y,
+        dt,
+        np.array([dt]) if settings.method == "rk4" else None,  # type: ignore[arg-type]
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class OpenLoopTurn:
+    """Open-loop flight samples: t (T,), positions (T, 3), heading (T,) unwrapped, yaw_rate (T,), status."""
+
+    t: FloatArray
+    positions: FloatArray
+    heading: FloatArray
+    yaw_rate: FloatArray
+    status: str
+
+
+def fly_open_loop(
+    perturbation: PerturbationModel, y0: FloatArray, u: FloatArray, duration: float, dt: float,
+    settings: IntegratorConfig,
+) -> OpenLoopTurn:
+    """Full plant from y0 with the inputs u (6,) (increments w.r.t. level trim) held, sampled every dt."""
+    y = np.asarray(y0, dtype=float)
+    samples, status = [flight_state(perturbation, y)], "completed"
+    for _ in range(int(round(duration / dt))):
+        history = integrate_interval(perturbation, y, u, dt, settings)
+        if not history.success or history.y.shape[0] == 0 or not np.all(np.isfinite(history.y[-1])):
+            status = "diverged"
+            break
+        y = history.y[-1]
+        samples.append(flight_state(perturbation, y))
+    return OpenLoopTurn(
+        t=dt * np.arange(len(samples)),
+        positions=np.array([s.position for s in samples]),
+        heading=np.unwrap([s.heading for s in samples]),
+        yaw_rate=np.array([s.yaw_rate for s in samples]),
+        status=status,
+    )
+
+
+# ---------------------------------------------------------------------------------------------- paths
+def make_path(trajectory: str, size_m: float) -> ReferencePath:
+    """Circle of radius ``size_m`` (centre (−R, 0), counter-clockwise) or square of side ``size_m`` from the
+    origin heading +y with left turns (module docstring)."""
+    if trajectory == "circle":
+        return CirclePath(center_xy=(-size_m, 0.0), radius=size_m)
+    if trajectory == "square":
+        return PolylinePath.square(size_m)
+    raise ValueError(f"unknown trajectory {trajectory!r}")
+
+
+# ---------------------------------------------------------------------------------------------- controllers
+@dataclass(frozen=True, eq=False)
+class TrackingController:
+    """An MPC and the map from the plant's perturbation state q (N_q,) to its state s."""
+
+    name: str
+    mpc: RelinearisingMPC
+    project: Callable[[FloatArray], FloatArray]
+
+
+def _heading_free(perturbation: PerturbationModel, q: FloatArray) -> FloatArray:
+    q = np.array(q, dtype=float)
+    q[perturbation.psi.start + PSI3] = 0.0
+    return q
+
+
+def make_controller(
+    name: str,
+    perturbation: PerturbationModel,
+    rom: QuadraticROM,
+    dt: float,
+    H: int,
+    weights: MPCWeights,
+    six_dof: tuple[PerturbationModel, QuadraticROM] | None = None,
+) -> TrackingController:
+    """Controller ``name`` of :data:`CONTROLLERS` (module docstring)."""
+    if name in ("nonlinear", "linear"):
+        mpc = mpc_controller(rom, dt, H, weights, update=name == "nonlinear")
+        return TrackingController(name, mpc, lambda q: rom.R @ _heading_free(perturbation, q))
+    if name == "6dof":
+        if six_dof is None:
+            raise ValueError("the 6dof controller needs the 6-DOF model")
+        model, rom6 = six_dof
+        feedback = SixDofFeedback(perturbation, model)
+        mpc = mpc_controller(rom6, dt, H, zero_moment_weights(weights), update=True)
+        return TrackingController(name, mpc, lambda q: rom6.R @ feedback(q))
+    raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
+
+
+# ---------------------------------------------------------------------------------------------- flight
+@dataclass(frozen=True, eq=False)
+class TrackingResult:
+    """Samples t_k = kΔt of one tracking flight (arrays stop at the last finite sample).
+
+    positions (T, 3) [m]; course, heading (T,) [rad] unwrapped; omega_cmd, v_cmd (T,) guidance commands;
+    yaw_rate (T,) actual inertial turn rate [rad/s]; targets (T, 3) guidance target P; errors (T,) horizontal
+    distance to the path [m]; inputs (T, 6) Table 2 increments w.r.t. level trim; outputs (T, 10) Table 3;
+    status; controller; n_rhs; wall_time_s; mpc_time_s (total time in ``mpc.step``).
+    """
+
+    t: FloatArray
+    positions: FloatArray
+    course: FloatArray
+    heading: FloatArray
+    omega_cmd: FloatArray
+    v_cmd: FloatArray
+    yaw_rate: FloatArray
+    targets: FloatArray
+    errors: FloatArray
+    inputs: FloatArray
+    outputs: FloatArray
+    status: str
+    controller: str
+    n_rhs: int
+    wall_time_s: float
+    mpc_time_s: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def rms_error(self) -> float:
+        return float(np.sqrt(np.mean(self.errors**2))) if self.errors.size else float("nan")
+
+    @property
+    def max_error(self) -> float:
+        return float(np.max(self.errors)) if self.errors.size else float("nan")
+
+
+def fly_tracking(
+    perturbation: PerturbationModel,
+    library: TurnLibrary,
+    controller: TrackingController,
+    path: ReferencePath,
+    duration: float,
+    dt: float,
+    guidance_radius: float,
+    omega_limit: float,
+    integrator: IntegratorConfig,
+) -> TrackingResult:
+    """Full nonlinear plant from level trim at the origin along ``path`` (module docstring)."""
+    S_C = perturbation.outputs_matrix()
+    speed_limit = abs(perturbation.trim_speed)
+    follower = PathFollower(path, guidance_radius, level_speed(perturbation), omega_limit)
+    started = time.perf_counter()
+    y = np.array(perturbation.trim.state, dtype=float)
+    y[perturbation.system.structure.layout.r0] = 0.0
+    rows: dict[str, list] = {key: [] for key in (
+        "positions", "course", "heading", "omega_cmd", "v_cmd", "yaw_rate", "targets", "errors", "inputs", "outputs"
+    )}
+    status, n_rhs, mpc_time = "completed", 0, 0.0
+    n_steps = int(round(duration / dt))
+    for k in range(n_steps + 1):
+        q = perturbation.from_full(y)
+        outputs = S_C @ _heading_free(perturbation, q)
+        if not (np.all(np.isfinite(y)) and abs(outputs[V2]) <= speed_limit):
+            status = "diverged"
+            break
+        state = flight_state(perturbation, y)
+        command = follower.command(state.position, state.velocity)
+        tic = time.perf_counter()
+        try:
+            y_ref, u_ref = library.references(command.omega_T, command.v_T)
+            u = controller.mpc.step(controller.project(q), y_ref, u_ref)
+        except (np.linalg.LinAlgError, ValueError):
+            status = "mpc_failed"
+            break
+        mpc_time += time.perf_counter() - tic
+        if not np.all(np.isfinite(u)):
+            status = "mpc_failed"
+            break
+        location = path.locate(state.position, guidance_radius, follower.progress.closest_arc_length)
+        for key, value in (
+            ("positions", state.position), ("course", state.course), ("heading", state.heading),
+            ("omega_cmd", command.omega_T), ("v_cmd", command.v_T), ("yaw_rate", state.yaw_rate),
+            ("targets", command.target_xyz), ("errors", location.closest_distance), ("inputs", u),
+            ("outputs", outputs),
+        ):
+            rows[key].append(value)
+        if k == n_steps:
+            break
+        history = integrate_interval(perturbation, y, u, dt, integrator)
+        n_rhs += history.n_rhs
+        if not history.success or history.y.shape[0] == 0:
+            status = "diverged"
+            break
+        y = history.y[-1]
+    n = len(rows["errors"])
+    return TrackingResult(
+        t=dt * np.arange(n),
+        positions=np.array(rows["positions"]).reshape(n, 3),
+        course=np.unwrap(np.array(rows["course"])),
+        heading=np.unwrap(np.array(rows["heading"])),
+        omega_cmd=np.array(rows["omega_cmd"]),
+        v_cmd=np.array(rows["v_cmd"]),
+        yaw_rate=np.array(rows["yaw_rate"]),
+        targets=np.array(rows["targets"]).reshape(n, 3),
+        errors=np.array(rows["errors"]),
+        inputs=np.array(rows["inputs"]).reshape(n, perturbation.n_inputs),
+        outputs=np.array(rows["outputs"]).reshape(n, S_C.shape[0]),
+        status=status,
+        controller=controller.name,
+        n_rhs=n_rhs,
+        wall_time_s=time.perf_counter() - started,
+        mpc_time_s=mpc_time,
+    )
+
+
+def tracking_record(result: TrackingResult) -> dict[str, Any]:
+    """JSON-able record of one flight (the per-run cache content)."""
+    record: dict[str, Any] = {
+        name: getattr(result, name).tolist()
+        for name in ("t", "positions", "course", "heading", "omega_cmd", "v_cmd", "yaw_rate", "targets", "errors",
+                     "inputs", "outputs")
+    }
+    return record | {
+        "status": result.status,
+        "controller": result.controller,
+        "rms_error_m": result.rms_error if result.errors.size else None,
+        "max_error_m": result.max_error if result.errors.size else None,
+        "n_rhs": int(result.n_rhs),
+        "wall_time_s": float(result.wall_time_s),
+        "mpc_step_mean_us": float(1e6 * result.mpc_time_s / max(result.errors.size, 1)),
+    }
