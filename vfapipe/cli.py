@@ -676,6 +676,75 @@ def turns_cmd(
     _emit_json(payload, json_)
 
 
+def _sizes(text: str | None, option: str) -> list[float]:
+    """'1000,600' -> [1000.0, 600.0] (ConfigError naming ``option``)."""
+    try:
+        values = [float(v) for v in (text or "").split(",") if v.strip()]
+    except ValueError:
+        raise ConfigError(option, f"cannot read '{text}'", "give metres, e.g. 300 or 1000,600,300") from None
+    if not values:
+        raise ConfigError(option, "missing", "give at least one value in m")
+    return values
+
+
+@app.command("track")
+@command
+def track_cmd(
+    config: ConfigOpt,
+    trajectory: Annotated[str, typer.Option("--trajectory", help="circle, square or polyline.")] = "circle",
+    radius_m: Annotated[str | None, typer.Option("--radius-m", help="Circle radius [m] (comma list).")] = None,
+    side_m: Annotated[str | None, typer.Option("--side-m", help="Square side [m] (comma list).")] = None,
+    points: Annotated[str | None, typer.Option("--points", help="Polyline 'x,y;x,y;...' [m].")] = None,
+    controllers: Annotated[str, typer.Option("--controllers", help="Comma list of nonlinear, linear, 6dof.")] = (
+        "nonlinear,linear,6dof"
+    ),
+    set_: SetOpt = None,
+    out: OutOpt = None,
+    json_: JsonOpt = False,
+    force: ForceOpt = False,
+    jobs: JobsOpt = 2,
+    dask_scheduler: DaskOpt = None,
+) -> None:
+    """Trajectory tracking of the full plant under the MPCs with the seed's guidance (Figs. 13-16;
+    closed_loop/tracking.h5)."""
+    from vfapipe.campaigns.tracking import CONTROLLERS, TrackingPoint, check_tracking, parse_points
+    from vfapipe.pipeline import case_directory, stage_tracking
+
+    cfg = _load(config, set_)
+    names = list(dict.fromkeys(n.strip() for n in controllers.split(",") if n.strip()))
+    if not names or any(n not in CONTROLLERS for n in names):
+        raise ConfigError("--controllers", f"unknown controller(s) in '{controllers}'",
+                          f"use a comma list of {', '.join(CONTROLLERS)}")
+    if trajectory == "circle":
+        runs = [TrackingPoint(n, "circle", r) for r in _sizes(radius_m, "--radius-m") for n in names]
+    elif trajectory == "square":
+        runs = [TrackingPoint(n, "square", L) for L in _sizes(side_m, "--side-m") for n in names]
+    elif trajectory == "polyline":
+        try:
+            vertices = parse_points(points or "")
+        except ValueError:
+            raise ConfigError("--points", f"cannot read '{points}'", "give 'x,y;x,y;...' in m") from None
+        runs = [TrackingPoint(n, "polyline", 0.0, vertices) for n in names]
+    else:
+        raise ConfigError("--trajectory", f"unknown trajectory '{trajectory}'", "use circle, square or polyline")
+    check_tracking(cfg, runs)
+    backend = _sweep_backend(dask_scheduler)
+    start = time.perf_counter()
+    result, computed = stage_tracking(cfg, config, set_ or [], case_directory(cfg, out), runs, jobs, backend, force,
+                                      _log)
+    art = result.artefact
+    rows = []
+    for run in art.attrs["runs"]:
+        size = run.get("radius_m", run.get("side_m", ""))
+        error = "-" if run["max_error_m"] is None else f"{run['rms_error_m']:.1f} / {run['max_error_m']:.1f}"
+        rows.append((f"{run['controller']} {run['trajectory']} {size} m", f"{run['status']}, rms/max error {error} m"))
+    rows += _stage_rows(result, start)
+    console.print(_table(f"{cfg.name}: trajectory tracking", rows))
+    payload = {"runs": art.attrs["runs"], "artefact": str(art.path), "recomputed": result.recomputed,
+               "runs_computed": computed, "wall_time_s": time.perf_counter() - start}
+    _emit_json(payload, json_)
+
+
 @app.command("report")
 @command
 def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_: JsonOpt = False) -> None:

@@ -441,6 +441,10 @@ def stage_turns(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log =
 
     omegas = check_grid(cfg.turns.omega_T_rad_s, "turns.omega_T_rad_s")
     climbs = check_grid(cfg.turns.v_T_m_s, "turns.v_T_m_s")
+    channels = list(cfg.turns.channels)
+    if len(set(channels)) != len(channels) or any(name not in cfg.inputs for name in channels):
+        raise ConfigError("turns.channels", f"need four distinct input channels, got {channels}",
+                          f"use four of {list(cfg.inputs)}")
     _, _, perturbation, trim_result = perturbation_model_at_trim(cfg, out_dir, force, log)
     provenance = Provenance.make(
         "turns", config_section_dict(cfg, *TURNS_SECTIONS), {"trim.h5": trim_result.artefact.path}
@@ -466,3 +470,57 @@ def stage_six_dof(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log
     six = six_dof_config(cfg)
     _, _, perturbation, result = stage_reduce(six, out_dir / "six_dof", force=force, log=log)
     return perturbation, rom_from_artefact(result.artefact, six.reduction.roms[0].size), result
+
+
+def stage_tracking(
+    cfg: ModelConfig,
+    config_path: str | Path,
+    overrides: list[str],
+    out_dir: Path,
+    points: list,
+    n_jobs: int = 2,
+    backend: str | None = None,
+    force: bool = False,
+    log: Log = print,
+) -> tuple[StageResult, int]:
+    """Seed Figs. 13–16: tracking flights (:class:`~vfapipe.campaigns.tracking.TrackingPoint`) of the full plant
+    under the MPCs (``closed_loop/tracking.h5``; per-run cache in ``sweeps/tracking/``, resumable). Returns
+    (result, number of flights computed now)."""
+    import functools
+
+    from vfapipe.campaigns.tracking import POINT_PREFIX, check_tracking, tracking_artefact, tracking_point
+    from vfapipe.io.artefacts import read_content_digest
+    from vfapipe.trim.sweep import point_key, run_sweep
+
+    check_tracking(cfg, points)
+    _, _, perturbation, rom_result = stage_reduce(cfg, out_dir, log=log)
+    _, library, turns_result = stage_turns(cfg, out_dir, log=log)
+    check_tracking(cfg, points, library)
+    upstream = {"rom.h5": rom_result.artefact.path, "turns.h5": turns_result.artefact.path}
+    if any(point.controller == "6dof" for point in points):
+        upstream["six_dof/rom.h5"] = stage_six_dof(cfg, out_dir, log=log)[2].artefact.path
+    digests = [f"{POINT_PREFIX}digest_{name}={read_content_digest(path)}" for name, path in upstream.items()]
+    provenance = Provenance.make(
+        "track",
+        {"control": config_section_dict(cfg, "control", "tracking"), "points": [p.tokens() for p in points]},
+        upstream,
+    )
+    computed = [0]
+
+    def compute():
+        sweep_dir = out_dir / "sweeps" / "tracking"
+        point_overrides = [[*overrides, *digests, *point.tokens()] for point in points]
+        cached = [sweep_dir / f"{point_key(str(config_path), p)}.json" for p in point_overrides]
+        if force:
+            for path in cached:
+                path.unlink(missing_ok=True)
+        n_cached = sum(path.exists() for path in cached)
+        computed[0] = len(points) - n_cached
+        log(f"track: {len(points)} flights, {n_cached} cached, {computed[0]} to compute on {n_jobs} workers")
+        worker = functools.partial(tracking_point, out_dir=str(out_dir))
+        records = run_sweep(worker, config_path, point_overrides, sweep_dir, n_jobs, backend=backend)
+        return tracking_artefact(points, records, list(perturbation.input_names), cfg.control.dt_s)
+
+    artefact, recomputed = run_stage("track", out_dir / "closed_loop" / "tracking.h5", provenance, compute, force,
+                                     log)
+    return StageResult(artefact, recomputed), computed[0]

@@ -33,6 +33,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -319,3 +320,191 @@ def tracking_record(result: TrackingResult) -> dict[str, Any]:
         "wall_time_s": float(result.wall_time_s),
         "mpc_step_mean_us": float(1e6 * result.mpc_time_s / max(result.errors.size, 1)),
     }
+
+
+# ---------------------------------------------------------------------------------------------- campaign
+POINT_PREFIX = "@"
+
+
+@dataclass(frozen=True)
+class TrackingPoint:
+    """One flight: controller, trajectory and its size (circle radius or square side [m]); ``points_xy`` for a
+    polyline trajectory (((x, y), ...) [m])."""
+
+    controller: str
+    trajectory: str
+    size_m: float = 0.0
+    points_xy: tuple[tuple[float, float], ...] = ()
+
+    def tokens(self) -> list[str]:
+        """Point tokens appended to the sweep overrides (stripped before the config is loaded)."""
+        points = ";".join(f"{x:.12g},{y:.12g}" for x, y in self.points_xy)
+        return [f"{POINT_PREFIX}controller={self.controller}", f"{POINT_PREFIX}trajectory={self.trajectory}",
+                f"{POINT_PREFIX}size_m={self.size_m:.12g}", f"{POINT_PREFIX}points={points}"]
+
+    def path(self) -> ReferencePath:
+        if self.trajectory == "polyline":
+            points = np.array(self.points_xy, dtype=float)
+            return PolylinePath(np.column_stack([points, np.zeros(len(points))]))
+        return make_path(self.trajectory, self.size_m)
+
+    def label(self) -> dict[str, Any]:
+        key = {"circle": "radius_m", "square": "side_m"}.get(self.trajectory)
+        out: dict[str, Any] = {"controller": self.controller, "trajectory": self.trajectory}
+        if key is not None:
+            out[key] = self.size_m
+        else:
+            out["points_xy"] = [list(p) for p in self.points_xy]
+        return out
+
+
+def parse_points(text: str) -> tuple[tuple[float, float], ...]:
+    """'x,y;x,y;...' [m] -> ((x, y), ...)."""
+    if not text:
+        return ()
+    return tuple((float(a), float(b)) for a, b in (item.split(",") for item in text.split(";")))
+
+
+def split_tracking_tokens(overrides: list[str]) -> tuple[list[str], TrackingPoint]:
+    """(config overrides, point) of a sweep point's override list (digest tokens are dropped)."""
+    config_overrides, fields = [], {}
+    for item in overrides:
+        if item.startswith(POINT_PREFIX):
+            name, _, value = item[len(POINT_PREFIX):].partition("=")
+            fields[name] = value
+        else:
+            config_overrides.append(item)
+    point = TrackingPoint(fields["controller"], fields["trajectory"], float(fields["size_m"]),
+                          parse_points(fields.get("points", "")))
+    return config_overrides, point
+
+
+@dataclass(frozen=True, eq=False)
+class TrackingCase:
+    """What every flight of a campaign shares: plant perturbation model, flexible ROM, turn library, 6-DOF model,
+    and the settings (``cfg.control`` for the MPC and plant tolerances, ``cfg.tracking`` for the guidance)."""
+
+    perturbation: PerturbationModel
+    rom: QuadraticROM
+    library: TurnLibrary
+    six_dof: tuple[PerturbationModel, QuadraticROM] | None
+    cfg: Any
+
+    def duration(self, path: ReferencePath) -> float:
+        tracking = self.cfg.tracking
+        laps = tracking.laps if path.closed else 1.0
+        duration = laps * path.length / level_speed(self.perturbation)
+        return min(duration, tracking.max_duration_s) if tracking.max_duration_s else duration
+
+    def run(self, point: TrackingPoint) -> TrackingResult:
+        from vfapipe.campaigns.mpc_campaigns import mpc_weights, plant_integrator
+
+        control, tracking = self.cfg.control, self.cfg.tracking
+        controller = make_controller(point.controller, self.perturbation, self.rom, control.dt_s,
+                                     control.horizon_steps, mpc_weights(control), self.six_dof)
+        path = point.path()
+        return fly_tracking(self.perturbation, self.library, controller, path, self.duration(path), control.dt_s,
+                            tracking.guidance_radius_m, tracking.omega_limit_rad_s, plant_integrator(control))
+
+
+def tracking_case(cfg, out_dir, need_six_dof: bool, log=lambda message: None) -> TrackingCase:
+    """TrackingCase from the cached stages (reduce, turns and, if needed, the 6-DOF model)."""
+    from vfapipe.pipeline import rom_from_artefact, stage_reduce, stage_six_dof, stage_turns
+
+    _, _, perturbation, rom_result = stage_reduce(cfg, out_dir, log=log)
+    _, library, _ = stage_turns(cfg, out_dir, log=log)
+    six = stage_six_dof(cfg, out_dir, log=log)[:2] if need_six_dof else None
+    return TrackingCase(perturbation, rom_from_artefact(rom_result.artefact, cfg.control.rom_size), library, six, cfg)
+
+
+_CASES: dict[tuple, TrackingCase] = {}
+
+
+def tracking_point(config_path: str, overrides: list[str], out_dir: str) -> dict[str, Any]:
+    """Sweep worker: one tracking flight from a config path and its override list with point tokens."""
+    import sys
+
+    from threadpoolctl import threadpool_limits
+
+    from vfapipe.config.loader import load_config
+
+    config_overrides, point = split_tracking_tokens(overrides)
+    key = (config_path, tuple(config_overrides), out_dir, point.controller == "6dof")
+    with threadpool_limits(1, "blas"):
+        if key not in _CASES:
+            _CASES[key] = tracking_case(load_config(config_path, config_overrides), Path(out_dir), key[-1])
+        result = _CASES[key].run(point)
+    sys.stderr.write(f"track {' '.join(point.tokens())}: {result.status}, max error {result.max_error:.1f} m, "
+                     f"{result.wall_time_s:.0f} s\n")
+    return tracking_record(result) | point.label()
+
+
+def check_tracking(cfg, points: list[TrackingPoint], library: TurnLibrary | None = None) -> None:
+    """Bad input -> ConfigError naming the field: unknown controller, unreachable path (radius below R_g/2,
+    non-positive side, polyline with fewer than 2 points) or a turn-rate limit outside the library."""
+    from vfapipe.config.errors import ConfigError
+
+    radius_g = cfg.tracking.guidance_radius_m
+    for point in points:
+        if point.controller not in CONTROLLERS:
+            raise ConfigError("--controllers", f"unknown controller '{point.controller}'",
+                              f"use a comma list of {', '.join(CONTROLLERS)}")
+        if point.trajectory == "circle" and point.size_m < 0.5 * radius_g:
+            raise ConfigError("--radius-m", f"a {point.size_m:g} m circle is below the minimum turning radius "
+                              f"R_g/2 = {0.5 * radius_g:g} m of the guidance",
+                              "use a larger radius or a smaller tracking.guidance_radius_m")
+        if point.trajectory == "square" and point.size_m <= 0.0:
+            raise ConfigError("--side-m", f"side {point.size_m:g} m is not positive", "give the side in m")
+        if point.trajectory == "polyline":
+            if len(point.points_xy) < 2:
+                raise ConfigError("--points", f"a polyline needs at least 2 points, got {len(point.points_xy)}",
+                                  "give 'x,y;x,y;...' in m")
+            try:
+                point.path()
+            except ValueError as error:
+                raise ConfigError("--points", str(error)) from None
+    if library is not None:
+        library.check_range(cfg.tracking.omega_limit_rad_s, "tracking.omega_limit_rad_s")
+        if not library.converged.all():
+            missing = int((~library.converged).sum())
+            raise ConfigError("turns", f"{missing} turn-library points did not converge (see `vfa turns`)",
+                              "narrow turns.omega_T_rad_s / turns.v_T_m_s")
+
+
+def tracking_artefact(points: list[TrackingPoint], records: list[dict[str, Any]], input_names: list[str],
+                      dt: float) -> tuple[dict, dict]:
+    """(datasets, attrs) of ``closed_loop/tracking.h5``: per-run histories padded with NaN to a common length."""
+    from vfapipe.campaigns.mpc_campaigns import input_ranges, padded
+    from vfapipe.io.artefacts import Dataset
+    from vfapipe.trim.perturbation import OUTPUT_NAMES
+
+    n = max((len(r["t"]) for r in records), default=0)
+    fields = {
+        "positions": (3, "m", "(R, T, 3) inertial position r0 of the reference node"),
+        "targets": (3, "m", "(R, T, 3) guidance target P"),
+        "course": (1, "rad", "(R, T) course of the horizontal velocity (ccw from +y), unwrapped"),
+        "heading": (1, "rad", "(R, T) body heading psi3 (ccw from +y), unwrapped"),
+        "omega_cmd": (1, "rad/s", "(R, T) commanded turn rate omega_T"),
+        "v_cmd": (1, "m/s", "(R, T) commanded climb rate v_T"),
+        "yaw_rate": (1, "rad/s", "(R, T) actual inertial turn rate e3 . T0 omega0"),
+        "errors": (1, "m", "(R, T) horizontal distance to the reference path"),
+        "inputs": (6, "Table 2 units", "(R, T, 6) inputs w.r.t. level trim (rad, N per engine)"),
+        "outputs": (10, "Table 3 units", "(R, T, 10) outputs w.r.t. level trim"),
+    }
+    datasets = {"t": Dataset(dt * np.arange(n), "s", "(T,) sample times")}
+    for name, (width, unit, doc) in fields.items():
+        array = padded(records, name, n, width)
+        datasets[name] = Dataset(array[..., 0] if width == 1 else array, unit, doc)
+    for k, point in enumerate(points):
+        if point.trajectory == "polyline":
+            datasets[f"polyline_{k}"] = Dataset(np.array(point.points_xy), "m", "(n, 2) polyline vertices")
+    runs = []
+    for point, record in zip(points, records, strict=True):
+        inputs = np.asarray(record["inputs"], dtype=float).reshape(-1, len(input_names))
+        runs.append(point.label() | {
+            "status": record["status"], "rms_error_m": record["rms_error_m"], "max_error_m": record["max_error_m"],
+            "peak_inputs": input_ranges(inputs, input_names), "duration_s": float(dt * max(len(record["t"]) - 1, 0)),
+            "wall_time_s": record["wall_time_s"], "mpc_step_mean_us": record["mpc_step_mean_us"],
+        })
+    attrs = {"runs": runs, "input_names": list(input_names), "output_names": list(OUTPUT_NAMES), "dt_s": dt}
+    return datasets, attrs
