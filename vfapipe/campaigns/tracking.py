@@ -463,6 +463,11 @@ def check_tracking(cfg, points: list[TrackingPoint], library: TurnLibrary | None
                 point.path()
             except ValueError as error:
                 raise ConfigError("--points", str(error)) from None
+    grid = cfg.turns.omega_T_rad_s
+    limit = cfg.tracking.omega_limit_rad_s
+    if not grid or not (min(grid) <= -limit and limit <= max(grid)):
+        raise ConfigError("tracking.omega_limit_rad_s", f"turn rates up to ±{limit:g} rad/s are outside the turn "
+                          f"library grid turns.omega_T_rad_s", "widen the grid or lower the limit")
     if library is not None:
         library.check_range(cfg.tracking.omega_limit_rad_s, "tracking.omega_limit_rad_s")
         if not library.converged.all():

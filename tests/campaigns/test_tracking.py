@@ -1,0 +1,158 @@
+"""Trajectory tracking: plant kinematics, the 6-DOF internal model, short guided flights and `vfa track` input
+checks (seed Section IV.C.3; THEORY §9.3–9.5).
+
+Independent references: the level-trim definition (velocity (0, V, 0), no rotation); the guidance geometry of a
+circle entered on its tangent (the target at chord R_g gives ω_T = 2 V sin θ_T / R_g = V / R exactly); exact
+circle fits of synthetic points. Flights are 1 s long to keep the suite short (the plant runs at several wall
+seconds per simulated second); the tracking campaign results are in the README.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from tests.helpers import CONFIGS, shipped
+from vfapipe.campaigns.closed_loop import PLANT_INTEGRATOR
+from vfapipe.campaigns.tracking import (
+    CONTROLLERS,
+    fit_circle,
+    flight_state,
+    fly_tracking,
+    make_controller,
+    make_path,
+)
+from vfapipe.cli import app
+from vfapipe.control.mpc import MPCWeights
+from vfapipe.control.six_dof import SixDofFeedback, node0_velocity_rows
+from vfapipe.pipeline import rom_from_artefact, stage_reduce, stage_six_dof, stage_turns
+from vfapipe.trim.perturbation import OUTPUT_NAMES
+
+GRID = ["turns.omega_T_rad_s=[-0.1,-0.05,0.0,0.05,0.1]", "turns.v_T_m_s=[0.0]"]
+RADIUS = 300.0  # m
+DT, HORIZON, R_G = 0.2, 15, 200.0  # seed Section IV.C.3
+
+
+@pytest.fixture(scope="module")
+def case(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fw_tracking")
+    cfg = shipped("flying_wing", *GRID)
+    log = lambda message: None  # noqa: E731
+    _, _, perturbation, rom_result = stage_reduce(cfg, out, log=log)
+    _, library, _ = stage_turns(cfg, out, log=log)
+    six = stage_six_dof(cfg, out, log=log)
+    return perturbation, rom_from_artefact(rom_result.artefact, 15), library, six
+
+
+def test_level_trim_flies_north_without_rotation(case):
+    perturbation = case[0]
+    state = flight_state(perturbation, np.asarray(perturbation.trim.state))
+    np.testing.assert_allclose(state.velocity, [0.0, 12.2, 0.0], atol=1e-8)
+    assert state.course == pytest.approx(0.0, abs=1e-9) and state.heading == pytest.approx(0.0, abs=1e-12)
+    assert state.yaw_rate == pytest.approx(0.0, abs=1e-9)
+
+
+def test_paths_start_at_the_origin_heading_north():
+    circle, square = make_path("circle", RADIUS), make_path("square", 1500.0)
+    np.testing.assert_allclose(circle.point_at(0.0), 0.0, atol=1e-12)
+    np.testing.assert_allclose(circle.point_at(1e-3)[:2] / 1e-3, [0.0, 1.0], atol=1e-5)  # tangent +y
+    np.testing.assert_allclose(square.point_at(0.0), 0.0, atol=1e-12)
+    np.testing.assert_allclose(square.point_at(1500.0), [0.0, 1500.0, 0.0], atol=1e-9)
+    angles = np.linspace(0.0, 0.3, 7)
+    centre, radius = fit_circle(np.column_stack([5.0 + 40.0 * np.cos(angles), -3.0 + 40.0 * np.sin(angles)]))
+    np.testing.assert_allclose(centre, [5.0, -3.0], atol=1e-9)
+    assert radius == pytest.approx(40.0, rel=1e-12)
+
+
+def test_six_dof_model_is_rigid_with_zero_moment_outputs(case):
+    perturbation, _, _, (model, rom6, _) = case
+    assert model.n_q1 == 6 and model.n_q2 == 0 and model.size == 6 + perturbation.n_lag + 3
+    S_C = model.outputs_matrix()
+    for name in ("M1", "M2"):
+        assert not np.any(S_C[OUTPUT_NAMES.index(name)])
+        assert not np.any(rom6.C_r[OUTPUT_NAMES.index(name)])
+    feedback = SixDofFeedback(perturbation, model)
+    np.testing.assert_allclose(feedback(np.zeros(perturbation.size)), 0.0, atol=1e-14)
+    # a plant perturbation with given reference-node velocities maps to the same velocities in the 6-DOF model
+    rng = np.random.default_rng(1)
+    q = np.zeros(perturbation.size)
+    q[perturbation.q1] = rng.normal(size=perturbation.n_q1)
+    q[perturbation.psi] = [0.01, -0.02, 0.5]
+    q6 = feedback(q)
+    np.testing.assert_allclose(node0_velocity_rows(model) @ q6[model.q1],
+                               node0_velocity_rows(perturbation) @ q[perturbation.q1], rtol=1e-10)
+    np.testing.assert_allclose(q6[model.psi], [0.01, -0.02, 0.0])
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_short_circle_flight_from_the_tangent(case, controller):
+    """1 s on a 300 m circle: first command V/R, the aircraft stays within 0.5 m of the path."""
+    perturbation, rom, library, (model, rom6, _) = case
+    mpc = make_controller(controller, perturbation, rom, DT, HORIZON, MPCWeights.paper(), (model, rom6))
+    flight = fly_tracking(perturbation, library, mpc, make_path("circle", RADIUS), 1.0, DT, R_G, 0.1,
+                          PLANT_INTEGRATOR)
+    print(f"{controller}: {flight.wall_time_s:.1f} s wall, MPC step {1e6 * flight.mpc_time_s / flight.t.size:.0f} us")
+    assert flight.status == "completed" and flight.t.size == 6
+    assert flight.omega_cmd[0] == pytest.approx(12.2 / RADIUS, rel=1e-6)
+    assert flight.errors[0] == pytest.approx(0.0, abs=1e-9)
+    assert flight.max_error < 0.5
+    assert np.all(np.isfinite(flight.inputs)) and np.any(flight.inputs != 0.0)
+
+
+def _track(tmp_path, *args):
+    result = CliRunner().invoke(app, ["track", "--config", str(CONFIGS / "flying_wing.yaml"), "--out", str(tmp_path),
+                                      *args])
+    return result.exit_code, result.stderr
+
+
+@pytest.mark.parametrize(
+    "args, field",
+    [
+        (["--trajectory", "circle", "--radius-m", "90"], "--radius-m"),
+        (["--trajectory", "polyline", "--points", "0,0"], "--points"),
+        (["--trajectory", "square", "--side-m", "1500", "--set", "tracking.omega_limit_rad_s=0.2"],
+         "tracking.omega_limit_rad_s"),
+        (["--trajectory", "circle", "--radius-m", "300", "--controllers", "pid"], "--controllers"),
+        (["--trajectory", "helix", "--radius-m", "300"], "--trajectory"),
+    ],
+)
+def test_bad_tracking_input_exits_2_naming_the_field(tmp_path, args, field):
+    code, stderr = _track(tmp_path, *args)
+    assert code == 2, stderr
+    assert field in stderr and "Traceback" not in stderr
+    assert not (tmp_path / "modes.h5").exists()  # rejected before any stage runs
+
+
+def test_tracking_figures_plot_the_artefact_runs(tmp_path):
+    """Figs. 13–16 from a synthetic artefact: the aircraft flies the square's first side and turns at 0.05 rad/s."""
+    from vfapipe.campaigns.tracking import TrackingPoint, tracking_artefact
+    from vfapipe.io.artefacts import Provenance, read_artefact, write_artefact
+    from vfapipe.reports.tracking_figures import (
+        first_turn_window,
+        plot_first_turn,
+        plot_first_turn_inputs,
+        plot_tracking_circles,
+        plot_tracking_square,
+    )
+
+    t = DT * np.arange(500)
+    omega = np.where(t > 20.0, 0.05, 0.0)
+    record = {
+        "t": t.tolist(), "positions": np.column_stack([np.zeros_like(t), 12.2 * t, 0 * t]).tolist(),
+        "targets": np.zeros((t.size, 3)).tolist(), "course": (0 * t).tolist(), "heading": (0 * t).tolist(),
+        "omega_cmd": omega.tolist(), "v_cmd": (0 * t).tolist(), "yaw_rate": omega.tolist(),
+        "errors": (0 * t).tolist(), "inputs": np.zeros((t.size, 6)).tolist(), "outputs": np.zeros((t.size, 10)).tolist(),
+        "status": "completed", "rms_error_m": 0.0, "max_error_m": 0.0, "wall_time_s": 1.0, "mpc_step_mean_us": 1.0,
+    }
+    points = [TrackingPoint("nonlinear", "square", 1500.0), TrackingPoint("nonlinear", "circle", 300.0)]
+    names = ["delta_s", "delta_d", "F_s", "F_d", "delta_a", "F_a"]
+    datasets, attrs = tracking_artefact(points, [record, record], names, DT)
+    assert attrs["runs"][0]["side_m"] == 1500.0 and attrs["runs"][1]["radius_m"] == 300.0
+    write_artefact(tmp_path / "tracking.h5", datasets, Provenance.make("track", {}, {}), attrs)
+    art = read_artefact(tmp_path / "tracking.h5")
+    window = first_turn_window(art, 0)
+    assert t[window][0] == pytest.approx(20.2 - 10.0) and t[window][-1] == pytest.approx(20.2 + 60.0)
+    for plot in (plot_tracking_circles, plot_tracking_square, plot_first_turn, plot_first_turn_inputs):
+        written = plot(art, tmp_path / f"{plot.__name__}.png")
+        assert written is not None and written.stat().st_size > 1000
