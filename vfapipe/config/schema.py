@@ -601,6 +601,6 @@ class TrackingConfig:
     max_duration_s: float | None = option("Cap on the simulated time of a flight (None: laps of the path).", None,
                                           unit="s", min=0.0, exclusive_min=True)
     six_dof_rom_size: int | None = option(
-        "Balanced size of the 6-DOF MPC model (None: the full rigid-body quadratic model, no reduction).", None,
+        "Balanced size of the 6-DOF MPC model (None: control.rom_size, the size of the nonlinear MPC's ROM).", None,
         min=1,
     )
