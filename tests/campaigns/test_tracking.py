@@ -3,7 +3,7 @@ checks (seed Section IV.C.3; THEORY §9.3–9.5).
 
 Independent references: the level-trim definition (velocity (0, V, 0), no rotation); the guidance geometry of a
 circle entered on its tangent (the target at chord R_g gives ω_T = 2 V sin θ_T / R_g = V / R exactly); exact
-circle fits of synthetic points. Flights are 1 s long to keep the suite short (the plant runs at several wall
+circle fits of synthetic points. Flights are 0.6 s long to keep the suite short (the plant runs at several wall
 seconds per simulated second); the tracking campaign results are in the README.
 """
 
@@ -87,13 +87,13 @@ def test_six_dof_model_is_rigid_with_zero_moment_outputs(case):
 
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_short_circle_flight_from_the_tangent(case, controller):
-    """1 s on a 300 m circle: first command V/R, the aircraft stays within 0.5 m of the path."""
+    """0.6 s on a 300 m circle: first command V/R, the aircraft stays within 0.5 m of the path."""
     perturbation, rom, library, (model, rom6, _) = case
     mpc = make_controller(controller, perturbation, rom, DT, HORIZON, MPCWeights.paper(), (model, rom6))
-    flight = fly_tracking(perturbation, library, mpc, make_path("circle", RADIUS), 1.0, DT, R_G, 0.1,
+    flight = fly_tracking(perturbation, library, mpc, make_path("circle", RADIUS), 0.6, DT, R_G, 0.1,
                           PLANT_INTEGRATOR)
     print(f"{controller}: {flight.wall_time_s:.1f} s wall, MPC step {1e6 * flight.mpc_time_s / flight.t.size:.0f} us")
-    assert flight.status == "completed" and flight.t.size == 6
+    assert flight.status == "completed" and flight.t.size == 4
     assert flight.omega_cmd[0] == pytest.approx(12.2 / RADIUS, rel=1e-6)
     assert flight.errors[0] == pytest.approx(0.0, abs=1e-9)
     assert flight.max_error < 0.5

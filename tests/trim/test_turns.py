@@ -16,7 +16,14 @@ from vfapipe.campaigns.closed_loop import PLANT_INTEGRATOR
 from vfapipe.campaigns.tracking import fit_circle, flight_state, fly_open_loop
 from vfapipe.config.errors import ConfigError
 from vfapipe.pipeline import stage_turns
-from vfapipe.trim.turns import continuation_order, level_speed, rigid_bank_angle, turn_problem
+from vfapipe.trim.perturbation import total_mass
+from vfapipe.trim.turns import (
+    continuation_order,
+    level_speed,
+    resultant_forces,
+    rigid_bank_angle,
+    turn_problem,
+)
 
 OMEGA = 0.05  # rad/s: the turn of the bank-angle check (issue 12)
 GRID = ["turns.omega_T_rad_s=[-0.025,0.0,0.025,0.05]", "turns.v_T_m_s=[0.0,0.5]"]
@@ -71,19 +78,31 @@ def test_turn_residual_vanishes_at_the_stored_turn(library):
     assert np.linalg.norm(velocity) == pytest.approx(problem.speed, abs=1e-8)
 
 
-def test_bank_angle_is_the_coordinated_turn_bank_within_the_flexible_wing_effect(library):
-    """tan φ = V ω_T / g for a rigid aircraft: 3.56° at 0.05 rad/s. The flexible wing banks 3.26° (8.4 % less):
-    the wing is bent up (11 m tip rise at 227 kg), so its lift vectors lean inboard and the extra lift of the
-    faster outer wing in a turn leans towards the centre, adding centripetal force. Bound: within 10 %, and the
-    sign: a left turn (ω_T > 0) banks left wing down (ψ2 < 0); the bank is odd in ω_T."""
+def test_bank_angle_is_the_coordinated_turn_bank_less_the_fin_side_force(library):
+    """tan φ = V ω_T / g for a rigid aircraft whose lift alone turns it: 3.56° at 0.05 rad/s. Our wing banks
+    3.26° (8.4 % less). The deficit is not the wing's flexibility: the three vertical pods (side-normal strips)
+    carry 55 N, 9.4 % of the centripetal force m V ω_T = 581 N, and the same 8.3 % deficit appears with a 100x
+    stiffer wing without dihedral (whose aerodynamic resultant then leans exactly atan(V ω_T / g): 580.5 of
+    581.2 N; docs/theory_choices.md). Asserted: bank within 10 % below the rigid value, fins 7-12 % of m V ω_T,
+    resultant horizontal force within 4 % of m V ω_T and vertical within 0.2 % of the weight (the flexible
+    aircraft's truncated modal inertia gives the 3.3 % shortfall), sign (left turn: left wing down, ψ2 < 0),
+    and the bank is odd in ω_T."""
     perturbation, lib, cfg = library
     j = _index(lib.v_T, 0.0)
+    i = _index(lib.omega_T, OMEGA)
     speed = level_speed(perturbation)
     assert speed == pytest.approx(cfg.flight.speed, abs=1e-6)
     rigid = rigid_bank_angle(OMEGA, speed, cfg.flight.gravity)
-    bank = -lib.bank[_index(lib.omega_T, OMEGA), j]
+    bank = -lib.bank[i, j]
     assert rigid == pytest.approx(np.radians(3.559), abs=1e-4)
     assert 0.90 * rigid < bank < rigid
+    mass = total_mass(perturbation.system)
+    forces = resultant_forces(perturbation, lib.states[i, j], lib.u_ref[i, j])
+    total = sum(forces.values())
+    centripetal = mass * speed * OMEGA
+    assert 0.07 * centripetal < -forces["fins"][0] < 0.12 * centripetal  # towards the centre (−x)
+    assert -total[0] == pytest.approx(centripetal, rel=0.04)
+    assert total[2] == pytest.approx(mass * cfg.flight.gravity, rel=2e-3)
     ratio = -lib.bank[_index(lib.omega_T, 0.025), j] / rigid_bank_angle(0.025, speed, cfg.flight.gravity)
     assert 0.90 < ratio < 1.0
     assert lib.bank[_index(lib.omega_T, -0.025), j] == pytest.approx(-lib.bank[_index(lib.omega_T, 0.025), j],

@@ -417,3 +417,26 @@ def check_grid(values: list[float], field: str) -> FloatArray:
         raise ConfigError(field, f"{values} is not a strictly increasing grid containing 0",
                           "give increasing values including 0 (the level trim)")
     return grid
+
+
+def resultant_forces(perturbation: PerturbationModel, state: FloatArray, u: FloatArray) -> dict[str, FloatArray]:
+    """Resultant external forces (3,) [N] in inertial axes at a full state (size,) with input increments u (6,):
+    aerodynamic on the lifting surfaces (``wing``: strips whose lift normal is not sideways), on the side-normal
+    strips (``fins``: the pods), and ``thrust``. In a steady turn their sum balances weight and the centripetal
+    force m V ω_T (the check of the bank angle against tan φ = V ω_T / g)."""
+    from vfapipe.structure.kinematics import element_midpoint_frames
+    from vfapipe.trim.solver import _vertical_normal_fraction
+
+    system = perturbation.system
+    structure = system.structure
+    flaps, thrust = perturbation.inputs_to_full(u)
+    loads = system.strip_loads(state, flaps)
+    q1, q2, t0, r0 = structure.split(state[: system.n_structural])
+    shape = structure.shape(q2, t0, r0)
+    midpoint = element_midpoint_frames(structure.topology, structure.basis.strains(q2), shape.frames, shape.positions)
+    strip_force = np.einsum("sij,sj->si", midpoint.frames[system.strips.element], loads.force)
+    strip_force *= system.strips.span[:, None]
+    fins = _vertical_normal_fraction(system) < 0.5  # undeformed lift normal closer to horizontal than vertical
+    engines = system.engines
+    thrust_inertial = np.einsum("kij,kj,k->i", shape.frames[engines.node], engines.direction, thrust)
+    return {"wing": strip_force[~fins].sum(axis=0), "fins": strip_force[fins].sum(axis=0), "thrust": thrust_inertial}
