@@ -448,3 +448,106 @@ def stage_stability_regions(
         "stability_regions", "stability_regions.h5", cfg, config_path, overrides, out_dir, controllers,
         stability_points, assemble, "v2_amplitudes_m_s", n_jobs, backend, force, log,
     )
+
+
+TURNS_SECTIONS = TRIM_SECTIONS + ("turns",)
+
+
+def stage_turns(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):
+    """Steady climbing-turn trim library over the `turns` grid (``turns.h5``; THEORY §9.5).
+
+    Returns (perturbation model at the level trim, library, stage result).
+    """
+    from vfapipe.trim.turns import (
+        build_turn_library,
+        check_grid,
+        level_speed,
+        library_datasets,
+        library_from_artefact,
+    )
+
+    omegas = check_grid(cfg.turns.omega_T_rad_s, "turns.omega_T_rad_s")
+    climbs = check_grid(cfg.turns.v_T_m_s, "turns.v_T_m_s")
+    channels = list(cfg.turns.channels)
+    if len(set(channels)) != len(channels) or any(name not in cfg.inputs for name in channels):
+        raise ConfigError("turns.channels", f"need four distinct input channels, got {channels}",
+                          f"use four of {list(cfg.inputs)}")
+    _, _, perturbation, trim_result = perturbation_model_at_trim(cfg, out_dir, force, log)
+    provenance = Provenance.make(
+        "turns", config_section_dict(cfg, *TURNS_SECTIONS), {"trim.h5": trim_result.artefact.path}
+    )
+
+    def compute():
+        library, stats = build_turn_library(
+            perturbation, omegas, climbs, list(cfg.turns.channels), cfg.trim.tolerance, cfg.trim.max_iterations, log
+        )
+        attrs = stats | {"channels": list(cfg.turns.channels), "input_names": list(perturbation.input_names),
+                         "speed_m_s": level_speed(perturbation), "gravity_m_s2": float(cfg.flight.gravity)}
+        return library_datasets(library), attrs
+
+    artefact, recomputed = run_stage("turns", out_dir / "turns.h5", provenance, compute, force=force, log=log)
+    return perturbation, library_from_artefact(artefact), StageResult(artefact, recomputed)
+
+
+def stage_six_dof(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):
+    """The 6-DOF MPC's internal model (:mod:`vfapipe.control.six_dof`): the same stages with six modes, cached
+    under ``<out>/six_dof/``. Returns (its perturbation model at its own trim, its quadratic ROM, stage result)."""
+    from vfapipe.control.six_dof import six_dof_config
+
+    six = six_dof_config(cfg)
+    _, _, perturbation, result = stage_reduce(six, out_dir / "six_dof", force=force, log=log)
+    return perturbation, rom_from_artefact(result.artefact, six.reduction.roms[0].size), result
+
+
+def stage_tracking(
+    cfg: ModelConfig,
+    config_path: str | Path,
+    overrides: list[str],
+    out_dir: Path,
+    points: list,
+    n_jobs: int = 2,
+    backend: str | None = None,
+    force: bool = False,
+    log: Log = print,
+) -> tuple[StageResult, int]:
+    """Seed Figs. 13–16: tracking flights (:class:`~vfapipe.campaigns.tracking.TrackingPoint`) of the full plant
+    under the MPCs (``closed_loop/tracking.h5``; per-run cache in ``sweeps/tracking/``, resumable). Returns
+    (result, number of flights computed now)."""
+    import functools
+
+    from vfapipe.campaigns.tracking import POINT_PREFIX, check_tracking, tracking_artefact, tracking_point
+    from vfapipe.io.artefacts import read_content_digest
+    from vfapipe.trim.sweep import point_key, run_sweep
+
+    check_tracking(cfg, points)
+    _, _, perturbation, rom_result = stage_reduce(cfg, out_dir, log=log)
+    _, library, turns_result = stage_turns(cfg, out_dir, log=log)
+    check_tracking(cfg, points, library)
+    upstream = {"rom.h5": rom_result.artefact.path, "turns.h5": turns_result.artefact.path}
+    if any(point.controller == "6dof" for point in points):
+        upstream["six_dof/rom.h5"] = stage_six_dof(cfg, out_dir, log=log)[2].artefact.path
+    digests = [f"{POINT_PREFIX}digest_{name}={read_content_digest(path)}" for name, path in upstream.items()]
+    provenance = Provenance.make(
+        "track",
+        {"control": config_section_dict(cfg, "control", "tracking"), "points": [p.tokens() for p in points]},
+        upstream,
+    )
+    computed = [0]
+
+    def compute():
+        sweep_dir = out_dir / "sweeps" / "tracking"
+        point_overrides = [[*overrides, *digests, *point.tokens()] for point in points]
+        cached = [sweep_dir / f"{point_key(str(config_path), p)}.json" for p in point_overrides]
+        if force:
+            for path in cached:
+                path.unlink(missing_ok=True)
+        n_cached = sum(path.exists() for path in cached)
+        computed[0] = len(points) - n_cached
+        log(f"track: {len(points)} flights, {n_cached} cached, {computed[0]} to compute on {n_jobs} workers")
+        worker = functools.partial(tracking_point, out_dir=str(out_dir))
+        records = run_sweep(worker, config_path, point_overrides, sweep_dir, n_jobs, backend=backend)
+        return tracking_artefact(points, records, list(perturbation.input_names), cfg.control.dt_s)
+
+    artefact, recomputed = run_stage("track", out_dir / "closed_loop" / "tracking.h5", provenance, compute, force,
+                                     log)
+    return StageResult(artefact, recomputed), computed[0]
