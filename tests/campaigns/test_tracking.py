@@ -156,3 +156,16 @@ def test_tracking_figures_plot_the_artefact_runs(tmp_path):
     for plot in (plot_tracking_circles, plot_tracking_square, plot_first_turn, plot_first_turn_inputs):
         written = plot(art, tmp_path / f"{plot.__name__}.png")
         assert written is not None and written.stat().st_size > 1000
+    # the report hooks of `vfa report` (seed_figures registry): measured numbers come from the artefact runs
+    from vfapipe.reports import tracking_figures as hooks
+
+    fig13 = hooks.measure_fig13(art, None)
+    smallest = {m.quantity: m.value for m in fig13.measured}
+    assert smallest["nonlinear: smallest radius tracked (max error < 50 m)"] == 300.0
+    assert fig13.verdict == "partly"  # no linear run: the controllers are not separated
+    fig14 = hooks.measure_fig14(art, None)
+    assert fig14.verdict == "yes" and fig14.measured[0].value == 0.0
+    for plot in (hooks.plot_fig13, hooks.plot_fig14, hooks.plot_fig15, hooks.plot_fig16):
+        paths = [tmp_path / f"{plot.__name__}.png", tmp_path / f"{plot.__name__}.pdf"]
+        plot(art, paths)
+        assert all(p.stat().st_size > 1000 for p in paths)

@@ -23,6 +23,8 @@ import numpy as np  # noqa: E402
 
 from vfapipe.campaigns.tracking import make_path  # noqa: E402
 from vfapipe.io.artefacts import Artefact  # noqa: E402
+from vfapipe.reports.figures import FigurePath, save_figure  # noqa: E402
+from vfapipe.reports.seed_figures import Finding, Measured, ReportContext  # noqa: E402
 
 CONTROLLER_COLOURS = {"nonlinear": "tab:blue", "linear": "tab:orange", "6dof": "tab:green"}
 FIRST_TURN_MARGIN_S = (10.0, 60.0)  # window around the first commanded turn [s before, s after]
@@ -43,11 +45,9 @@ def _finite(values: np.ndarray) -> np.ndarray:
     return values[np.all(np.isfinite(values.reshape(values.shape[0], -1)), axis=1)]
 
 
-def _save(fig, path: Path) -> Path:
+def _save(fig, path: FigurePath) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=130)  # date-free metadata: reruns are byte-identical
 
 
 def _plan(ax, tracking: Artefact, k: int, run: dict) -> None:
@@ -62,7 +62,7 @@ def _plan(ax, tracking: Artefact, k: int, run: dict) -> None:
                  fontsize=8)
 
 
-def plot_tracking_circles(tracking: Artefact, path: Path) -> Path | None:
+def plot_tracking_circles(tracking: Artefact, path: FigurePath) -> Path | None:
     """Seed Fig. 13: plan view x–y [m] of every circle run, rows = radii (descending), columns = controllers."""
     runs = _runs(tracking, "circle")
     if not runs:
@@ -80,7 +80,7 @@ def plot_tracking_circles(tracking: Artefact, path: Path) -> Path | None:
     return _save(fig, path)
 
 
-def plot_tracking_square(tracking: Artefact, path: Path) -> Path | None:
+def plot_tracking_square(tracking: Artefact, path: FigurePath) -> Path | None:
     """Seed Fig. 14: plan view x–y [m] of the square runs, one panel per controller."""
     runs = _runs(tracking, "square")
     if not runs:
@@ -104,7 +104,7 @@ def first_turn_window(tracking: Artefact, k: int) -> np.ndarray:
     return inside & np.isfinite(omega)
 
 
-def plot_first_turn(tracking: Artefact, path: Path) -> Path | None:
+def plot_first_turn(tracking: Artefact, path: FigurePath) -> Path | None:
     """Seed Fig. 15: first turn of the square — trajectories of all controllers (reference red) and the commanded
     (dashed) and actual (solid) turn rates [rad/s] vs time."""
     runs = _runs(tracking, "square")
@@ -137,7 +137,7 @@ def plot_first_turn(tracking: Artefact, path: Path) -> Path | None:
     return _save(fig, path)
 
 
-def plot_first_turn_inputs(tracking: Artefact, path: Path) -> Path | None:
+def plot_first_turn_inputs(tracking: Artefact, path: FigurePath) -> Path | None:
     """Seed Fig. 16: the six inputs (Table 2, increments w.r.t. level trim; flaps in deg, thrust in N per engine)
     during the first turn of the square, all controllers."""
     runs = _runs(tracking, "square")
@@ -160,3 +160,109 @@ def plot_first_turn_inputs(tracking: Artefact, path: Path) -> Path | None:
         ax.set_xlabel("t [s]")
     axes[0, 0].legend(fontsize=7)
     return _save(fig, path)
+
+
+# ----------------------------------------------------------------------------------------------- report hooks
+# `vfa report` (vfapipe.reports.seed_figures) looks up load_figNN(ctx), plot_figNN(data, paths) and
+# measure_figNN(data, ctx) here. A figure whose trajectory was not flown is "missing" (load returns None).
+TRACKING_FILE = "closed_loop/tracking.h5"
+CLOSE_TRACKING_M = 50.0  # a path is "tracked" when the largest distance to it stays below this [m]
+
+
+def _load(ctx: ReportContext, trajectory: str) -> Artefact | None:
+    art = ctx.artefact(TRACKING_FILE)
+    return art if art is not None and _runs(art, trajectory) else None
+
+
+def load_fig13(ctx: ReportContext) -> Artefact | None:
+    return _load(ctx, "circle")
+
+
+def load_fig14(ctx: ReportContext) -> Artefact | None:
+    return _load(ctx, "square")
+
+
+load_fig15 = load_fig16 = load_fig14
+
+
+def plot_fig13(data: Artefact, paths: FigurePath) -> None:
+    plot_tracking_circles(data, paths)
+
+
+def plot_fig14(data: Artefact, paths: FigurePath) -> None:
+    plot_tracking_square(data, paths)
+
+
+def plot_fig15(data: Artefact, paths: FigurePath) -> None:
+    plot_first_turn(data, paths)
+
+
+def plot_fig16(data: Artefact, paths: FigurePath) -> None:
+    plot_first_turn_inputs(data, paths)
+
+
+def _tracked(run: dict) -> bool:
+    return run["status"] == "completed" and run["max_error_m"] is not None and run["max_error_m"] < CLOSE_TRACKING_M
+
+
+def measure_fig13(data: Artefact, ctx: ReportContext) -> Finding:
+    """Per controller: the smallest radius tracked (completed, max error < 50 m) and the largest that failed."""
+    runs = [run for _, run in _runs(data, "circle")]
+    measured, smallest, failed = [], {}, {}
+    for controller in sorted({run["controller"] for run in runs}):
+        mine = [run for run in runs if run["controller"] == controller]
+        ok = [run["radius_m"] for run in mine if _tracked(run)]
+        bad = [run["radius_m"] for run in mine if run["status"] != "completed"]
+        smallest[controller] = min(ok) if ok else None
+        failed[controller] = max(bad) if bad else None
+        seed = {"nonlinear": "150", "linear": "250 (unstable at 200)", "6dof": "300 (off course below)"}
+        measured.append(Measured(f"{controller}: smallest radius tracked (max error < {CLOSE_TRACKING_M:g} m)",
+                                 smallest[controller], "m", seed.get(controller, ""), TRACKING_FILE))
+        measured.append(Measured(f"{controller}: largest radius that diverged or failed", failed[controller], "m",
+                                 "", TRACKING_FILE))
+    nonlinear_failed, linear_failed = failed.get("nonlinear"), failed.get("linear")
+    if nonlinear_failed is None and smallest.get("nonlinear") is not None and linear_failed is not None:
+        return Finding(measured, "yes", "the nonlinear MPC completes every circle flown, the linear MPC fails")
+    if nonlinear_failed is not None and (linear_failed is None or linear_failed < nonlinear_failed):
+        return Finding(measured, "no", f"the nonlinear MPC fails at {nonlinear_failed:g} m, before the linear MPC")
+    return Finding(measured, "partly", "the flown radii do not separate the controllers as the seed's do")
+
+
+def measure_fig14(data: Artefact, ctx: ReportContext) -> Finding:
+    """The square under the nonlinear MPC: status, RMS and maximum distance to the path."""
+    runs = {run["controller"]: run for _, run in _runs(data, "square")}
+    measured = [
+        Measured(f"{c}: square {run['status']}, max distance to the path", run["max_error_m"], "m",
+                 "closely followed" if c == "nonlinear" else "", TRACKING_FILE)
+        for c, run in sorted(runs.items())
+    ]
+    nonlinear = runs.get("nonlinear")
+    if nonlinear is None:
+        return Finding(measured, "not assessed", "the nonlinear MPC did not fly the square")
+    if _tracked(nonlinear):
+        return Finding(measured, "yes", "the nonlinear MPC completes the square within 50 m of the path")
+    if nonlinear["status"] == "completed":
+        return Finding(measured, "partly", "the nonlinear MPC completes the square but strays more than 50 m")
+    return Finding(measured, "no", f"the nonlinear MPC {nonlinear['status']} on the square")
+
+
+def measure_fig15(data: Artefact, ctx: ReportContext) -> Finding:
+    """Outcome of each controller on the square (the first turn decides it)."""
+    runs = {run["controller"]: run for _, run in _runs(data, "square")}
+    measured = [Measured(f"{c}: status on the square", run["status"], "", "", TRACKING_FILE)
+                for c, run in sorted(runs.items())]
+    status = {c: run["status"] for c, run in runs.items()}
+    if status.get("nonlinear") == "completed" and status.get("linear") not in (None, "completed"):
+        return Finding(measured, "yes", "the nonlinear MPC completes the turn, the linear MPC does not")
+    if status.get("nonlinear") != "completed":
+        return Finding(measured, "no", "the nonlinear MPC does not complete the square")
+    return Finding(measured, "partly", "the linear MPC also completes the square")
+
+
+def measure_fig16(data: Artefact, ctx: ReportContext) -> Finding:
+    """Peak inputs of each controller on the square (the seed shows histories only)."""
+    measured = []
+    for _, run in _runs(data, "square"):
+        for channel, value in sorted((run.get("peak_inputs") or {}).items()):
+            measured.append(Measured(f"{run['controller']}: peak |{channel}|", value, "", "", TRACKING_FILE))
+    return Finding(measured, "not assessed", "the seed gives input histories, no numbers to compare")
