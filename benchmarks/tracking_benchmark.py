@@ -22,9 +22,10 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from vfapipe.campaigns.tracking import TrackingPoint, make_controller, tracking_case  # noqa: E402
+from vfapipe.campaigns.tracking import TrackingPoint, make_controller  # noqa: E402
 from vfapipe.config.loader import load_config  # noqa: E402
 from vfapipe.control.mpc import MPCWeights  # noqa: E402
+from vfapipe.pipeline import tracking_case  # noqa: E402
 
 FLYING_WING = REPO / "configs" / "flying_wing.yaml"
 COARSE = ["turns.omega_T_rad_s=[-0.1,-0.075,-0.05,-0.025,0.0,0.025,0.05,0.075,0.1]", "turns.v_T_m_s=[-1.0,0.0,1.0]"]

@@ -544,10 +544,21 @@ def stage_tracking(
         n_cached = sum(path.exists() for path in cached)
         computed[0] = len(points) - n_cached
         log(f"track: {len(points)} flights, {n_cached} cached, {computed[0]} to compute on {n_jobs} workers")
-        worker = functools.partial(tracking_point, out_dir=str(out_dir))
+        worker = functools.partial(tracking_point, out_dir=str(out_dir), build_case=tracking_case)
         records = run_sweep(worker, config_path, point_overrides, sweep_dir, n_jobs, backend=backend)
         return tracking_artefact(points, records, list(perturbation.input_names), cfg.control.dt_s)
 
     artefact, recomputed = run_stage("track", out_dir / "closed_loop" / "tracking.h5", provenance, compute, force,
                                      log)
     return StageResult(artefact, recomputed), computed[0]
+
+
+def tracking_case(cfg: ModelConfig, out_dir: Path, need_six_dof: bool, log: Log = lambda message: None):
+    """The tracking campaign case (:class:`~vfapipe.campaigns.tracking.TrackingCase`) from the cached stages:
+    reduce, the turn library and, if needed, the 6-DOF model (handed to the sweep workers)."""
+    from vfapipe.campaigns.tracking import TrackingCase
+
+    _, _, perturbation, rom_result = stage_reduce(cfg, out_dir, log=log)
+    _, library, _ = stage_turns(cfg, out_dir, log=log)
+    six = stage_six_dof(cfg, out_dir, log=log)[:2] if need_six_dof else None
+    return TrackingCase(perturbation, rom_from_artefact(rom_result.artefact, cfg.control.rom_size), library, six, cfg)

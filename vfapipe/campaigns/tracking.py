@@ -416,21 +416,19 @@ class TrackingCase:
                             tracking.guidance_radius_m, tracking.omega_limit_rad_s, self.cfg.integrator)
 
 
-def tracking_case(cfg, out_dir, need_six_dof: bool, log=lambda message: None) -> TrackingCase:
-    """TrackingCase from the cached stages (reduce, turns and, if needed, the 6-DOF model)."""
-    from vfapipe.pipeline import rom_from_artefact, stage_reduce, stage_six_dof, stage_turns
-
-    _, _, perturbation, rom_result = stage_reduce(cfg, out_dir, log=log)
-    _, library, _ = stage_turns(cfg, out_dir, log=log)
-    six = stage_six_dof(cfg, out_dir, log=log)[:2] if need_six_dof else None
-    return TrackingCase(perturbation, rom_from_artefact(rom_result.artefact, cfg.control.rom_size), library, six, cfg)
+TrackingCaseBuilder = Callable[..., "TrackingCase"]
+"""``build_case(cfg, out_dir, need_six_dof) -> TrackingCase``: given by the pipeline (which owns the cached stages:
+reduce, turns and the 6-DOF model) to the sweep workers; picklable (a module-level function)."""
 
 
 _CASES: dict[tuple, TrackingCase] = {}
 
 
-def tracking_point(config_path: str, overrides: list[str], out_dir: str) -> dict[str, Any]:
-    """Sweep worker: one tracking flight from a config path and its override list with point tokens."""
+def tracking_point(
+    config_path: str, overrides: list[str], out_dir: str, build_case: TrackingCaseBuilder
+) -> dict[str, Any]:
+    """Sweep worker: one tracking flight from a config path and its override list with point tokens; the case is
+    built once per process by ``build_case``."""
     import sys
 
     from threadpoolctl import threadpool_limits
@@ -441,7 +439,7 @@ def tracking_point(config_path: str, overrides: list[str], out_dir: str) -> dict
     key = (config_path, tuple(config_overrides), out_dir, point.controller == "6dof")
     with threadpool_limits(1, "blas"):
         if key not in _CASES:
-            _CASES[key] = tracking_case(load_config(config_path, config_overrides), Path(out_dir), key[-1])
+            _CASES[key] = build_case(load_config(config_path, config_overrides), Path(out_dir), key[-1])
         result = _CASES[key].run(point)
     sys.stderr.write(f"track {' '.join(point.tokens())}: {result.status}, max error {result.max_error:.1f} m, "
                      f"{result.wall_time_s:.0f} s\n")
