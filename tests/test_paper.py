@@ -57,7 +57,7 @@ def test_every_stage_runs_and_every_seed_figure_is_drawn_or_missing(first):
     missing = {m["figure"]: m["command"] for m in summary["missing"]}
     assert set(summary["figures"]) | set(missing) >= {f.figure for f in REGISTRY}  # none skipped silently
     for figure in ("fig13", "fig14", "fig15", "fig16"):
-        assert figure in summary["figures"] or missing[figure].startswith("vfa track --config")
+        assert figure in summary["figures"] or missing[figure].startswith("vfa track --trajectory")
     assert summary["report"] == str(out_dir / "REPORT.md")
 
 

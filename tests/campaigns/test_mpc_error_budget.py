@@ -7,6 +7,8 @@ up to the integrator tolerance; a model with a 10 % error in the state matrix sh
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -32,6 +34,9 @@ class _LinearSystem:
     def rhs(self, x, flaps, thrust):
         return self.S_A @ x + self.S_B @ flaps
 
+    def jacobian(self, x, flaps, thrust):
+        return self.S_A
+
 
 class _LinearPerturbation:
     """The parts of PerturbationModel that closed_loop and the error budget use, for ẋ = S_A x + S_B u."""
@@ -41,6 +46,7 @@ class _LinearPerturbation:
 
     def __init__(self, S_A, S_B, C):
         self.system, self.C = _LinearSystem(S_A, S_B), C
+        self.trim = SimpleNamespace(flaps=np.zeros(N_U), thrust=np.zeros(0))  # trim inputs of the plant
 
     def to_full(self, q):
         return np.array(q, dtype=float)

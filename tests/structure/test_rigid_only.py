@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from tests.helpers import shipped
+from tests.jacobian_checks import assert_blocks, central_jacobian
 from vfapipe.aero.model import build_aeroelastic_system
 from vfapipe.structure.model import build_structural_model
 from vfapipe.structure.modes import ModalAnalysisError
@@ -27,6 +28,17 @@ def test_six_mode_model_is_the_rigid_aircraft():
     # the rigid aircraft's state derivative is finite and has no elastic block
     rate = system.rhs(system.initial_state(), np.zeros(len(system.flap_names)), np.zeros(system.engines.n_engines))
     assert rate.shape == (system.size,) and np.all(np.isfinite(rate))
+    # its closed-form Jacobian (no force/strain modes) equals central differences, at a moving, tilted state
+    rng = np.random.default_rng(6)
+    lay = system.structure.layout
+    forward = system.structure.basis.velocity[:, 1]  # v2 at node 0 per unit q1: fly at ~12 m/s
+    q1 = 12.0 * forward / np.sum(forward**2) + 0.5 * rng.normal(size=6)
+    y = system.initial_state(q1=q1, quat=[0.95, 0.2, -0.1, 0.05],
+                             lam=0.01 * rng.normal(size=system.strips.n_lag * system.strips.n_strips))
+    flaps, thrust = 0.02 * np.ones(len(system.flap_names)), 30.0 * np.ones(system.engines.n_engines)
+    blocks = {"q1": lay.q1, "quat": lay.quat, "r0": lay.r0, "lag": system.lag}
+    assert_blocks(system.jacobian(y, flaps, thrust), central_jacobian(lambda z: system.rhs(z, flaps, thrust), y),
+                  blocks)
 
 
 def test_fewer_than_six_modes_of_a_free_structure_fail_cleanly():

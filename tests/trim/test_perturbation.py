@@ -217,14 +217,15 @@ def test_inputs_map_through_the_table_2_mixing(trivial):
     cfg, _, system, pm = trivial
     u = np.arange(1.0, 7.0)
     flaps, thrust = pm.inputs_to_full(u)
-    # configs/flying_wing.yaml gains: right inner = δ_s + δ_d + δ_a, left outer = δ_s − δ_d − δ_a
+    # configs/flying_wing.yaml gains ([U7], differential channel outer +1 / inner −1):
+    # right inner = δ_s − δ_d + δ_a, left outer = δ_s + δ_d − δ_a
     by_name = dict(zip(system.flap_names, flaps, strict=True))
-    assert by_name["flap_right_inner"] == pytest.approx(1.0 + 2.0 + 5.0)
-    assert by_name["flap_left_outer"] == pytest.approx(1.0 - 2.0 - 5.0)
+    assert by_name["flap_right_inner"] == pytest.approx(1.0 - 2.0 + 5.0)
+    assert by_name["flap_left_outer"] == pytest.approx(1.0 + 2.0 - 5.0)
     engines = dict(zip(system.engines.names, thrust, strict=True))
     assert engines["engine_centre"] == pytest.approx(3.0)
-    assert engines["engine_right_outer"] == pytest.approx(3.0 + 4.0 + 6.0)
-    assert engines["engine_left_inner"] == pytest.approx(3.0 - 4.0 - 6.0)
+    assert engines["engine_right_outer"] == pytest.approx(3.0 - 4.0 + 6.0)  # F_d: inner +1, outer −1
+    assert engines["engine_left_inner"] == pytest.approx(3.0 + 4.0 - 6.0)
 
 
 # ------------------------------------------------------------------ linearisation

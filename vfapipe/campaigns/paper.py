@@ -87,7 +87,8 @@ def paper_steps(cfg, available: Sequence[str], stability_sweep: str | None = "pa
                   for size in sizes for model in ("rom", "rom-linear")]
     steps += [Step("disturbance", ("disturbance", "--jobs", str(jobs))),
               Step("sweep-stability", ("sweep-stability", "--jobs", str(jobs)))]
-    steps += [Step("track", ("track",))]
+    # `vfa track` (Figs. 13-16) is not part of the paper run yet: the turn library and the long guided flights
+    # (issue 12) are run by hand with the commands REPORT.md lists under "missing".
     steps.append(Step("report", ("report",)))
     return [step for step in steps if step.argv[0] in available]
 

@@ -426,9 +426,19 @@ def _measure_fig11(art: Artefact, ctx: ReportContext) -> Finding:
 TRACKING = "vfapipe.reports.tracking_figures"
 
 
+SEED_CIRCLE_RADII_M = "1000,600,400,300,250,200,150"  # seed Fig. 13
+SEED_SQUARE_SIDE_M = "1500"  # seed Fig. 14
+
+
+def _track_command(figure: str) -> Callable[[ReportContext], list[str]]:
+    if figure == "fig13":
+        return lambda ctx: [ctx.command("track", "--trajectory", "circle", "--radius-m", SEED_CIRCLE_RADII_M)]
+    return lambda ctx: [ctx.command("track", "--trajectory", "square", "--side-m", SEED_SQUARE_SIDE_M)]
+
+
 def _tracking(figure: str, title: str, claim: str) -> SeedFigure:
     return SeedFigure(
-        figure, title, claim, ("closed_loop/tracking.h5",), lambda ctx: [ctx.command("track")],
+        figure, title, claim, ("closed_loop/tracking.h5",), _track_command(figure),
         f"{TRACKING}:load_{figure}", f"{TRACKING}:plot_{figure}", f"{TRACKING}:measure_{figure}",
     )
 

@@ -48,8 +48,9 @@ FloatArray = NDArray[np.float64]
 
 
 def point_major(modes: FloatArray, width: int = 6) -> FloatArray:
-    """(K, width, M) view of a mode matrix (M, K*width): the mode shapes at every point as columns."""
-    return modes.reshape(modes.shape[0], -1, width).transpose(1, 2, 0)
+    """(K, width, M) view of a mode matrix (M, K*width): the mode shapes at every point as columns (M may be 0:
+    a rigid-only model has no force/strain modes)."""
+    return modes.reshape(modes.shape[0], modes.shape[1] // width, width).transpose(1, 2, 0)
 
 
 def _put_skew(out: FloatArray, row: int, col: int, vector: FloatArray, sign: float = 1.0) -> None:
@@ -73,7 +74,7 @@ def _skew_blocks(n_points: int, entries: dict[tuple[int, int], tuple[FloatArray,
 
 def _stacked(blocks: FloatArray, modes: FloatArray) -> FloatArray:
     """(K*6, M): blocks_k (K, 6, 6) applied to the mode shapes (M, K*6) at every point k."""
-    return (blocks @ point_major(modes)).reshape(-1, modes.shape[0])
+    return (blocks @ point_major(modes)).reshape(blocks.shape[0] * 6, modes.shape[0])
 
 
 def gamma2_force_jacobian(basis: ModalBasis, q2: FloatArray) -> FloatArray:
