@@ -164,3 +164,22 @@ def test_bad_grids_name_the_field(tmp_path, override, field):
                                       str(tmp_path), "--set", override])
     assert result.exit_code == 2
     assert field in result.stderr
+
+
+def test_turn_jacobian_equals_central_differences(library):
+    """The closed-form Newton Jacobian of the turn residual (attitude ψ1, ψ2 and channel columns included), at
+    a climbing turn of the library, against central differences of R (tests/jacobian_checks.py)."""
+    from tests.jacobian_checks import assert_blocks, central_jacobian
+
+    perturbation, lib, cfg = library
+    problem = turn_problem(perturbation, cfg.turns.channels)
+    i, j = _index(lib.omega_T, OMEGA), _index(lib.v_T, 0.5)
+    y, lay, system = lib.states[i, j], perturbation.system.structure.layout, perturbation.system
+    z = np.concatenate([y[lay.q1], y[lay.q2], y[system.lag], [lib.pitch[i, j], lib.bank[i, j]],
+                        lib.u_ref[i, j][list(problem.channels)]])
+    assert np.max(np.abs(problem.residual(z, OMEGA, 0.5))) < 1e-6  # the library point is the turn trim
+    n = problem.n_states
+    blocks = {"states": slice(0, n), "attitude": slice(n, n + 2), "channels": slice(n + 2, None)}
+    rows = {"rates": slice(0, n), "kinematics": slice(n, None)}
+    assert_blocks(problem.jacobian(z, OMEGA, 0.5), central_jacobian(lambda x: problem.residual(x, OMEGA, 0.5), z),
+                  rows, blocks)

@@ -42,7 +42,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from vfapipe.config.errors import ConfigError
-from vfapipe.structure.rotations import matrix_from_euler_zyx, matrix_to_quat
+from vfapipe.structure.rotations import matrix_from_euler_zyx, matrix_to_quat, quat_rate
 from vfapipe.structure.solvers import finite_difference_jacobian
 from vfapipe.trim.perturbation import PerturbationModel
 
@@ -50,6 +50,7 @@ FloatArray = NDArray[np.float64]
 Log = Callable[[str], None]
 
 E_UP = np.array([0.0, 0.0, 1.0])
+E1 = np.array([1.0, 0.0, 0.0])
 PSI3 = 2  # index of the heading in ψ
 
 
@@ -135,6 +136,44 @@ class TurnProblem:
             ]
         )
 
+    def jacobian(self, z: FloatArray, omega_T: float, v_T: float) -> FloatArray:
+        """∂R/∂z (size, size) of :meth:`residual` in closed form (:meth:`AeroelasticSystem.jacobian` and
+        ``input_jacobian``; ``v_T`` enters R additively only).
+
+        T0 = R2(ψ2) R1(ψ1): ∂T0/∂ψ1 = T0 ẽ1 (a body-axis turn, ∂ζ/∂ψ1 = ½ ζ ⊗ (0, e1)) and ∂T0/∂ψ2 = ẽ2 T0 = T0
+        (T0ᵀe2)~ (∂ζ/∂ψ2 = ½ ζ ⊗ (0, T0ᵀe2)); the channel increments through the constant mixing G_δ, G_F.
+        """
+        p = self.perturbation
+        system = p.system
+        lay = system.structure.layout
+        y = self.state(z)
+        flaps, thrust = p.inputs_to_full(self.inputs(z))
+        full = system.jacobian(y, flaps, thrust)
+        d_flaps, d_thrust = system.input_jacobian(y, flaps, thrust)
+        rows = np.r_[lay.q1, lay.q2, system.lag]
+        n, channels = self.n_states, list(self.channels)
+        _, psi1, psi2, _ = self.split(z)
+        T0 = turn_attitude(psi1, psi2)
+        axes = (E1, T0.T @ np.array([0.0, 1.0, 0.0]))  # body components of the ψ1, ψ2 rotation axes
+        velocity0 = system.structure.basis.velocity[:, :6]  # node-0 (v; ω) per unit q1
+        v0 = y[lay.q1] @ velocity0[:, :3]
+        up_body = T0.T @ E_UP
+        jac = np.zeros((self.size, self.size))
+        jac[:n, :n] = full[np.ix_(rows, rows)]
+        for k, axis in enumerate(axes):
+            jac[:n, n + k] = full[rows, lay.quat] @ quat_rate(y[lay.quat], axis)
+        jac[:n, n + 2 :] = d_flaps[rows] @ p.G_delta[:, channels] + d_thrust[rows] @ p.G_thrust[:, channels]
+        q1 = slice(0, self.n_q1)
+        jac[n : n + 3, q1] = velocity0[:, 3:].T  # ω0 − ω_T T0ᵀ e3
+        for k, axis in enumerate(axes):
+            jac[n : n + 3, n + k] = omega_T * np.cross(axis, up_body)  # ∂(T0ᵀe3)/∂ψ = −axis × T0ᵀe3
+        jac[n + 3, q1] = (T0.T @ E_UP) @ velocity0[:, :3].T  # climb rate e3·T0 v0
+        for k, axis in enumerate(axes):
+            jac[n + 3, n + k] = up_body @ np.cross(axis, v0)
+        jac[n + 4, q1] = (v0 / np.linalg.norm(v0)) @ velocity0[:, :3].T  # |v0|
+        jac[n + 5, q1] = velocity0[:, 0]  # no sideslip
+        return jac
+
 
 def turn_problem(perturbation: PerturbationModel, channel_names: list[str]) -> TurnProblem:
     """TurnProblem with the named unknown channels (ConfigError naming ``turns.channels`` otherwise)."""
@@ -167,9 +206,11 @@ MAX_BISECTIONS = 4  # continuation step halvings before a grid point is reported
 
 
 def solve_turn(
-    problem: TurnProblem, z0: FloatArray, omega_T: float, v_T: float, tol: float, max_iterations: int
+    problem: TurnProblem, z0: FloatArray, omega_T: float, v_T: float, tol: float, max_iterations: int,
+    jacobian: str = "analytic",
 ) -> TurnSolution:
-    """Newton's method on R(z; ω_T, v_T) = 0 from z0 with a fresh finite-difference Jacobian every iteration.
+    """Newton's method on R(z; ω_T, v_T) = 0 from z0 with a fresh Jacobian every iteration (closed form,
+    :meth:`TurnProblem.jacobian`, or forward differences with ``jacobian="finite_difference"``).
 
     Full steps: the max-norm may grow in the first iteration (the gyroscopic terms of the turn are quadratic in
     q1) before converging quadratically, so there is no monotone line search; an iterate whose max|R| exceeds
@@ -187,9 +228,10 @@ def solve_turn(
             return TurnSolution(z, True, iteration, norm)
         if not np.isfinite(norm) or norm > DIVERGED * max(initial, tol) or iteration == max_iterations:
             break
-        jacobian = finite_difference_jacobian(residual, z, r)
+        tangent = (problem.jacobian(z, omega_T, v_T) if jacobian == "analytic"
+                   else finite_difference_jacobian(residual, z, r))
         try:
-            z = z - sla.solve(jacobian, r)
+            z = z - sla.solve(tangent, r)
         except (np.linalg.LinAlgError, ValueError):
             break
         r = residual(z)
