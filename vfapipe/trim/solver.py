@@ -34,6 +34,23 @@ Log = Callable[[str], None]
 E_FORWARD = np.array([0.0, 1.0, 0.0])
 
 
+def steady_rate_jacobian(
+    system: AeroelasticSystem, y: np.ndarray, flaps: np.ndarray, thrust: np.ndarray, axes, load_factor: float = 1.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Closed-form derivatives of the rates (q̇1, q̇2, λ̇) of a steady-flight residual (level trim, steady turns).
+
+    Returns ∂/∂(q1, q2, λ) (n, n), ∂/∂(small body-axis rotations of T0 about ``axes``, each (3,) in body
+    components: ∂ζ = ½ ζ ⊗ (0, a)) (n, len(axes)), ∂/∂flaps (n, N_flap) and ∂/∂thrust (n, Nk), n = N + N_el +
+    n_lag Ns (:meth:`AeroelasticSystem.jacobian` and ``input_jacobian``).
+    """
+    lay = system.structure.layout
+    full = system.jacobian(y, flaps, thrust, load_factor=load_factor)
+    d_flaps, d_thrust = system.input_jacobian(y, flaps, thrust)
+    rows = np.r_[lay.q1, lay.q2, system.lag]
+    attitude = np.column_stack([full[rows, lay.quat] @ quat_rate(y[lay.quat], axis) for axis in axes])
+    return full[np.ix_(rows, rows)], attitude, d_flaps[rows], d_thrust[rows]
+
+
 @dataclass(frozen=True)
 class TrimProblem:
     """Arrays of the trim residual: the system and the flap/thrust distributions of the two trim controls."""
@@ -93,23 +110,18 @@ class TrimProblem:
         ∂(T0e v0)/∂θ = e1 × T0e v0; δ0 and F0 through the flap and thrust shapes.
         """
         system = self.system
-        structure = system.structure
-        lay = structure.layout
         y = self.state(z)
         flaps, thrust = self.controls(z)
-        full = system.jacobian(y, flaps, thrust, load_factor=gravity_scale)
-        d_flaps, d_thrust = system.input_jacobian(y, flaps, thrust)
-        rows = np.r_[lay.q1, lay.q2, system.lag]  # indices of the rate rows kept in R
-        unknowns = np.r_[lay.q1, lay.q2, system.lag]
         e1 = np.array([1.0, 0.0, 0.0])
-        velocity0 = structure.basis.velocity[:, :6]  # node-0 (v; ω) per unit q1
+        states, attitude, d_flaps, d_thrust = steady_rate_jacobian(system, y, flaps, thrust, [e1], gravity_scale)
+        velocity0 = system.structure.basis.velocity[:, :6]  # node-0 (v; ω) per unit q1
         t0e = elementary_rotation("x", z[-3])
         jac = np.zeros((self.size + 3, self.size))
-        n_rates = rows.size
-        jac[:n_rates, :-3] = full[np.ix_(rows, unknowns)]
-        jac[:n_rates, -3] = full[rows, lay.quat] @ quat_rate(y[lay.quat], e1)
-        jac[:n_rates, -2] = d_flaps[rows] @ self.flap_shape
-        jac[:n_rates, -1] = d_thrust[rows] @ self.thrust_shape
+        n_rates = states.shape[0]
+        jac[:n_rates, :-3] = states
+        jac[:n_rates, -3] = attitude[:, 0]
+        jac[:n_rates, -2] = d_flaps @ self.flap_shape
+        jac[:n_rates, -1] = d_thrust @ self.thrust_shape
         jac[n_rates : n_rates + 3, : self.n_modes] = velocity0[:, 3:].T
         jac[n_rates + 3 :, : self.n_modes] = t0e @ velocity0[:, :3].T
         jac[n_rates + 3 :, -3] = np.cross(e1, t0e @ (z[: self.n_modes] @ velocity0[:, :3]))

@@ -42,9 +42,10 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from vfapipe.config.errors import ConfigError
-from vfapipe.structure.rotations import matrix_from_euler_zyx, matrix_to_quat, quat_rate
+from vfapipe.structure.rotations import matrix_from_euler_zyx, matrix_to_quat
 from vfapipe.structure.solvers import finite_difference_jacobian
 from vfapipe.trim.perturbation import PerturbationModel
+from vfapipe.trim.solver import steady_rate_jacobian
 
 FloatArray = NDArray[np.float64]
 Log = Callable[[str], None]
@@ -148,26 +149,23 @@ class TurnProblem:
         lay = system.structure.layout
         y = self.state(z)
         flaps, thrust = p.inputs_to_full(self.inputs(z))
-        full = system.jacobian(y, flaps, thrust)
-        d_flaps, d_thrust = system.input_jacobian(y, flaps, thrust)
-        rows = np.r_[lay.q1, lay.q2, system.lag]
         n, channels = self.n_states, list(self.channels)
         _, psi1, psi2, _ = self.split(z)
         T0 = turn_attitude(psi1, psi2)
         axes = (E1, T0.T @ np.array([0.0, 1.0, 0.0]))  # body components of the ψ1, ψ2 rotation axes
+        states, attitude, d_flaps, d_thrust = steady_rate_jacobian(system, y, flaps, thrust, axes)
         velocity0 = system.structure.basis.velocity[:, :6]  # node-0 (v; ω) per unit q1
         v0 = y[lay.q1] @ velocity0[:, :3]
         up_body = T0.T @ E_UP
         jac = np.zeros((self.size, self.size))
-        jac[:n, :n] = full[np.ix_(rows, rows)]
-        for k, axis in enumerate(axes):
-            jac[:n, n + k] = full[rows, lay.quat] @ quat_rate(y[lay.quat], axis)
-        jac[:n, n + 2 :] = d_flaps[rows] @ p.G_delta[:, channels] + d_thrust[rows] @ p.G_thrust[:, channels]
+        jac[:n, :n] = states
+        jac[:n, n : n + 2] = attitude
+        jac[:n, n + 2 :] = d_flaps @ p.G_delta[:, channels] + d_thrust @ p.G_thrust[:, channels]
         q1 = slice(0, self.n_q1)
         jac[n : n + 3, q1] = velocity0[:, 3:].T  # ω0 − ω_T T0ᵀ e3
         for k, axis in enumerate(axes):
             jac[n : n + 3, n + k] = omega_T * np.cross(axis, up_body)  # ∂(T0ᵀe3)/∂ψ = −axis × T0ᵀe3
-        jac[n + 3, q1] = (T0.T @ E_UP) @ velocity0[:, :3].T  # climb rate e3·T0 v0
+        jac[n + 3, q1] = up_body @ velocity0[:, :3].T  # climb rate e3·T0 v0
         for k, axis in enumerate(axes):
             jac[n + 3, n + k] = up_body @ np.cross(axis, v0)
         jac[n + 4, q1] = (v0 / np.linalg.norm(v0)) @ velocity0[:, :3].T  # |v0|
