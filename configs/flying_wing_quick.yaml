@@ -1,6 +1,7 @@
 # Quick variant of configs/flying_wing.yaml for end-to-end tests: the same aircraft on a coarse mesh
 # (8 + 4 elements per side instead of 20 + 10), 40 modes, ROMs of 15 and 30 states, 8-s open-loop runs and
-# 1-s closed-loop runs on tiny grids.  Same stage path as the full case, minutes instead of an hour; the numbers
+# 1-s closed-loop runs on tiny grids, a 7 x 3 turn library and 30-s tracking flights (two circles and a 400-m
+# square under the three MPCs).  Same stage path as the full case, minutes instead of an hour; the numbers
 # are NOT the paper reproduction (use configs/flying_wing.yaml for that).
 # Patil–Hodges 72 m flying wing (seed Table 1 and Section IV.A).
 # Sources of every value: ../shared/design/references/patil_hodges_flying_wing.yaml
@@ -178,3 +179,13 @@ control:
   q11_amplitudes: [0.2, 1.0]    # 1.0: the seed's input ranges of Fig. 10
   v2_amplitudes_m_s: [0.5, 1.5]
   M2_amplitudes_kNm: [0.0]
+turns:
+  # the coarse model's steady turns converge up to |omega_T| = 0.08 rad/s (0.1 on configs/flying_wing.yaml)
+  omega_T_rad_s: [-0.075, -0.05, -0.025, 0.0, 0.025, 0.05, 0.075]
+  v_T_m_s: [-1.0, 0.0, 1.0]
+tracking:
+  omega_limit_rad_s: 0.075
+  max_duration_s: 30.0
+paper:
+  tracking_circles_m: [1000.0, 300.0]
+  tracking_squares_m: [400.0]      # first turn after ~16 s (the seed's 1500-m square turns after ~110 s)

@@ -1,9 +1,10 @@
 """End to end on configs/flying_wing_quick.yaml: `vfa paper` runs every stage (build-model, trim, stability sweep,
-reduce, simulate, disturbance, sweep-stability, report) through the cache; every seed figure is drawn or listed as
-missing with its command; every number in REPORT.md equals the value recomputed here from the artefacts (NRMSE,
-pole distances, stability limits and input ranges with numpy, independently of vfapipe.reports); a rerun is all
-cache hits with byte-identical figures; a control change re-runs only the control stages and a structural change
-re-runs every stage (from the stage log of `vfa paper --json`).
+reduce, simulate, disturbance, sweep-stability, turns, track, report) through the cache; every seed figure is drawn
+or listed as missing with its command; every number in REPORT.md equals the value recomputed here from the
+artefacts (NRMSE, pole distances, stability limits, input ranges, tracking errors and turn rates with numpy,
+independently of vfapipe.reports); a rerun is all cache hits with byte-identical figures; a control change re-runs
+only the control stages (closed-loop campaigns and tracking flights) and a structural change re-runs every stage
+(from the stage log of `vfa paper --json`).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from vfapipe.reports.seed_figures import REGISTRY
 
 CONFIG = str(CONFIGS / "flying_wing_quick.yaml")
 PAPER = ["paper", "--config", CONFIG, "--stability-sweep", "payload=0:225:225", "--json"]
-SEED_FIGURES = ("fig04", "fig05", "fig07", "fig08", "fig09", "fig10", "fig11")
+SEED_FIGURES = ("fig04", "fig05", "fig07", "fig08", "fig09", "fig10", "fig11", "fig13", "fig14", "fig15", "fig16")
 runner = CliRunner()
 
 
@@ -45,8 +46,12 @@ def first(tmp_path_factory):
 def test_every_stage_runs_and_every_seed_figure_is_drawn_or_missing(first):
     out_dir, payload, _, _ = first
     stages = [step["command"].split()[0] for step in payload["steps"]]
-    for stage in ("build-model", "trim", "stability", "reduce", "simulate", "disturbance", "sweep-stability", "report"):
+    for stage in ("build-model", "trim", "stability", "reduce", "simulate", "disturbance", "sweep-stability", "turns",
+                  "track", "report"):
         assert stage in stages, stage
+    track = next(step["command"] for step in payload["steps"] if step["command"].startswith("track "))
+    assert track.startswith("track --trajectory circle,square --radius-m 1000,300 --side-m 400 "
+                            "--controllers nonlinear,linear,6dof")  # configs/flying_wing_quick.yaml `paper:`
     assert all(step["exit_code"] == 0 for step in payload["steps"])
     summary = json.loads(runner.invoke(app, ["report", "--config", CONFIG, "--out", str(out_dir), "--json"])
                          .stdout.strip().splitlines()[-1])
@@ -54,11 +59,12 @@ def test_every_stage_runs_and_every_seed_figure_is_drawn_or_missing(first):
         assert summary["figures"][figure] == str(out_dir / "figures" / f"{figure}.png")
         for suffix in (".png", ".pdf"):
             assert (out_dir / "figures" / f"{figure}{suffix}").stat().st_size > 5_000, (figure, suffix)
-    missing = {m["figure"]: m["command"] for m in summary["missing"]}
-    assert set(summary["figures"]) | set(missing) >= {f.figure for f in REGISTRY}  # none skipped silently
-    for figure in ("fig13", "fig14", "fig15", "fig16"):
-        assert figure in summary["figures"] or missing[figure].startswith("vfa track --trajectory")
+    assert summary["missing"] == [] and set(summary["figures"]) >= {f.figure for f in REGISTRY}
     assert summary["report"] == str(out_dir / "REPORT.md")
+    runs = read_artefact(out_dir / "closed_loop" / "tracking.h5").attrs["runs"]
+    flown = {(r["controller"], r["trajectory"], r.get("radius_m", r.get("side_m"))) for r in runs}
+    assert flown == {(c, t, size) for c in ("nonlinear", "linear", "6dof")
+                     for t, size in (("circle", 1000.0), ("circle", 300.0), ("square", 400.0))}
 
 
 def _tables(text: str) -> dict[str, dict[str, str]]:
@@ -130,7 +136,51 @@ def _expected(out_dir) -> dict[str, dict[str, float | str]]:
                          "nonlinear MPC: stable fraction of the v2(0) x M2(0) grid": fractions["nonlinear"],
                          "grid points": regions["linear/stable"].size,
                          "stable area ratio nonlinear / linear": fractions["nonlinear"] / fractions["linear"]}
+    expected.update(_expected_tracking(read_artefact(out_dir / "closed_loop" / "tracking.h5")))
     return expected
+
+
+def _expected_tracking(art) -> dict[str, dict[str, float | str | None]]:
+    """Figs. 13-16 from the tracking histories: distance to the path (rms, max over the finite samples), the
+    smallest radius completed within 50 m and the largest failed one per controller, and over the first turn of
+    the square (10 s before to 60 s after the first |omega_T| > 1e-3 rad/s) the turn-rate error and peak inputs."""
+    runs, t = art.attrs["runs"], art["t"]
+    errors = [e[np.isfinite(e)] for e in art["errors"]]
+    rms = [float(np.sqrt(np.mean(e**2))) for e in errors]
+    peak = [float(e.max()) for e in errors]
+    controllers = ("nonlinear", "linear", "6dof")
+    fig13: dict[str, float | str | None] = {}
+    for c in controllers:
+        mine = [(r["radius_m"], r["status"], peak[k]) for k, r in enumerate(runs)
+                if r["controller"] == c and r["trajectory"] == "circle"]
+        ok = [radius for radius, status, worst in mine if status == "completed" and worst < 50.0]
+        bad = [radius for radius, status, _ in mine if status != "completed"]
+        fig13[f"{c}: smallest radius tracked (max error < 50 m)"] = min(ok) if ok else "—"
+        fig13[f"{c}: largest radius that diverged or failed"] = max(bad) if bad else "—"
+    fig14: dict[str, float | str | None] = {}
+    fig15: dict[str, float | str | None] = {}
+    fig16: dict[str, float | str | None] = {}
+    names = list(art.attrs["input_names"])
+    for k, r in enumerate(runs):
+        c = r["controller"]
+        if r["trajectory"] == "circle":
+            label = f"{c}, R = {r['radius_m']:g} m"
+            fig13 |= {f"{label}: status": r["status"], f"{label}: rms distance to the path": rms[k],
+                      f"{label}: max distance to the path": peak[k]}
+            continue
+        fig14 |= {f"{c}: square {r['status']}, max distance to the path": peak[k],
+                  f"{c}: square, rms distance to the path": rms[k]}
+        omega = art["omega_cmd"][k]
+        start = t[np.flatnonzero(np.abs(np.nan_to_num(omega)) > 1e-3)[0]]
+        window = (t > start - 10.0 - 1e-9) & (t < start + 60.0 + 1e-9) & np.isfinite(omega)
+        rate_error = art["yaw_rate"][k][window] - omega[window]
+        fig15 |= {f"{c}: status on the square": r["status"],
+                  f"{c}: first turn, rms turn-rate error (actual - commanded)": np.sqrt(np.mean(rate_error**2)),
+                  f"{c}: first turn, peak |actual turn rate|": np.abs(art["yaw_rate"][k][window]).max()}
+        for j, name in enumerate(names):
+            scale = 1.0 if name.startswith("F_") else 180.0 / np.pi
+            fig16[f"{c}: first turn, peak |{name}|"] = scale * np.abs(art["inputs"][k][window, j]).max()
+    return {"fig13": fig13, "fig14": fig14, "fig15": fig15, "fig16": fig16}
 
 
 def test_every_number_in_the_report_equals_the_artefact_value(first):
@@ -145,7 +195,7 @@ def test_every_number_in_the_report_equals_the_artefact_value(first):
                 assert shown == value, (figure, quantity)
             else:
                 assert float(shown) == pytest.approx(float(value), rel=6e-4, abs=1e-15), (figure, quantity)
-    assert "![Fig. 4](figures/fig04.png)" in text and "| Fig. 13 |" in text  # picture linked; tracking missing
+    assert "![Fig. 4](figures/fig04.png)" in text and "![Fig. 16](figures/fig16.png)" in text  # pictures linked
 
 
 def test_second_run_is_all_cache_hits_with_identical_files(first):
@@ -163,7 +213,7 @@ def test_control_change_reruns_only_the_control_stages(first, tmp_path):
     shutil.copytree(first[0], out_dir)
     changed = paper(out_dir, "--set", "control.horizon_steps=8")
     assert set(changed["recomputed"]) == {"disturbance", "stability_regions", "sweep disturbance",
-                                          "sweep stability_regions"}
+                                          "sweep stability_regions", "track", "sweep tracking"}
 
 
 @pytest.mark.slow
@@ -173,7 +223,8 @@ def test_structural_change_reruns_every_stage(first, tmp_path):
     changed = paper(out_dir, "--set", "structure.sections.wing.GJ=1.7e5")
     cached = {e["stage"] for step in first[1]["steps"] for e in step["stages"]}
     assert set(changed["recomputed"]) == cached  # every stage and sweep of the first run
-    assert {"build-model", "trim", "reduce", "disturbance", "stability_regions", "sweep stability_payload"} <= cached
+    assert {"build-model", "trim", "reduce", "disturbance", "stability_regions", "sweep stability_payload", "turns",
+            "track", "sweep tracking"} <= cached
     assert sum(name.startswith("simulate ") for name in cached) == 12
 
 
@@ -205,10 +256,49 @@ def test_stage_graph_follows_the_stage_definitions(tmp_path):
     assert (CONFIGS.parent / "docs" / "stage_graph.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_bad_input_to_paper_exits_2_naming_the_field_before_any_stage(tmp_path):
-    result = runner.invoke(app, ["paper", "--config", CONFIG, "--out", str(tmp_path), "--set", "modes.n_modes=0"])
-    assert result.exit_code == 2 and "modes.n_modes" in result.stderr and "Traceback" not in result.output
+@pytest.mark.parametrize("override, field", [
+    ("modes.n_modes=0", "modes.n_modes"),
+    ("paper.tracking_circles_m=[1000.0,90.0]", "paper.tracking_circles_m[1]"),  # below R_g/2 = 100 m
+    ("paper.tracking_controllers=[nonlinear,pid]", "paper.tracking_controllers[1]"),
+    ("tracking.omega_limit_rad_s=0.1", "tracking.omega_limit_rad_s"),  # outside the quick turn grid (0.075)
+])
+def test_bad_input_to_paper_exits_2_naming_the_field_before_any_stage(tmp_path, override, field):
+    result = runner.invoke(app, ["paper", "--config", CONFIG, "--out", str(tmp_path), "--set", override])
+    assert result.exit_code == 2 and field in result.stderr and "Traceback" not in result.output
     assert not any(tmp_path.iterdir())
+
+
+def test_paper_steps_follow_the_paper_section_and_the_dask_switch():
+    """The turn library and the flights run only when `paper` lists a path; --dask-scheduler reaches every sweep."""
+    from typer.main import get_command
+
+    from vfapipe.campaigns.paper import paper_steps
+    from vfapipe.cli import app as cli_app
+
+    available = list(get_command(cli_app).commands)
+    steps = paper_steps(load_config(CONFIG), available, dask_scheduler="tcp://127.0.0.1:8786")
+    sweeps = [s.argv for s in steps if s.stage in ("stability", "disturbance", "sweep-stability", "track")]
+    assert len(sweeps) == 4 and all(a[-2:] == ("--dask-scheduler", "tcp://127.0.0.1:8786") for a in sweeps)
+    assert [s.stage for s in steps][-3:] == ["turns", "track", "report"]
+    squares_only = load_config(CONFIG, ["paper.tracking_circles_m=[]"])
+    track = [s.argv for s in paper_steps(squares_only, available) if s.stage == "track"]
+    assert track == [("track", "--trajectory", "square", "--side-m", "400", "--controllers", "nonlinear,linear,6dof",
+                      "--jobs", "2")]
+    nothing = load_config(CONFIG, ["paper.tracking_circles_m=[]", "paper.tracking_squares_m=[]"])
+    assert not {"turns", "track"} & {s.stage for s in paper_steps(nothing, available)}
+
+
+def test_missing_tracking_figures_name_the_one_command_of_the_campaign(tmp_path):
+    """Without closed_loop/tracking.h5, Figs. 13-16 are missing with the `vfa track` call `vfa paper` makes."""
+    from vfapipe.reports.report import Missing, seed_figure
+    from vfapipe.reports.seed_figures import ReportContext
+
+    ctx = ReportContext(load_config(CONFIG), tmp_path, CONFIG)
+    expected = (f"vfa track --trajectory circle,square --radius-m 1000,300 --side-m 400 --controllers "
+                f"nonlinear,linear,6dof --config {CONFIG} --out {tmp_path}")
+    for figure in (f for f in REGISTRY if f.number >= 13):
+        missing = seed_figure(figure, ctx, tmp_path)
+        assert isinstance(missing, Missing) and missing.command == expected, figure.figure
 
 
 def test_progress_lines_extrapolate_the_computed_points(monkeypatch):

@@ -736,7 +736,9 @@ def _sizes(text: str | None, option: str) -> list[float]:
 @command
 def track_cmd(
     config: ConfigOpt,
-    trajectory: Annotated[str, typer.Option("--trajectory", help="circle, square or polyline.")] = "circle",
+    trajectory: Annotated[str, typer.Option(
+        "--trajectory", help="circle, square or polyline, or a comma list (circle,square: Figs. 13-16 in one artefact)."
+    )] = "circle",
     radius_m: Annotated[str | None, typer.Option("--radius-m", help="Circle radius [m] (comma list).")] = None,
     side_m: Annotated[str | None, typer.Option("--side-m", help="Square side [m] (comma list).")] = None,
     points: Annotated[str | None, typer.Option("--points", help="Polyline 'x,y;x,y;...' [m].")] = None,
@@ -760,18 +762,21 @@ def track_cmd(
     if not names or any(n not in CONTROLLERS for n in names):
         raise ConfigError("--controllers", f"unknown controller(s) in '{controllers}'",
                           f"use a comma list of {', '.join(CONTROLLERS)}")
-    if trajectory == "circle":
-        runs = [TrackingPoint(n, "circle", r) for r in _sizes(radius_m, "--radius-m") for n in names]
-    elif trajectory == "square":
-        runs = [TrackingPoint(n, "square", L) for L in _sizes(side_m, "--side-m") for n in names]
-    elif trajectory == "polyline":
-        try:
-            vertices = parse_points(points or "")
-        except ValueError:
-            raise ConfigError("--points", f"cannot read '{points}'", "give 'x,y;x,y;...' in m") from None
-        runs = [TrackingPoint(n, "polyline", 0.0, vertices) for n in names]
-    else:
-        raise ConfigError("--trajectory", f"unknown trajectory '{trajectory}'", "use circle, square or polyline")
+    runs = []
+    for kind in dict.fromkeys(t.strip() for t in trajectory.split(",")):  # several kinds: one artefact
+        if kind == "circle":
+            runs += [TrackingPoint(n, "circle", r) for r in _sizes(radius_m, "--radius-m") for n in names]
+        elif kind == "square":
+            runs += [TrackingPoint(n, "square", L) for L in _sizes(side_m, "--side-m") for n in names]
+        elif kind == "polyline":
+            try:
+                vertices = parse_points(points or "")
+            except ValueError:
+                raise ConfigError("--points", f"cannot read '{points}'", "give 'x,y;x,y;...' in m") from None
+            runs += [TrackingPoint(n, "polyline", 0.0, vertices) for n in names]
+        else:
+            raise ConfigError("--trajectory", f"unknown trajectory '{kind}'",
+                              "use circle, square or polyline (or a comma list of them)")
     check_tracking(cfg, runs)
     backend = _sweep_backend(dask_scheduler)
     start = time.perf_counter()
@@ -819,18 +824,22 @@ def paper_cmd(
         str, typer.Option("--stability-sweep", help="Payload/speed sweep of `vfa stability` ('' to skip).")
     ] = "payload=0:225:25",
     jobs: JobsOpt = 2,
+    dask_scheduler: DaskOpt = None,
 ) -> None:
     """Every stage of the case in order through the cache, then `vfa report` (`make paper`)."""
     from typer.main import get_command
 
-    from vfapipe.campaigns.paper import paper_steps, recomputed_stages, run_paper
+    from vfapipe.campaigns.paper import check_paper, paper_steps, recomputed_stages, run_paper
     from vfapipe.io.artefacts import save_json_sidecar
     from vfapipe.pipeline import case_directory
 
     cfg = _load(config, set_)
+    check_paper(cfg)
+    if dask_scheduler is not None:
+        _sweep_backend(dask_scheduler)  # a bad address is one error line before any stage runs
     out_dir = case_directory(cfg, out)
     available = list(get_command(app).commands)  # type: ignore[attr-defined]
-    steps = paper_steps(cfg, available, stability_sweep or None, jobs)
+    steps = paper_steps(cfg, available, stability_sweep or None, jobs, dask_scheduler)
     common = ["--config", str(config), "--out", str(out_dir)] + [w for o in set_ or [] for w in ("--set", o)]
     log_path = out_dir / "paper_log.json"
     try:

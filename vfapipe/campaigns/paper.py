@@ -18,7 +18,7 @@ from typing import Any
 from vfapipe.campaigns.flight_stability import STABILITY_SECTIONS
 from vfapipe.io.artefacts import StageEvent, recording_stages
 from vfapipe.io.progress import duration_text
-from vfapipe.pipeline import MODES_SECTIONS, REDUCE_SECTIONS, TRIM_SECTIONS
+from vfapipe.pipeline import MODES_SECTIONS, REDUCE_SECTIONS, TRIM_SECTIONS, TURNS_SECTIONS
 
 
 @dataclass(frozen=True)
@@ -41,7 +41,9 @@ STAGES: tuple[StageDef, ...] = (
     StageDef("disturbance", "closed_loop/disturbance.h5\nsweeps/disturbance/", ("reduce",), ("control",)),
     StageDef("sweep-stability", "closed_loop/stability_regions.h5\nsweeps/stability_regions/", ("reduce",),
              ("control",)),
-    StageDef("track", "closed_loop/tracking.h5", ("reduce",), ("control",), optional=True),
+    StageDef("turns", "turns.h5", ("trim",), TURNS_SECTIONS),
+    StageDef("track", "closed_loop/tracking.h5\nsweeps/tracking/, six_dof/", ("reduce", "turns"),
+             ("control", "tracking")),
     StageDef("report", "REPORT.md\nfigures/figNN.png|.pdf",
              ("stability", "simulate", "disturbance", "sweep-stability", "track"), ()),
 )
@@ -72,23 +74,68 @@ class StepResult:
                 "wall_time_s": self.wall_time_s, "stages": [e.as_dict() for e in self.events]}
 
 
+def _sizes_text(values: Sequence[float]) -> str:
+    return ",".join(f"{v:g}" for v in values)
+
+
+def tracking_argv(cfg) -> tuple[str, ...] | None:
+    """The one `vfa track` command line (without --config/--out/--jobs) that flies the `paper` tracking campaign:
+    every circle and square of `paper.tracking_circles_m` / `paper.tracking_squares_m` under every
+    `paper.tracking_controllers` MPC, into one ``closed_loop/tracking.h5`` (Figs. 13–16). None: nothing to fly."""
+    paper = cfg.paper
+    kinds = [kind for kind, sizes in (("circle", paper.tracking_circles_m), ("square", paper.tracking_squares_m))
+             if sizes]
+    if not kinds or not paper.tracking_controllers:
+        return None
+    argv = ["track", "--trajectory", ",".join(kinds)]
+    if paper.tracking_circles_m:
+        argv += ["--radius-m", _sizes_text(paper.tracking_circles_m)]
+    if paper.tracking_squares_m:
+        argv += ["--side-m", _sizes_text(paper.tracking_squares_m)]
+    return (*argv, "--controllers", ",".join(dict.fromkeys(paper.tracking_controllers)))
+
+
+def check_paper(cfg) -> None:
+    """Bad `paper` input -> ConfigError naming the field, before any stage runs: a circle the guidance cannot fly
+    (radius below R_g/2), or a turn-rate limit outside the turn-library grid (``tracking.omega_limit_rad_s``)."""
+    from vfapipe.campaigns.tracking import TrackingPoint, check_tracking
+    from vfapipe.config.errors import ConfigError
+
+    if tracking_argv(cfg) is None:
+        return
+    radius_g = cfg.tracking.guidance_radius_m
+    for k, radius in enumerate(cfg.paper.tracking_circles_m):
+        if radius < 0.5 * radius_g:
+            raise ConfigError(f"paper.tracking_circles_m[{k}]", f"a {radius:g} m circle is below the minimum turning "
+                              f"radius R_g/2 = {0.5 * radius_g:g} m of the guidance",
+                              "use a larger radius or a smaller tracking.guidance_radius_m")
+    points = [TrackingPoint(c, "circle", r) for r in cfg.paper.tracking_circles_m for c in cfg.paper.tracking_controllers]
+    points += [TrackingPoint(c, "square", L) for L in cfg.paper.tracking_squares_m for c in cfg.paper.tracking_controllers]
+    check_tracking(cfg, points)
+
+
 def paper_steps(cfg, available: Sequence[str], stability_sweep: str | None = "payload=0:225:25",
-                jobs: int = 2) -> list[Step]:
-    """The `vfa` commands of one case in stage-graph order (commands not in ``available`` are left out)."""
+                jobs: int = 2, dask_scheduler: str | None = None) -> list[Step]:
+    """The `vfa` commands of one case in stage-graph order (commands not in ``available`` are left out).
+
+    ``dask_scheduler``: address of a dask.distributed scheduler handed (``--dask-scheduler``) to every sweep
+    command (stability, disturbance, sweep-stability, track); None runs them on joblib's loky workers."""
     sizes = sorted(spec.size for spec in cfg.reduction.roms)
+    parallel = ("--jobs", str(jobs)) + (("--dask-scheduler", dask_scheduler) if dask_scheduler else ())
     steps = [Step("build-model", ("build-model",)), Step("trim", ("trim",))]
     if stability_sweep and cfg.structure.boundary.kind == "free":
-        steps.append(Step("stability", ("stability", "--sweep", stability_sweep, "--jobs", str(jobs))))
+        steps.append(Step("stability", ("stability", "--sweep", stability_sweep, *parallel)))
     steps.append(Step("reduce", ("reduce",)))
     for channel, amplitude in OPEN_LOOP_CASES:
         pulse = ("--input", channel, "--amplitude-deg", f"{amplitude:g}", "--compare")
         steps += [Step("simulate", ("simulate", "--model", model, *pulse)) for model in ("full", "full-linear")]
         steps += [Step("simulate", ("simulate", "--model", model, "--rom-size", str(size), *pulse))
                   for size in sizes for model in ("rom", "rom-linear")]
-    steps += [Step("disturbance", ("disturbance", "--jobs", str(jobs))),
-              Step("sweep-stability", ("sweep-stability", "--jobs", str(jobs)))]
-    # `vfa track` (Figs. 13-16) is not part of the paper run yet: the turn library and the long guided flights
-    # (issue 12) are run by hand with the commands REPORT.md lists under "missing".
+    steps += [Step("disturbance", ("disturbance", *parallel)),
+              Step("sweep-stability", ("sweep-stability", *parallel))]
+    track = tracking_argv(cfg)
+    if track is not None and cfg.structure.boundary.kind == "free":
+        steps += [Step("turns", ("turns",)), Step("track", (*track, *parallel))]
     steps.append(Step("report", ("report",)))
     return [step for step in steps if step.argv[0] in available]
 

@@ -392,6 +392,10 @@ class ModelConfig:
     tracking: TrackingConfig = option(
         "Trajectory-tracking flights (`vfa track`).", default_factory=lambda: TrackingConfig()
     )
+    paper: PaperConfig = option(
+        "What `vfa paper` runs beyond each stage's own section: the tracking flights of seed Figs. 13–16.",
+        default_factory=lambda: PaperConfig(),
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -722,4 +726,24 @@ class TrackingConfig:
     six_dof_rom_size: int | None = option(
         "Balanced size of the 6-DOF MPC model (None: control.rom_size, the size of the nonlinear MPC's ROM).", None,
         min=1,
+    )
+
+
+@dataclass(frozen=True)
+class PaperConfig:
+    """The tracking campaign of `vfa paper` (seed Section IV.C.3, Figs. 13–16): one `vfa track` run of every
+    circle and square under every controller, all in ``closed_loop/tracking.h5``. Empty circle and square lists
+    leave the turn library and the tracking flights out of `vfa paper`. Flight length: `tracking.laps`, capped by
+    `tracking.max_duration_s`."""
+
+    tracking_circles_m: list[float] = option(
+        "Circle radii flown (seed Fig. 13); each must be >= tracking.guidance_radius_m / 2.", unit="m", min=0.0,
+        exclusive_min=True, default_factory=lambda: [1000.0, 600.0, 400.0, 300.0, 250.0, 200.0, 150.0],
+    )
+    tracking_squares_m: list[float] = option(
+        "Square sides flown (seed Fig. 14: 1500 m; Figs. 15-16 show its first turn).", unit="m", min=0.0,
+        exclusive_min=True, default_factory=lambda: [1500.0],
+    )
+    tracking_controllers: list[Literal["nonlinear", "linear", "6dof"]] = option(
+        "MPCs that fly every path (THEORY §9.3).", default_factory=lambda: ["nonlinear", "linear", "6dof"],
     )

@@ -430,15 +430,21 @@ SEED_CIRCLE_RADII_M = "1000,600,400,300,250,200,150"  # seed Fig. 13
 SEED_SQUARE_SIDE_M = "1500"  # seed Fig. 14
 
 
-def _track_command(figure: str) -> Callable[[ReportContext], list[str]]:
-    if figure == "fig13":
-        return lambda ctx: [ctx.command("track", "--trajectory", "circle", "--radius-m", SEED_CIRCLE_RADII_M)]
-    return lambda ctx: [ctx.command("track", "--trajectory", "square", "--side-m", SEED_SQUARE_SIDE_M)]
+def _track_commands(ctx: ReportContext) -> list[str]:
+    """The one `vfa track` call of the config's `paper` campaign (circles and squares in one artefact, as
+    `vfa paper` runs it; a later call of one trajectory alone would replace the others), or the seed's flights."""
+    from vfapipe.campaigns.paper import tracking_argv
+
+    argv = tracking_argv(ctx.cfg)
+    if argv is not None:
+        return [ctx.command(*argv)]
+    return [ctx.command("track", "--trajectory", "circle,square", "--radius-m", SEED_CIRCLE_RADII_M,
+                        "--side-m", SEED_SQUARE_SIDE_M)]
 
 
 def _tracking(figure: str, title: str, claim: str) -> SeedFigure:
     return SeedFigure(
-        figure, title, claim, ("closed_loop/tracking.h5",), _track_command(figure),
+        figure, title, claim, ("closed_loop/tracking.h5",), _track_commands,
         f"{TRACKING}:load_{figure}", f"{TRACKING}:plot_{figure}", f"{TRACKING}:measure_{figure}",
     )
 

@@ -82,8 +82,9 @@ def draw_stage_graph(stages: Sequence[StageDef], path: Path | Sequence[Path]) ->
     ax.set_xlim(min(xs) - width / 2 - 0.2, max(xs) + width / 2 + 0.2)
     ax.set_ylim(min(ys) - height / 2 - 0.2, max(ys) + height / 2 + 0.2)
     ax.set_axis_off()
-    ax.set_title("vfapipe stage graph: command, artefact, config sections its cache key adds to its upstreams' "
-                 "(dashed: plug-in stage)", fontsize=9)
+    plug_in = " (dashed: plug-in stage)" if any(stage.optional for stage in stages) else ""
+    ax.set_title(f"vfapipe stage graph: command, artefact, config sections its cache key adds to its upstreams'"
+                 f"{plug_in}", fontsize=9)
     fig.tight_layout()
     return save_figure(fig, path, dpi=110)
 

@@ -205,21 +205,39 @@ def _tracked(run: dict) -> bool:
     return run["status"] == "completed" and run["max_error_m"] is not None and run["max_error_m"] < CLOSE_TRACKING_M
 
 
+def _controllers(runs: list[dict]) -> list[str]:
+    """Controllers of ``runs`` in the seed's order (nonlinear, linear, 6dof), others after."""
+    order = {"nonlinear": 0, "linear": 1, "6dof": 2}
+    return sorted({run["controller"] for run in runs}, key=lambda c: (order.get(c, 3), c))
+
+
+def _error_rows(run: dict, label: str) -> list[Measured]:
+    """Status, RMS and largest horizontal distance to the path of one flight (from its run record)."""
+    return [Measured(f"{label}: status", run["status"], "", "", TRACKING_FILE),
+            Measured(f"{label}: rms distance to the path", run["rms_error_m"], "m", "", TRACKING_FILE),
+            Measured(f"{label}: max distance to the path", run["max_error_m"], "m", "", TRACKING_FILE)]
+
+
 def measure_fig13(data: Artefact, ctx: ReportContext) -> Finding:
-    """Per controller: the smallest radius tracked (completed, max error < 50 m) and the largest that failed."""
+    """Per controller: the smallest radius tracked (completed, max error < 50 m) and the largest that failed;
+    then status, RMS and max distance to the circle of every flight (radii descending)."""
     runs = [run for _, run in _runs(data, "circle")]
-    measured, smallest, failed = [], {}, {}
-    for controller in sorted({run["controller"] for run in runs}):
+    smallest, failed = {}, {}
+    seed = {"nonlinear": "150", "linear": "250 (unstable at 200)", "6dof": "300 (off course below)"}
+    head, tail = [], []
+    for controller in _controllers(runs):
         mine = [run for run in runs if run["controller"] == controller]
         ok = [run["radius_m"] for run in mine if _tracked(run)]
         bad = [run["radius_m"] for run in mine if run["status"] != "completed"]
         smallest[controller] = min(ok) if ok else None
         failed[controller] = max(bad) if bad else None
-        seed = {"nonlinear": "150", "linear": "250 (unstable at 200)", "6dof": "300 (off course below)"}
-        measured.append(Measured(f"{controller}: smallest radius tracked (max error < {CLOSE_TRACKING_M:g} m)",
-                                 smallest[controller], "m", seed.get(controller, ""), TRACKING_FILE))
-        measured.append(Measured(f"{controller}: largest radius that diverged or failed", failed[controller], "m",
-                                 "", TRACKING_FILE))
+        head.append(Measured(f"{controller}: smallest radius tracked (max error < {CLOSE_TRACKING_M:g} m)",
+                             smallest[controller], "m", seed.get(controller, ""), TRACKING_FILE))
+        tail.append(Measured(f"{controller}: largest radius that diverged or failed", failed[controller], "m",
+                             "", TRACKING_FILE))
+    flights = [row for run in sorted(runs, key=lambda r: (-r["radius_m"], _controllers(runs).index(r["controller"])))
+               for row in _error_rows(run, f"{run['controller']}, R = {run['radius_m']:g} m")]
+    measured = head + tail + flights
     nonlinear_failed, linear_failed = failed.get("nonlinear"), failed.get("linear")
     if nonlinear_failed is None and smallest.get("nonlinear") is not None and linear_failed is not None:
         return Finding(measured, "yes", "the nonlinear MPC completes every circle flown, the linear MPC fails")
@@ -229,13 +247,15 @@ def measure_fig13(data: Artefact, ctx: ReportContext) -> Finding:
 
 
 def measure_fig14(data: Artefact, ctx: ReportContext) -> Finding:
-    """The square under the nonlinear MPC: status, RMS and maximum distance to the path."""
+    """The square per controller: largest distance to the path (with the status), then the RMS distance."""
     runs = {run["controller"]: run for _, run in _runs(data, "square")}
+    order = _controllers(list(runs.values()))
     measured = [
-        Measured(f"{c}: square {run['status']}, max distance to the path", run["max_error_m"], "m",
+        Measured(f"{c}: square {runs[c]['status']}, max distance to the path", runs[c]["max_error_m"], "m",
                  "closely followed" if c == "nonlinear" else "", TRACKING_FILE)
-        for c, run in sorted(runs.items())
-    ]
+        for c in order
+    ] + [Measured(f"{c}: square, rms distance to the path", runs[c]["rms_error_m"], "m", "", TRACKING_FILE)
+         for c in order]
     nonlinear = runs.get("nonlinear")
     if nonlinear is None:
         return Finding(measured, "not assessed", "the nonlinear MPC did not fly the square")
@@ -246,12 +266,30 @@ def measure_fig14(data: Artefact, ctx: ReportContext) -> Finding:
     return Finding(measured, "no", f"the nonlinear MPC {nonlinear['status']} on the square")
 
 
+def _first_turn(data: Artefact, trajectory: str = "square") -> list[tuple[int, dict, np.ndarray]]:
+    """(index, run, first-turn window mask) of every run of ``trajectory``, controllers in the seed's order."""
+    runs = _runs(data, trajectory)
+    order = _controllers([run for _, run in runs])
+    return sorted(((k, run, first_turn_window(data, k)) for k, run in runs),
+                  key=lambda item: order.index(item[1]["controller"]))
+
+
 def measure_fig15(data: Artefact, ctx: ReportContext) -> Finding:
-    """Outcome of each controller on the square (the first turn decides it)."""
-    runs = {run["controller"]: run for _, run in _runs(data, "square")}
-    measured = [Measured(f"{c}: status on the square", run["status"], "", "", TRACKING_FILE)
-                for c, run in sorted(runs.items())]
-    status = {c: run["status"] for c, run in runs.items()}
+    """Per controller on the square: status, then over the first-turn window (:func:`first_turn_window`) the
+    RMS of actual minus commanded turn rate and the peak actual turn rate."""
+    turns = _first_turn(data)
+    measured = [Measured(f"{run['controller']}: status on the square", run["status"], "", "", TRACKING_FILE)
+                for _, run, _ in turns]
+    for k, run, window in turns:
+        actual, command = data["yaw_rate"][k][window], data["omega_cmd"][k][window]
+        rms = float(np.sqrt(np.mean((actual - command) ** 2))) if actual.size else None
+        peak = float(np.max(np.abs(actual))) if actual.size else None
+        source = f"{TRACKING_FILE} yaw_rate, omega_cmd [{k}], first turn"
+        measured += [Measured(f"{run['controller']}: first turn, rms turn-rate error (actual - commanded)", rms,
+                              "rad/s", "", source),
+                     Measured(f"{run['controller']}: first turn, peak |actual turn rate|", peak, "rad/s",
+                              "saturates (6dof)", source)]
+    status = {run["controller"]: run["status"] for _, run, _ in turns}
     if status.get("nonlinear") == "completed" and status.get("linear") not in (None, "completed"):
         return Finding(measured, "yes", "the nonlinear MPC completes the turn, the linear MPC does not")
     if status.get("nonlinear") != "completed":
@@ -260,9 +298,16 @@ def measure_fig15(data: Artefact, ctx: ReportContext) -> Finding:
 
 
 def measure_fig16(data: Artefact, ctx: ReportContext) -> Finding:
-    """Peak inputs of each controller on the square (the seed shows histories only)."""
+    """Peak |input| of each controller and channel over the first turn of the square (flaps in deg, thrust in N
+    per engine; increments w.r.t. level trim). The seed shows histories only."""
+    names = list(data.attrs["input_names"])
     measured = []
-    for _, run in _runs(data, "square"):
-        for channel, value in sorted((run.get("peak_inputs") or {}).items()):
-            measured.append(Measured(f"{run['controller']}: peak |{channel}|", value, "", "", TRACKING_FILE))
+    for k, run, window in _first_turn(data):
+        inputs = data["inputs"][k][window]
+        for j, name in enumerate(names):
+            thrust = name.startswith("F_")
+            values = inputs[:, j] * (1.0 if thrust else np.degrees(1.0))
+            peak = float(np.max(np.abs(values))) if values.size else None
+            measured.append(Measured(f"{run['controller']}: first turn, peak |{name}|", peak, "N" if thrust else "deg",
+                                     "", f"{TRACKING_FILE} inputs[{k}], first turn"))
     return Finding(measured, "not assessed", "the seed gives input histories, no numbers to compare")
