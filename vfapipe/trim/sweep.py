@@ -109,17 +109,34 @@ def run_sweep(
     return results
 
 
+_DASK_CLIENTS: dict[str, Any] = {}
+DASK_CONNECT_TIMEOUT_S = 10.0
+
+
 def dask_backend(scheduler_address: str):
     """Connect to a dask.distributed scheduler so that ``backend="dask"`` runs the sweep on its workers.
 
-    Needs the optional extra ``pip install vfapipe[dask]``; the calling script needs the usual
-    ``if __name__ == "__main__":`` guard.
+    One client per address and process, reused by every later sweep (the steps of `vfa paper` run in one process)
+    and the default client that joblib's dask backend picks up; :func:`close_dask_clients` closes them. Needs
+    ``distributed`` (``pip install 'vfapipe[dask]'``, also in the dev extra); a script that starts a
+    ``LocalCluster`` with worker processes needs the usual ``if __name__ == "__main__":`` guard.
     """
     try:
         from distributed import Client
     except ImportError as error:  # pragma: no cover - optional dependency
         raise RuntimeError("dask.distributed is not installed: pip install 'vfapipe[dask]'") from error
-    return Client(scheduler_address)
+    client = _DASK_CLIENTS.get(scheduler_address)
+    if client is None or client.status not in ("running", "connecting"):
+        client = Client(scheduler_address, timeout=DASK_CONNECT_TIMEOUT_S, set_as_default=True)
+        _DASK_CLIENTS[scheduler_address] = client
+    return client
+
+
+def close_dask_clients() -> None:
+    """Close the clients opened by :func:`dask_backend` (before their scheduler goes away)."""
+    while _DASK_CLIENTS:
+        _, client = _DASK_CLIENTS.popitem()
+        client.close()
 
 
 def trim_point(config_path: str, overrides: list[str]) -> dict[str, Any]:
