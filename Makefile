@@ -6,6 +6,9 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 CONFIG ?= configs/flying_wing.yaml
 OUT    ?= results/flying_wing
+DASK   ?=
+# `make paper DASK=tcp://host:8786` runs every sweep of `vfa paper` on that dask.distributed scheduler
+PAPER_OPTS := $(if $(DASK),--dask-scheduler $(DASK))
 # one BLAS thread per process: dense eig/schur at n~2000 are ~10x slower with 2 threads on 2 cores
 export OPENBLAS_NUM_THREADS ?= 1
 export OMP_NUM_THREADS ?= 1
@@ -32,8 +35,8 @@ test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow"
 
 paper: $(STAMP)
-	@echo '== vfa paper: every stage of $(CONFIG) in order through the cache, then REPORT.md (closed-loop campaigns: tens of minutes on 2 cores, resumable)'
-	$(BIN)/vfa paper --config $(CONFIG) --out $(OUT)
+	@echo '== vfa paper: every stage of $(CONFIG) in order through the cache, then REPORT.md (closed-loop campaigns and tracking flights: tens of minutes on 2 cores, resumable)'
+	$(BIN)/vfa paper --config $(CONFIG) --out $(OUT) $(PAPER_OPTS)
 	@echo '== seed Fig. 8 with the state-input coupling kept (reduction.control_coupling, docs/rom_error_budget.md)'
 	$(BIN)/vfa reduce --config $(CONFIG) --out $(OUT)_coupled --set reduction.control_coupling=true
 	$(BIN)/vfa simulate --config $(CONFIG) --out $(OUT)_coupled --set reduction.control_coupling=true \
@@ -44,7 +47,7 @@ paper: $(STAMP)
 	$(BIN)/vfa report --config configs/hale_wing.yaml --out results/hale_wing
 
 paper-quick: $(STAMP)
-	$(BIN)/vfa paper --config configs/flying_wing_quick.yaml --out results/flying_wing_quick
+	$(BIN)/vfa paper --config configs/flying_wing_quick.yaml --out results/flying_wing_quick $(PAPER_OPTS)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_benchmarks.py --out results/benchmarks.json

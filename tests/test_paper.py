@@ -206,6 +206,11 @@ def test_second_run_is_all_cache_hits_with_identical_files(first):
     assert events and not any(e["recomputed"] for e in events)
     assert (out_dir / "REPORT.md").read_text() == text
     assert {p.name: p.read_bytes() for p in sorted((out_dir / "figures").iterdir())} == figures  # byte-identical
+    # the report is redrawn (byte-identical, metadata date-free) once its cached inputs' key no longer holds
+    (out_dir / "figures" / "fig13.png").unlink()
+    redrawn = runner.invoke(app, ["report", "--config", CONFIG, "--out", str(out_dir), "--json"])
+    assert json.loads(redrawn.stdout.strip().splitlines()[-1])["figures"]["fig13"] == str(out_dir / "figures" / "fig13.png")
+    assert {p.name: p.read_bytes() for p in sorted((out_dir / "figures").iterdir())} == figures
 
 
 def test_control_change_reruns_only_the_control_stages(first, tmp_path):
@@ -213,7 +218,7 @@ def test_control_change_reruns_only_the_control_stages(first, tmp_path):
     shutil.copytree(first[0], out_dir)
     changed = paper(out_dir, "--set", "control.horizon_steps=8")
     assert set(changed["recomputed"]) == {"disturbance", "stability_regions", "sweep disturbance",
-                                          "sweep stability_regions", "track", "sweep tracking"}
+                                          "sweep stability_regions", "track", "sweep tracking", "report"}
 
 
 @pytest.mark.slow

@@ -800,17 +800,19 @@ def track_cmd(
 def report_cmd(config: ConfigOpt, set_: SetOpt = None, out: OutOpt = None, json_: JsonOpt = False) -> None:
     """Seed figures figures/figNN.png/.pdf and REPORT.md from the artefacts present (nothing is recomputed)."""
     from vfapipe.pipeline import case_directory
-    from vfapipe.reports.report import write_report
+    from vfapipe.reports.report import cached_report
     from vfapipe.reports.seed_figures import ReportContext
 
     cfg = _load(config, set_)
     ctx = ReportContext(cfg, case_directory(cfg, out), str(config), tuple(set_ or []))
-    report = write_report(ctx)
-    rows = [(r.figure.figure, f"{r.finding.verdict}: {r.paths[0]}") for r in report.seed]
-    rows += [(m.figure.figure, f"missing: {m.command}") for m in report.missing]
-    rows += [("figure", str(p)) for p in report.extra] + [("report", str(report.path))]
+    summary, recomputed = cached_report(ctx)  # nothing redrawn when artefacts, config and code are unchanged
+    verdicts, figures = summary["verdicts"], summary["figures"]
+    rows = [(name, f"{verdict}: {figures[name]}") for name, verdict in verdicts.items()]
+    rows += [(m["figure"], f"missing: {m['command']}") for m in summary["missing"]]
+    rows += [("figure", path) for name, path in figures.items() if name not in verdicts]
+    rows += [("report", summary["report"]), ("redrawn", "yes" if recomputed else "no (inputs unchanged)")]
     console.print(_table(f"{cfg.name}: report", rows))
-    _emit_json(report.summary(), json_)
+    _emit_json(summary, json_)
 
 
 @app.command("paper")

@@ -187,6 +187,65 @@ def write_report(ctx: ReportContext) -> Report:
     return Report(seed, missing, extra, path)
 
 
+REPORT_KEY = "report_key.json"  # sidecar of the last report: its inputs' key, the files written and the summary
+
+
+def report_inputs_key(ctx: ReportContext) -> str:
+    """Hash of everything REPORT.md and the figures are drawn from: the stored content digest of every artefact of
+    the case (``*.h5`` outside ``sweeps/``; an incomplete one counts as such), the content of ``stability.json``
+    (but its wall time), the config and how the user named it (commands in the text), and the code version."""
+    from vfapipe.io.artefacts import read_content_digest
+    from vfapipe.io.hashing import code_version, stable_hash, to_plain_data
+
+    digests = {}
+    for path in sorted(ctx.out_dir.rglob("*.h5")):
+        relative = path.relative_to(ctx.out_dir)
+        if relative.parts[0] == "sweeps":
+            continue
+        try:
+            digests[relative.as_posix()] = read_content_digest(path)
+        except ArtefactInvalid:
+            digests[relative.as_posix()] = "invalid"
+    try:  # its wall time changes on every `vfa stability` rerun and is not drawn
+        sweep = json.loads((ctx.out_dir / "stability.json").read_text(encoding="utf-8"))
+        digests["stability.json"] = stable_hash({k: v for k, v in sweep.items() if k != "wall_time_s"})
+    except (OSError, ValueError, AttributeError):
+        digests["stability.json"] = None
+    return stable_hash({"artefacts": digests, "config": to_plain_data(ctx.cfg), "config_arg": ctx.config_arg,
+                        "overrides": list(ctx.overrides), "out_dir": str(ctx.out_dir), "code": code_version()})
+
+
+def _written_files(report: Report) -> list[Path]:
+    return [report.path, *(p for r in report.seed for p in r.paths), *report.extra]
+
+
+def cached_report(ctx: ReportContext) -> tuple[dict, bool]:
+    """(summary of :meth:`Report.summary`, recomputed): :func:`write_report` unless the last report of this case
+    was drawn from the same inputs (:func:`report_inputs_key`) and every file it wrote is still there unchanged,
+    in which case nothing is redrawn. One stage-log event "report" either way."""
+    from vfapipe.io.artefacts import StageEvent, record_stage_event, save_json_sidecar
+    from vfapipe.io.hashing import file_digest
+
+    key, sidecar = report_inputs_key(ctx), ctx.out_dir / REPORT_KEY
+    try:
+        last = json.loads(sidecar.read_text(encoding="utf-8"))
+        unchanged = last["key"] == key and all(
+            (ctx.out_dir / name).is_file() and file_digest(ctx.out_dir / name) == digest
+            for name, digest in last["files"].items())
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        last, unchanged = None, False
+    path = ctx.out_dir / REPORT_NAME
+    if unchanged and last is not None:
+        record_stage_event(StageEvent("report", path, False, "artefacts, config and code unchanged"))
+        return last["summary"], False
+    report = write_report(ctx)
+    files = {p.relative_to(ctx.out_dir).as_posix(): file_digest(p) for p in _written_files(report)}
+    summary = json.loads(json.dumps(report.summary(), sort_keys=True))  # the order a cached summary has
+    save_json_sidecar(sidecar, {"key": key, "files": files, "summary": summary})
+    record_stage_event(StageEvent("report", path, True, "artefacts, config or code changed" if last else "missing"))
+    return summary, True
+
+
 def parse_summary(text: str) -> list[dict[str, str]]:
     """The rows of REPORT.md's summary table: [{"figure", "claim", "measured", "reproduces"}] (for the README)."""
     rows, inside = [], False
