@@ -21,7 +21,6 @@ the flexible and of the 6-DOF ROMs (sign and size of the control effectiveness).
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -107,7 +106,7 @@ def main() -> None:
               f"{result.max_error:.1f} m, wrong-way turn rate first at "
               f"{(f'{result.t[wrong[0]]:.1f} s' if wrong.size else 'never')}, final cmd/actual "
               f"{result.omega_cmd[-1]:+.3f}/{result.yaw_rate[-1]:+.3f} rad/s, peak |u| "
-              + ", ".join(f"{n} {np.degrees(v) if n.startswith('delta') else v:.1f}" for n, v in zip(names, peak)),
+              + ", ".join(f"{n} {np.degrees(v) if n.startswith('delta') else v:.1f}" for n, v in zip(names, peak, strict=True)),
               flush=True)
 
 

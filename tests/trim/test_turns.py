@@ -110,13 +110,17 @@ def test_bank_angle_is_the_coordinated_turn_bank_less_the_fin_side_force(library
 
 
 def test_steady_turn_flown_open_loop_keeps_its_turn_rate_and_radius(library):
-    """Full nonlinear model from the 0.05 rad/s library trim with its own inputs held: yaw rate and radius of
-    the reference-node path stay within 2 % (flown 4 s here to keep the suite short; the unstable phugoid of
-    the 227 kg trim grows from the trim residual — see the docs for the long flight)."""
+    """Full nonlinear model from the 0.05 rad/s library trim with its own inputs held, for one full turn
+    (2π/ω_T = 126 s, exponential plant integrator): yaw rate and radius of the reference-node path stay within
+    2 %, altitude within 5 cm (issue 12). The unstable phugoid (+0.082 1/s) grows only from the trim residual
+    (~1e-10), e^(0.082·126) ~ 3e4 times, so the turn holds for the whole lap."""
     perturbation, lib, _ = library
     i, j = _index(lib.omega_T, OMEGA), _index(lib.v_T, 0.0)
-    flight = fly_open_loop(perturbation, lib.states[i, j], lib.u_ref[i, j], 4.0, 1.0, PLANT_INTEGRATOR)
+    duration = float(np.ceil(2.0 * np.pi / OMEGA))
+    flight = fly_open_loop(perturbation, lib.states[i, j], lib.u_ref[i, j], duration, 1.0, PLANT_INTEGRATOR)
     assert flight.status == "completed"
+    assert flight.t[-1] == pytest.approx(duration)
+    assert flight.heading[-1] - flight.heading[0] > 2.0 * np.pi  # one full turn flown
     mean_rate = (flight.heading[-1] - flight.heading[0]) / flight.t[-1]
     assert mean_rate == pytest.approx(OMEGA, rel=0.02)
     np.testing.assert_allclose(flight.yaw_rate, OMEGA, rtol=0.02)

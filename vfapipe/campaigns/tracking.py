@@ -43,8 +43,10 @@ from vfapipe.campaigns.closed_loop import V2, mpc_controller
 from vfapipe.campaigns.open_loop import PLANT_METHOD, plant_linearisation
 from vfapipe.config.schema import IntegratorConfig
 from vfapipe.control.guidance import CirclePath, PathFollower, PolylinePath, ReferencePath, course_angle
-from vfapipe.control.mpc import MPCWeights, RelinearisingMPC
+from vfapipe.control.internal_models import affine_zoh
+from vfapipe.control.mpc import InternalModel, MPCWeights, RelinearisingMPC
 from vfapipe.control.six_dof import SixDofFeedback, zero_moment_weights
+from vfapipe.rom.discrete import exponential_integral
 from vfapipe.rom.quadratic import QuadraticROM
 from vfapipe.structure.exponential import Linearisation
 from vfapipe.structure.rotations import euler_zyx_from_matrix, quat_normalise, quat_to_matrix
@@ -54,6 +56,7 @@ from vfapipe.trim.turns import PSI3, TurnLibrary, level_speed
 
 FloatArray = NDArray[np.float64]
 CONTROLLERS = ("nonlinear", "linear", "6dof")
+INTERNAL_MODELS = ("seed", "offset", "turn", "projected")
 TRAJECTORIES = ("circle", "square")
 
 
@@ -157,13 +160,114 @@ def make_path(trajectory: str, size_m: float) -> ReferencePath:
 
 
 # ---------------------------------------------------------------------------------------------- controllers
+@dataclass
+class TurnReference:
+    """The reference turn of the current control step in the MPC's coordinates: s (Ns,) = R q_turn (ψ3 := 0),
+    u (6,) = u_ref, and for the "projected" model the full-order Jacobians there projected on the ROM, J (Ns, Ns)
+    and G (Ns, 6); all interpolated from the library at the guidance command (set by :func:`fly_tracking`)."""
+
+    s: FloatArray
+    u: FloatArray
+    J: FloatArray | None = None
+    G: FloatArray | None = None
+
+
 @dataclass(frozen=True, eq=False)
 class TrackingController:
-    """An MPC and the map from the plant's perturbation state q (N_q,) to its state s."""
+    """An MPC and the map from the plant's perturbation state q (N_q,) to its state s. ``update_reference(ω_T,
+    v_T, u_ref)``, called before every MPC step, sets the reference turn of the internal models that use it
+    (:func:`scheduled_model`); None for the seed's form."""
 
     name: str
     mpc: RelinearisingMPC
     project: Callable[[FloatArray], FloatArray]
+    update_reference: Callable[[float, float, FloatArray], None] | None = None
+
+
+@dataclass(eq=False)
+class TurnLinearisations:
+    """Full-order Jacobians at the library turns projected on the ROM (Petrov–Galerkin, as S_rA = R S_A R⁺):
+    J_r = R ∂f/∂q R⁺ (Ns, Ns), G_r = R ∂f/∂u (Ns, 6) at (q_turn, u_ref), with f the exact perturbation model
+    (:meth:`~vfapipe.trim.perturbation.PerturbationModel.rhs`, in level-trim coordinates) and central
+    differences along the Ns columns of R⁺ and the 6 inputs (2 (Ns + 6) calls of f per grid point, computed on
+    first use and kept). ``step``: the difference step in s units and Table 2 input units."""
+
+    perturbation: PerturbationModel
+    rom: QuadraticROM
+    library: TurnLibrary
+    step: float = 1e-4
+    _cache: dict = field(default_factory=dict)
+
+    def point(self, corner: tuple[int, int]) -> tuple[FloatArray, FloatArray]:
+        if corner not in self._cache:
+            p, rom, h = self.perturbation, self.rom, self.step
+            q = _heading_free(p, p.from_full(self.library.states[corner]))
+            u = self.library.u_ref[corner]
+            R, R_pinv = rom.R, rom.R_pinv
+            J = np.column_stack([R @ (p.rhs(q + h * d, u) - p.rhs(q - h * d, u)) / (2.0 * h) for d in R_pinv.T])
+            G = np.column_stack([R @ (p.rhs(q, u + h * e) - p.rhs(q, u - h * e)) / (2.0 * h)
+                                 for e in np.eye(u.size)])
+            self._cache[corner] = (J, G)
+        return self._cache[corner]
+
+    def at(self, omega_T: float, v_T: float) -> tuple[FloatArray, FloatArray]:
+        """(J_r, G_r) bilinearly interpolated at the command (ω_T, v_T)."""
+        corners, weights = self.library.weights(omega_T, v_T)
+        pairs = [(w, self.point(c)) for c, w in zip(corners, weights, strict=True) if w > 0.0]
+        return sum(w * J for w, (J, _) in pairs), sum(w * G for w, (_, G) in pairs)
+
+
+def reduced_turn_states(
+    perturbation: PerturbationModel, library: TurnLibrary, project: Callable[[FloatArray], FloatArray]
+) -> FloatArray:
+    """(n_w, n_v, Ns) the library turn states q_turn (ψ3 := 0) in the MPC's coordinates s = project(q); NaN where
+    a point did not converge."""
+    q = perturbation.from_full(np.nan_to_num(library.states.reshape(-1, library.states.shape[-1])))
+    q[:, perturbation.psi.start + PSI3] = 0.0
+    s = np.array([project(row) for row in q])  # setup only: one row per grid point
+    s[~library.converged.reshape(-1)] = np.nan
+    return s.reshape(*library.converged.shape, -1)
+
+
+def scheduled_model(
+    rom: QuadraticROM, dt: float, internal_model: str, reference: TurnReference
+) -> Callable[[FloatArray], InternalModel]:
+    """``model_at(s_T)`` of the nonlinear MPC along a path (``tracking.internal_model``; docs/tracking.md).
+
+    * "offset": the seed's eq. (19) re-linearisation at s_T with the ROM's own rate r = f_r(s_ref, u_ref) at the
+      reference turn removed, ds/dt = (S_rA + Q_r(s_T)) s + S_rB u − r, so that the library turn, an exact
+      equilibrium of the full model (up to the dropped heading rate), is one of the internal model's too:
+      (A, B, c) = (I + Φ1 (S_rA + Q_r(s_T)), Φ1 S_rB, −Φ1 r), Φ1 on the Jacobian at s_T;
+    * "turn": the ROM linearised about the reference turn, with the turn as its equilibrium:
+      ds/dt = J(s_ref) (s − s_ref) + G(s_ref) (u − u_ref), exact ZOH (:func:`affine_zoh`);
+    * "projected": the same with J, G the full-order Jacobians at the library turn projected on the ROM
+      (:class:`TurnLinearisations`) instead of the quadratic ROM's, i.e. gain scheduling on the library.
+
+    ``reference`` is read at every call (it is updated by :func:`fly_tracking` before each MPC step).
+    """
+    n = rom.n_states
+
+    def offset(s: FloatArray) -> InternalModel:
+        rate = rom.rhs(reference.s, reference.u)
+        blocks = exponential_integral(rom.jacobian(s), dt, np.column_stack(
+            [rom.A_r + rom.quadratic_matrix(s), rom.input_matrix(s), -rate]))
+        return np.eye(n) + blocks[:, :n], blocks[:, n:-1], blocks[:, -1]
+
+    def turn(_s: FloatArray) -> InternalModel:
+        J, G = rom.jacobian(reference.s), rom.input_matrix(reference.s)
+        return affine_zoh(J, G, -(J @ reference.s + G @ reference.u), dt)
+
+    def projected(_s: FloatArray) -> InternalModel:
+        J, G = reference.J, reference.G
+        return affine_zoh(J, G, -(J @ reference.s + G @ reference.u), dt)
+
+    if internal_model == "offset":
+        return offset
+    if internal_model == "turn":
+        return turn
+    if internal_model == "projected":
+        return projected
+    raise ValueError(f"internal_model must be one of {INTERNAL_MODELS[1:]} here, got {internal_model!r}")
 
 
 def _heading_free(perturbation: PerturbationModel, q: FloatArray) -> FloatArray:
@@ -180,8 +284,31 @@ def make_controller(
     H: int,
     weights: MPCWeights,
     six_dof: tuple[PerturbationModel, QuadraticROM] | None = None,
+    internal_model: str = "seed",
+    library: TurnLibrary | None = None,
 ) -> TrackingController:
-    """Controller ``name`` of :data:`CONTROLLERS` (module docstring)."""
+    """Controller ``name`` of :data:`CONTROLLERS` (module docstring); ``internal_model`` (:data:`INTERNAL_MODELS`)
+    of the nonlinear MPC, "seed" (eq. (19) at s_T) or one of :func:`scheduled_model` (needs the ``library``)."""
+    if internal_model not in INTERNAL_MODELS:
+        raise ValueError(f"internal_model must be one of {INTERNAL_MODELS}, got {internal_model!r}")
+    if name == "nonlinear" and internal_model != "seed":
+        if library is None:
+            raise ValueError(f"the '{internal_model}' internal model needs the turn library")
+
+        def project(q: FloatArray) -> FloatArray:
+            return rom.R @ _heading_free(perturbation, q)
+
+        reference = TurnReference(np.zeros(rom.n_states), np.zeros(rom.B_r.shape[1]))
+        states = reduced_turn_states(perturbation, library, project)
+        linearisations = TurnLinearisations(perturbation, rom, library) if internal_model == "projected" else None
+
+        def update_reference(omega_T: float, v_T: float, u_ref: FloatArray) -> None:
+            reference.s, reference.u = library.interpolate_values(states, omega_T, v_T), u_ref
+            if linearisations is not None:
+                reference.J, reference.G = linearisations.at(omega_T, v_T)
+
+        mpc = RelinearisingMPC(scheduled_model(rom, dt, internal_model, reference), rom.C_r, weights, H, update=True)
+        return TrackingController(name, mpc, project, update_reference)
     if name in ("nonlinear", "linear"):
         mpc = mpc_controller(rom, dt, H, weights, update=name == "nonlinear")
         return TrackingController(name, mpc, lambda q: rom.R @ _heading_free(perturbation, q))
@@ -268,6 +395,8 @@ def fly_tracking(
         tic = time.perf_counter()
         try:
             y_ref, u_ref = library.references(command.omega_T, command.v_T)
+            if controller.update_reference is not None:
+                controller.update_reference(command.omega_T, command.v_T, u_ref)
             u = controller.mpc.step(controller.project(q), y_ref, u_ref)
         except (np.linalg.LinAlgError, ValueError):
             status = "mpc_failed"
@@ -410,7 +539,8 @@ class TrackingCase:
 
         control, tracking = self.cfg.control, self.cfg.tracking
         controller = make_controller(point.controller, self.perturbation, self.rom, control.dt_s,
-                                     control.horizon_steps, mpc_weights(control), self.six_dof)
+                                     control.horizon_steps, mpc_weights(control), self.six_dof,
+                                     tracking.internal_model, self.library)
         path = point.path()
         return fly_tracking(self.perturbation, self.library, controller, path, self.duration(path), control.dt_s,
                             tracking.guidance_radius_m, tracking.omega_limit_rad_s, self.cfg.integrator)

@@ -723,3 +723,10 @@ class TrackingConfig:
         "Balanced size of the 6-DOF MPC model (None: control.rom_size, the size of the nonlinear MPC's ROM).", None,
         min=1,
     )
+    internal_model: Literal["seed", "offset", "turn", "projected"] = option(
+        "Internal model of the nonlinear MPC along the path: 'seed' (eq. (19) re-linearised at s_T), 'offset' (the "
+        "same minus the ROM's own rate at the reference library turn, which becomes an equilibrium of the model), "
+        "'turn' (the ROM linearised about the reference turn, its equilibrium) or 'projected' (the full-order "
+        "Jacobian at the reference turn projected on the ROM: gain scheduling on the library); docs/tracking.md.",
+        "seed",
+    )

@@ -341,7 +341,10 @@ class TurnLibrary:
 
     def interpolate(self, name: str, omega_T: float, v_T: float) -> FloatArray:
         """Bilinear interpolation of ``y_ref``, ``u_ref``, ``bank``... at (ω_T, v_T) (clipped to the grid)."""
-        values = getattr(self, name)
+        return self.interpolate_values(getattr(self, name), omega_T, v_T)
+
+    def interpolate_values(self, values: FloatArray, omega_T: float, v_T: float) -> FloatArray:
+        """Bilinear interpolation at (ω_T, v_T) of any per-point array ``values`` (n_w, n_v, ...) on this grid."""
         corners, w = self.weights(omega_T, v_T)
         return sum(weight * values[corner] for corner, weight in zip(corners, w, strict=True) if weight > 0.0)
 
