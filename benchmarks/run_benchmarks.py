@@ -9,6 +9,8 @@
 3. Plant integrator (issue 10): a 25-s closed loop of the full flying wing (nonlinear MPC, q11(0) = 1) with the old
    DOP853 path and the exponential integrator in the same run (``closed_loop_25s_wall_s``, with the speed-up), and
    a 500-s open-loop flight from level trim (inputs at trim) with the exponential integrator (``flight_500s_wall_s``).
+4. Tracking (issue 12, ``benchmarks/tracking_benchmark.py``, key ``tracking``): turn-library build, MPC step with
+   references (median µs), and (not ``--quick``) one full 300-m lap and the 1500-m square under the nonlinear MPC.
 
 Timing: ``time.perf_counter``; each figure is the median over >= 5 repeats of an inner loop sized to
 take >= 0.2 s, after warm-up calls.  BLAS is capped to one thread (recorded in the JSON).
@@ -40,6 +42,7 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from benchmarks.jacobian_benchmarks import jacobian_report, print_jacobian_report  # noqa: E402
+from benchmarks.tracking_benchmark import tracking_report  # noqa: E402
 from vfapipe.config.loader import load_config  # noqa: E402
 from vfapipe.config.schema import ModelConfig  # noqa: E402
 from vfapipe.structure import couplings  # noqa: E402
@@ -459,7 +462,9 @@ def run(quick: bool) -> dict:
     rom = rom_case(quick)
     jacobians = jacobian_report(quick)
     plant = plant_integrator_case(quick)
+    tracking = tracking_report(quick)
     return {
+        "tracking": tracking,
         **jacobians,
         **plant,
         "aeroelastic": aero,
