@@ -115,6 +115,8 @@ def _track(tmp_path, *args):
          "tracking.omega_limit_rad_s"),
         (["--trajectory", "circle", "--radius-m", "300", "--controllers", "pid"], "--controllers"),
         (["--trajectory", "helix", "--radius-m", "300"], "--trajectory"),
+        (["--trajectory", "circle", "--radius-m", "300", "--set", "tracking.internal_model=exact"],
+         "tracking.internal_model"),
     ],
 )
 def test_bad_tracking_input_exits_2_naming_the_field(tmp_path, args, field):
