@@ -100,6 +100,21 @@ def test_short_circle_flight_from_the_tangent(case, controller):
     assert np.all(np.isfinite(flight.inputs)) and np.any(flight.inputs != 0.0)
 
 
+def test_short_circle_flight_with_the_projected_internal_model(case):
+    """0.6 s on a 300 m circle under the nonlinear MPC with ``tracking.internal_model = projected``: the same
+    first command and error bound as the seed's form (the flap transient towards the reference turn reaches ~32°
+    of δd in these 0.6 s, as over the first seconds of the 300-m lap in docs/tracking.md)."""
+    perturbation, rom, library, _ = case
+    mpc = make_controller("nonlinear", perturbation, rom, DT, HORIZON, MPCWeights.paper(), internal_model="projected",
+                          library=library)
+    flight = fly_tracking(perturbation, library, mpc, make_path("circle", RADIUS), 0.6, DT, R_G, 0.1,
+                          PLANT_INTEGRATOR)
+    assert flight.status == "completed" and flight.t.size == 4
+    assert flight.omega_cmd[0] == pytest.approx(12.2 / RADIUS, rel=1e-6)
+    assert flight.max_error < 0.5
+    assert np.all(np.isfinite(flight.inputs)) and np.any(flight.inputs != 0.0)
+
+
 def _track(tmp_path, *args):
     result = CliRunner().invoke(app, ["track", "--config", str(CONFIGS / "flying_wing.yaml"), "--out", str(tmp_path),
                                       *args])
