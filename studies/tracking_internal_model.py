@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from vfapipe.campaigns.mpc_campaigns import mpc_weights
-from vfapipe.campaigns.tracking import fly_tracking, make_controller, make_path
+from vfapipe.campaigns.tracking import TurnLinearisations, fly_tracking, make_controller, make_path
 from vfapipe.config.loader import load_config
 from vfapipe.pipeline import rom_from_artefact, stage_reduce, stage_turns
 
@@ -44,6 +44,8 @@ def main() -> None:
     for radius in (float(r) for r in args.radii.split(",")):
         path = make_path("circle", radius)
         for model in args.models.split(","):
+            if not model:
+                continue
             controller = make_controller("nonlinear", plant, rom, control.dt_s, control.horizon_steps, weights,
                                          internal_model=model, library=library)
             result = fly_tracking(plant, library, controller, path, args.duration, control.dt_s,
@@ -60,12 +62,21 @@ def main() -> None:
             from vfapipe.campaigns.tracking import reduced_turn_states
 
             omega = level_rate(plant, radius)
-            states = reduced_turn_states(plant, library, controller.project)
+            states = reduced_turn_states(plant, library, lambda q: rom.R @ q)
             s_ref = library.interpolate_values(states, omega, 0.0)
             y_ref, u_ref = library.references(omega, 0.0)
             print(f"  steady turn omega_T = V/R = {omega:.4f} rad/s: ROM max|ds/dt| at the turn "
                   f"{np.abs(rom.rhs(s_ref, u_ref)).max():.3f} (|s_ref| {np.abs(s_ref).max():.1f}), "
                   f"max|C_r s_ref - y_ref| {np.abs(rom.C_r @ s_ref - y_ref).max():.4f}", flush=True)
+            J_proj, G_proj = TurnLinearisations(plant, rom, library).at(omega, 0.0)
+            J_rom = rom.jacobian(s_ref)
+            for label, J in (("ROM at trim A_r", rom.A_r), ("quadratic ROM at the turn", J_rom),
+                             ("full model at the turn, projected", J_proj)):
+                eig = np.linalg.eigvals(J)
+                print(f"  {label}: max Re(eig) {eig.real.max():+.3f} 1/s, relative distance to the projected "
+                      f"full Jacobian {np.linalg.norm(J - J_proj) / np.linalg.norm(J_proj):.3f}", flush=True)
+            print(f"  input matrix: |B_r - G_proj| / |G_proj| = "
+                  f"{np.linalg.norm(rom.B_r - G_proj) / np.linalg.norm(G_proj):.3f}", flush=True)
 
 
 def level_rate(plant, radius: float) -> float:
