@@ -53,13 +53,38 @@ def summary(record: dict) -> dict:
     }
 
 
+def compact_table(rows: list[dict]) -> None:
+    """Rows: paths; columns: controller (variant); cells: max error [m], status and flown time if it stopped."""
+    columns = sorted({(r["controller"], r["variant"]) for r in rows})
+    paths = sorted({(r["trajectory"], r["size"]) for r in rows}, key=lambda p: (p[0] != "circle", -p[1]))
+    cells = {(r["trajectory"], r["size"], r["controller"], r["variant"]): r for r in rows}
+    names = [c if v == "default" else f"{c} ({v.split('=')[-1]})" for c, v in columns]
+    print("| path | " + " | ".join(names) + " |")
+    print("|---|" + "---|" * len(columns))
+    for trajectory, size in paths:
+        line = []
+        for controller, variant in columns:
+            r = cells.get((trajectory, size, controller, variant))
+            if r is None:
+                line.append("–")
+            elif r["status"] == "completed":
+                line.append(f"{r['rms']:.0f} / {r['max']:.0f} m")
+            else:
+                line.append(f"{r['status']} at {r['flown']:.1f} s")
+        print(f"| {trajectory} {size:g} m | " + " | ".join(line) + " |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("directories", type=Path, nargs="+")
     parser.add_argument("--bound", type=float, default=50.0, help="max error bound [m]")
+    parser.add_argument("--compact", action="store_true", help="one row per path, one column per controller")
     args = parser.parse_args()
     rows = sorted((summary(r) for r in load_runs(args.directories)),
                   key=lambda r: (r["variant"], r["controller"], r["trajectory"], -r["size"]))
+    if args.compact:
+        compact_table(rows)
+        return
     print("| path | controller | variant | status | flown / path [s] | rms / max error [m] | turn rate cmd / actual "
           "[rad/s] | peak inputs | wall [s] | MPC step [ms] |")
     print("|---|---|---|---|---|---|---|---|---|---|")
