@@ -1,11 +1,14 @@
 """Tracking benchmarks (issue 12): turn-library build time, MPC step time with references (median µs) for the
-three controllers and the "projected" internal model, and (not in ``--quick``) the wall time of one full lap of
-the 300-m circle and of the 1500-m square under the nonlinear MPC, with the seed's internal model (which diverges
-at 300 m within seconds: its wall time is that of the flight until the divergence, recorded with the status) and
-with ``tracking.internal_model = projected`` (which flies the whole lap). Flights use the exponential plant
-integrator (the config default) and one BLAS thread.
+three controllers and the "projected" internal model, and (not in ``--quick``) the wall time of the 300-m circle
+and of the 1500-m square under the nonlinear MPC, with the seed's internal model (which diverges at 300 m within
+seconds and at the first corner of the square: its wall time is that of the flight until the divergence, recorded
+with the status) and with ``tracking.internal_model = projected`` (which flies both paths). Each flight is flown
+for ``--fraction`` of its path time (default 1/4, ``make bench``) and the whole-path wall time extrapolated
+linearly; ``--fraction 1`` flies the whole lap and square. Flights use the exponential plant integrator (the
+config default) and one BLAS thread.
 
     python benchmarks/tracking_benchmark.py --out results/tracking_benchmark.json [--quick] [--grid default]
+        [--fraction 1]
 
 ``run_benchmarks.py`` includes :func:`tracking_report` under the key ``tracking``.
 """
@@ -38,6 +41,7 @@ COARSE = ["turns.omega_T_rad_s=[-0.1,-0.075,-0.05,-0.025,0.0,0.025,0.05,0.075,0.
 MPC_STEPS = 50
 STEP_CASES = (("nonlinear", "seed"), ("linear", "seed"), ("6dof", "seed"), ("nonlinear", "projected"))
 FLIGHTS = (("circle_300m_one_lap", "circle", 300.0), ("square_1500m", "square", 1500.0))
+FLIGHT_FRACTION = 0.25  # of the path time flown in `make bench` (the whole square takes minutes even unloaded)
 
 
 def mpc_step_times(case, name: str, internal_model: str = "seed") -> float:
@@ -63,9 +67,11 @@ def mpc_step_times(case, name: str, internal_model: str = "seed") -> float:
     return 1e6 * statistics.median(times)
 
 
-def tracking_report(quick: bool, grid: str = "coarse") -> dict:
-    """Library build [s], MPC step medians [µs] and, unless ``quick``, the two nonlinear-MPC flights (wall [s],
-    simulated [s], status, max error [m]) per internal model."""
+def tracking_report(quick: bool, grid: str = "coarse", fraction: float = FLIGHT_FRACTION) -> dict:
+    """Library build [s], MPC step medians [µs] and, unless ``quick``, the two nonlinear-MPC flights per internal
+    model, each flown for ``fraction`` of its path time (wall [s], simulated [s], status, max error [m], and for a
+    flight that completed its fraction the wall time of the whole path extrapolated linearly in simulated time,
+    ``path_wall_extrapolated_s``)."""
     cfg = load_config(FLYING_WING, COARSE if grid == "coarse" else [])
     report: dict = {"grid": grid, "library_points": len(cfg.turns.omega_T_rad_s) * len(cfg.turns.v_T_m_s)}
     with threadpool_limits(1, "blas"), tempfile.TemporaryDirectory() as tmp:
@@ -81,14 +87,19 @@ def tracking_report(quick: bool, grid: str = "coarse") -> dict:
                                         for name, model in STEP_CASES}
         if not quick:
             for model in ("seed", "projected"):
-                flown = replace(case, cfg=replace(cfg, tracking=replace(cfg.tracking, internal_model=model)))
                 for label, trajectory, size in FLIGHTS:
+                    point = TrackingPoint("nonlinear", trajectory, size)
+                    path_time = case.duration(point.path())
+                    tracking = replace(cfg.tracking, internal_model=model, max_duration_s=fraction * path_time)
                     tic = time.perf_counter()
-                    result = flown.run(TrackingPoint("nonlinear", trajectory, size))
+                    result = replace(case, cfg=replace(cfg, tracking=tracking)).run(point)
+                    wall = time.perf_counter() - tic
+                    simulated = float(result.t[-1])
                     report[f"{label}_{model}"] = {
-                        "wall_s": time.perf_counter() - tic, "status": result.status,
-                        "simulated_s": float(result.t[-1]), "max_error_m": result.max_error,
-                        "path_time_s": flown.duration(TrackingPoint("nonlinear", trajectory, size).path()),
+                        "wall_s": wall, "status": result.status, "simulated_s": simulated,
+                        "max_error_m": result.max_error, "path_time_s": path_time, "fraction": fraction,
+                        "path_wall_extrapolated_s": wall * path_time / simulated
+                        if result.status == "completed" and simulated > 0 else None,
                     }
     return report
 
@@ -98,8 +109,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=REPO / "results" / "tracking_benchmark.json")
     parser.add_argument("--quick", action="store_true", help="library and MPC steps only (no flights)")
     parser.add_argument("--grid", choices=("default", "coarse"), default="coarse")
+    parser.add_argument("--fraction", type=float, default=FLIGHT_FRACTION, help="of each path flown (1: whole)")
     args = parser.parse_args(argv)
-    report = tracking_report(args.quick, args.grid)
+    report = tracking_report(args.quick, args.grid, args.fraction)
     text = json.dumps(report, indent=2, default=lambda o: np.asarray(o).tolist())
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text + "\n")
