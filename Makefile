@@ -53,7 +53,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/run_benchmarks.py --out results/benchmarks.json
 
 lint: $(STAMP)
-	$(BIN)/ruff check vfapipe tests benchmarks
+	$(BIN)/ruff check vfapipe tests benchmarks studies
 
 docs: $(STAMP)
 	$(BIN)/python -m vfapipe.config.docs

@@ -32,7 +32,8 @@ if __name__ == "__main__":
     system = perturbation.system
     trim = perturbation.trim
     y0 = trim.state.copy()
-    f = lambda y: system.rhs(y, trim.flaps, trim.thrust)
+    def f(y):
+        return system.rhs(y, trim.flaps, trim.thrust)
     n = 200
     t0 = time.perf_counter()
     for _ in range(n):

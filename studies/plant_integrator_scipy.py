@@ -11,7 +11,8 @@ system, trim = perturbation.system, perturbation.trim
 J = np.load("/tmp/integ_J.npy")
 y0 = trim.state.copy()
 flaps = trim.flaps + perturbation.G_delta @ np.array([0.01, 0, 0, 0, 0, 0])
-f = lambda t, y: system.rhs(y, flaps, trim.thrust)
+def f(t, y):
+    return system.rhs(y, flaps, trim.thrust)
 ref = scipy.integrate.solve_ivp(f, (0, 1.0), y0, method="DOP853", rtol=1e-10, atol=1e-12, t_eval=np.arange(6) * 0.2)
 S_C = perturbation.outputs_matrix()
 out_ref = np.array([S_C @ perturbation.from_full(y) for y in ref.y.T])
@@ -20,7 +21,7 @@ for method in ("Radau", "BDF"):
         t0 = time.perf_counter()
         y, nfev, nlu = y0.copy(), 0, 0
         outs = [S_C @ perturbation.from_full(y)]
-        for k in range(5):
+        for _k in range(5):
             sol = scipy.integrate.solve_ivp(f, (0, 0.2), y, method=method, jac=J, rtol=rtol, atol=rtol * 1e-2)
             y = sol.y[:, -1]
             nfev += sol.nfev
