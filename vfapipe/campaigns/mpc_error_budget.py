@@ -21,15 +21,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vfapipe.campaigns.closed_loop import ClosedLoopResult, is_stable
+from vfapipe.campaigns.open_loop import PLANT_METHOD, plant_linearisation
 from vfapipe.config.schema import IntegratorConfig
 from vfapipe.control.internal_models import (
     MPCInternalModel,
     jacobian_model,
+    perturbation_jacobian,
     quadratic_eq19_model,
+    quadratic_eq19_model_from_jacobian,
     rom_eq19_model,
     rom_jacobian_model,
 )
 from vfapipe.rom.quadratic import QuadraticROM, full_quadratic_rhs
+from vfapipe.structure.exponential import Linearisation
 from vfapipe.structure.solvers import integrate_with
 from vfapipe.trim.perturbation import OUTPUT_NAMES, PerturbationModel
 
@@ -40,55 +44,69 @@ MODEL_KINDS = ("rom_eq19", "rom_jacobian", "full_quadratic_eq19", "full_jacobian
 
 def error_budget_model(
     kind: str, perturbation: PerturbationModel, S_A: FloatArray, S_B: FloatArray, S_C: FloatArray, dt: float,
-    rom: QuadraticROM | None = None,
+    rom: QuadraticROM | None = None, analytic: bool = True,
 ) -> MPCInternalModel:
     """Internal model ``kind`` (:data:`MODEL_KINDS`) of the error budget; the ROM kinds need ``rom``. The
-    full-order kinds work on the perturbation state q (N_q,) with C = S_C and feedback = I."""
+    full-order kinds work on the perturbation state q (N_q,) with C = S_C and feedback = I; ``analytic``: their
+    Jacobians / quadratic coefficients from the closed-form Jacobian (:func:`perturbation_jacobian`, ~8 ms)
+    instead of ~700 right-hand sides by central differences (the former oracle path, kept for comparison)."""
     if kind in ("rom_eq19", "rom_jacobian"):
         if rom is None:
             raise ValueError(f"internal model {kind!r} needs a ROM")
         model_at = rom_eq19_model(rom, dt) if kind == "rom_eq19" else rom_jacobian_model(rom, dt)
         return MPCInternalModel(kind, model_at, rom.C_r, rom.R)
     scale = perturbation.state_scales()
-    if kind == "full_quadratic_eq19":
+    if kind == "full_quadratic_eq19" and not analytic:
         g = full_quadratic_rhs(perturbation.rhs, S_A, S_B, scale=scale)
         model_at = quadratic_eq19_model(g, S_A, S_B, dt, scale=1e-3 * scale)
+    elif kind == "full_quadratic_eq19":
+        model_at = quadratic_eq19_model_from_jacobian(
+            lambda q: perturbation_jacobian(perturbation, q)[0], S_A, S_B, dt, scale=scale)
     elif kind == "full_jacobian":
-        model_at = jacobian_model(lambda q, u: perturbation.rhs(q, u), S_B.shape[1], dt, scale=scale)
+        jacobian = (lambda q, u: perturbation_jacobian(perturbation, q, u)) if analytic else None
+        model_at = jacobian_model(lambda q, u: perturbation.rhs(q, u), S_B.shape[1], dt, jacobian=jacobian,
+                                  scale=scale)
     else:
         raise ValueError(f"unknown internal model {kind!r}, use one of {MODEL_KINDS}")
     return MPCInternalModel(kind, model_at, S_C, np.eye(S_A.shape[0]))
 
 
 def plant_outputs_under_plan(
-    perturbation: PerturbationModel, state: FloatArray, plan: FloatArray, dt: float, integrator: IntegratorConfig
+    perturbation: PerturbationModel, state: FloatArray, plan: FloatArray, dt: float, integrator: IntegratorConfig,
+    linearisation: Linearisation | None = None,
 ) -> FloatArray:
     """(H, 10) outputs y(t_k + (j+1)Δt) of the full nonlinear plant from the full state ``state`` (n_full,) under
-    the input sequence ``plan`` (H, 6) held over each interval (ZOH); NaN after a failed integration step."""
+    the input sequence ``plan`` (H, 6) held over each interval (ZOH), integrated as in the closed loop (``auto``
+    = the exponential plant integrator on the reusable trim ``linearisation``, built when None); NaN after a
+    failed integration step."""
     S_C = perturbation.outputs_matrix()
     outputs = np.full((plan.shape[0], S_C.shape[0]), np.nan)
+    if linearisation is None:
+        linearisation = plant_linearisation(perturbation.system, perturbation.trim)
     for j, u in enumerate(plan):
         flaps, thrust = perturbation.inputs_to_full(u)
         history = integrate_with(
             integrator,
             lambda _t, x, flaps=flaps, thrust=thrust: perturbation.system.rhs(x, flaps, thrust),
-            state, dt, np.array([dt]) if integrator.method == "rk4" else None,  # type: ignore[arg-type]
+            state, dt, np.array([dt]), jacobian=linearisation, auto=PLANT_METHOD,
         )
-        if not history.success or history.y.shape[0] == 0:
+        if not history.success or not np.all(np.isfinite(history.y_end)):
             break
-        state = history.y[-1]
+        state = history.y_end
         outputs[j] = S_C @ perturbation.from_full(state)
     return outputs
 
 
 def plan_prediction_error(
-    perturbation: PerturbationModel, result: ClosedLoopResult, k: int, dt: float, integrator: IntegratorConfig
+    perturbation: PerturbationModel, result: ClosedLoopResult, k: int, dt: float, integrator: IntegratorConfig,
+    linearisation: Linearisation | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """(predicted − plant (H, 10), plant (H, 10)) at control step k of ``result`` (which must hold plans,
     predictions and plant states: a closed loop with an MPC)."""
     if result.plans is None or result.predicted_outputs is None or result.plant_states is None:
         raise ValueError("the run has no MPC plans (open loop)")
-    plant = plant_outputs_under_plan(perturbation, result.plant_states[k], result.plans[k], dt, integrator)
+    plant = plant_outputs_under_plan(perturbation, result.plant_states[k], result.plans[k], dt, integrator,
+                                     linearisation)
     return result.predicted_outputs[k] - plant, plant
 
 
@@ -99,16 +117,19 @@ def horizon_error_history(
     integrator: IntegratorConfig,
     every: int = 1,
     outputs: Sequence[str] = ("M2", "v2", "v3", "psi1"),
+    steps: Sequence[int] | None = None,
 ) -> dict[str, FloatArray]:
     """{"t": (K,) times, output: (K,) max_j |ŷ_j − y_j| / max_t |y(t)|} at control steps 0, every, 2 every, …:
     the horizon prediction error of the issue relative to the output's peak over the whole closed-loop run (at
-    t = 0 about the horizon's peak; later it does not blow up as the response decays to trim)."""
-    steps = np.arange(0, result.t.size, every)
+    t = 0 about the horizon's peak; later it does not blow up as the response decays to trim). ``steps``
+    (control-step indices) replaces 0, every, 2 every, … when given."""
+    steps = np.arange(0, result.t.size, every) if steps is None else np.asarray(steps, dtype=int)
     columns = [OUTPUT_NAMES.index(name) for name in outputs]
     peaks = np.nanmax(np.abs(result.outputs[:, columns]), axis=0)
     history = {"t": result.t[steps]} | {name: np.empty(steps.size) for name in outputs}
+    linearisation = plant_linearisation(perturbation.system, perturbation.trim)
     for i, k in enumerate(steps):
-        error, _ = plan_prediction_error(perturbation, result, int(k), dt, integrator)
+        error, _ = plan_prediction_error(perturbation, result, int(k), dt, integrator, linearisation)
         with np.errstate(invalid="ignore", divide="ignore"):
             relative = np.nanmax(np.abs(error[:, columns]), axis=0) / peaks
         for name, value in zip(outputs, relative, strict=True):

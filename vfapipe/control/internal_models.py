@@ -29,6 +29,8 @@ from numpy.typing import NDArray
 from vfapipe.control.mpc import InternalModel
 from vfapipe.rom.discrete import exponential_integral, relinearised_discrete_model
 from vfapipe.rom.quadratic import QuadraticROM
+from vfapipe.structure.rotations import euler_rate_matrix
+from vfapipe.trim.perturbation import PerturbationModel
 
 FloatArray = NDArray[np.float64]
 RHS = Callable[[FloatArray, FloatArray], FloatArray]
@@ -137,3 +139,95 @@ def quadratic_eq19_model(
         return np.eye(n) + blocks[:, :n], blocks[:, n:]
 
     return model_at
+
+
+def perturbation_jacobian(
+    perturbation: PerturbationModel, q: FloatArray, u: FloatArray | None = None, h: float = 1e-6
+) -> tuple[FloatArray, FloatArray]:
+    """(∂f/∂q (N_q, N_q), ∂f/∂u (N_q, 6)) of the exact perturbation model q̇ = f(q, u)
+    (:meth:`~vfapipe.trim.perturbation.PerturbationModel.rhs`) at any (q, u), for (d) and the full-order RTI.
+
+    The (Δq1, Δq2, Δλ) block and the input columns are the closed-form Jacobians of the full-order model
+    (:mod:`vfapipe.aero.jacobians`) at y = to_full(q); the ψ columns chain them with ∂ζ/∂ψ of the quaternion
+    map of ``to_full`` and the ψ rows ψ̇ = E(ψ) T0e ω0(q1) are linear in q1 (E(ψ) T0e φ1ω,0); the two 3-column
+    derivatives in ψ (∂ζ/∂ψ and ∂E/∂ψ) are central differences with step h (O(h²), 12 cheap evaluations)."""
+    q = np.asarray(q, dtype=float)
+    u = np.zeros(perturbation.n_inputs) if u is None else np.asarray(u, dtype=float)
+    system, psi = perturbation.system, perturbation.psi
+    layout = system.structure.layout
+    y = perturbation.to_full(q)
+    flaps, thrust = perturbation.inputs_to_full(u)
+    full = system.jacobian(y, flaps, thrust)
+    d_flaps, d_thrust = system.input_jacobian(y, flaps, thrust)
+    rows = np.r_[layout.q1, layout.q2, system.lag]
+    steps = h * np.eye(perturbation.size)[psi]  # (3, N_q)
+    d_quat_d_psi = ((perturbation.to_full(q + steps)[:, layout.quat] - perturbation.to_full(q - steps)[:, layout.quat])
+                    / (2.0 * h)).T  # (4, 3)
+    omega_rows = perturbation.attitude_trim @ system.structure.basis.velocity[:, 3:6].T  # (3, N)
+    body_rate = omega_rows @ y[layout.q1]
+    d_euler = np.stack([(euler_rate_matrix(q[psi] + h * e) - euler_rate_matrix(q[psi] - h * e)) @ body_rate
+                        for e in np.eye(3)], axis=1) / (2.0 * h)  # (3, 3)
+    J = np.zeros((perturbation.size, perturbation.size))
+    J[: rows.size, : rows.size] = full[np.ix_(rows, rows)]
+    J[: rows.size, psi] = full[rows, layout.quat] @ d_quat_d_psi
+    J[psi, perturbation.q1] = euler_rate_matrix(q[psi]) @ omega_rows
+    J[psi, psi] = d_euler
+    G = np.zeros((perturbation.size, perturbation.n_inputs))
+    G[: rows.size] = d_flaps[rows] @ perturbation.G_delta + d_thrust[rows] @ perturbation.G_thrust
+    return J, G
+
+
+def quadratic_eq19_model_from_jacobian(
+    jacobian: Callable[[FloatArray], FloatArray], S_A: FloatArray, S_B: FloatArray, dt: float,
+    scale: FloatArray | None = None, h: float = 1e-3,
+) -> Callable[[FloatArray], InternalModel]:
+    """(c) from two analytic Jacobians instead of 2 N_q right-hand sides (:func:`quadratic_eq19_model`): with
+    x̂ = x / |x / scale|, Q(x) = |x / scale| [J(h x̂) − J(−h x̂)] / (4 h), the quadratic term of eq. (13) along x
+    up to O(h²) (quartic terms) — the same polarisation as :func:`~vfapipe.rom.quadratic.full_quadratic_rhs`.
+    ``jacobian(q) -> ∂f/∂q`` (N_q, N_q) at u = 0."""
+    n = S_A.shape[0]
+    scale_vector = np.ones(n) if scale is None else np.asarray(scale, dtype=float)
+
+    def model_at(x: FloatArray) -> InternalModel:
+        x = np.asarray(x, dtype=float)
+        norm = float(np.linalg.norm(x / scale_vector))
+        Q = np.zeros((n, n))
+        if norm > 0.0:
+            direction = h * x / norm
+            Q = (jacobian(direction) - jacobian(-direction)) * (norm / (4.0 * h))
+        blocks = exponential_integral(S_A + 2.0 * Q, dt, np.hstack([S_A + Q, S_B]))
+        return np.eye(n) + blocks[:, :n], blocks[:, n:]
+
+    return model_at
+
+
+@dataclass(frozen=True, eq=False)
+class FullOrderModel:
+    """The exact perturbation model in the interface of a :class:`~vfapipe.rom.quadratic.QuadraticROM` as the
+    closed loop's "rti" controller uses it (``rhs``, ``jacobian``, ``input_matrix``, ``C_r``, ``R``): the RTI
+    MPC linearised along its predicted trajectory on the full-order model with the analytic Jacobian
+    (:func:`perturbation_jacobian`), full-state feedback R = I, C_r = S_C."""
+
+    perturbation: PerturbationModel
+    C_r: FloatArray
+    R: FloatArray
+
+    @classmethod
+    def of(cls, perturbation: PerturbationModel) -> FullOrderModel:
+        return cls(perturbation, perturbation.outputs_matrix(), np.eye(perturbation.size))
+
+    def rhs(self, q: FloatArray, u: FloatArray) -> FloatArray:
+        return self.perturbation.rhs(q, u)
+
+    def jacobian(self, q: FloatArray, u: FloatArray | None = None) -> FloatArray:
+        J, G = perturbation_jacobian(self.perturbation, q, u)
+        object.__setattr__(self, "_last_input_matrix", (np.array(q, dtype=float), G))
+        return J
+
+    def input_matrix(self, q: FloatArray) -> FloatArray:
+        """∂f/∂u (N_q, 6) at q — at the input of the last :meth:`jacobian` call at the same q (the RTI asks for
+        both in turn), else at u = 0."""
+        last = getattr(self, "_last_input_matrix", None)
+        if last is not None and np.array_equal(last[0], q):
+            return last[1]
+        return perturbation_jacobian(self.perturbation, q)[1]
