@@ -15,7 +15,8 @@ re-linearised every step, Jacobian + affine term, exact ZOH), "rom_jacobian" (e)
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,6 +33,7 @@ from vfapipe.control.internal_models import (
     rom_eq19_model,
     rom_jacobian_model,
 )
+from vfapipe.control.mpc import RelinearisingMPC
 from vfapipe.rom.quadratic import QuadraticROM, full_quadratic_rhs
 from vfapipe.structure.exponential import Linearisation
 from vfapipe.structure.solvers import integrate_with
@@ -142,3 +144,55 @@ def largest_stabilised(amplitudes: Sequence[float], results: Sequence[ClosedLoop
     from vfapipe.campaigns.mpc_campaigns import max_stable_amplitude
 
     return max_stable_amplitude(amplitudes, [is_stable(r) for r in results])
+
+
+def surrogate_closed_loop(
+    rhs: Callable[[FloatArray, FloatArray], FloatArray],
+    x0: FloatArray,
+    mpc: RelinearisingMPC,
+    feedback: FloatArray,
+    C: FloatArray,
+    speed_limit: float,
+    duration: float = 25.0,
+    dt: float = 0.2,
+    linear_part: FloatArray | None = None,
+) -> ClosedLoopResult:
+    """Closed loop of ``mpc`` on a surrogate plant ẋ = ``rhs(x, u)`` (x (n,)): the 15-state ROM or the full-order
+    quadratic model as the plant, for the experiment on the seed's linear MPC failing at q11(0) = 0.6 (issue 11).
+
+    The MPC sees ``feedback @ x``; outputs y = C x (T, 10); inputs held over Δt. Integrated by DOP853 (rtol 1e-8)
+    or, with ``linear_part`` (n, n), by the exponential plant integrator on that fixed linear part (the stiff
+    full-order surrogate). Status as in :func:`~vfapipe.campaigns.closed_loop.closed_loop` ("diverged" when x
+    is not finite or |v2| > ``speed_limit``)."""
+    settings = IntegratorConfig(method="DOP853", rtol=1e-8, atol=1e-10) if linear_part is None else IntegratorConfig()
+    linearisation = None if linear_part is None else Linearisation(lambda _y: linear_part)
+    started = time.perf_counter()
+    x = np.asarray(x0, dtype=float)
+    times, outputs, inputs, status = [], [], [], "completed"
+    n_steps = int(round(duration / dt))
+    for k in range(n_steps + 1):
+        y = C @ x
+        if not (np.all(np.isfinite(x)) and abs(y[OUTPUT_NAMES.index("v2")]) <= speed_limit):
+            status = "diverged"
+            break
+        try:
+            u = mpc.step(feedback @ x)
+        except (np.linalg.LinAlgError, ValueError):
+            status = "mpc_failed"
+            break
+        times.append(k * dt)
+        outputs.append(y)
+        inputs.append(u)
+        if k == n_steps:
+            break
+        history = integrate_with(settings, lambda _t, state, u=u: rhs(state, u), x, dt, np.array([dt]),
+                                 jacobian=linearisation, auto=PLANT_METHOD)
+        if not history.success:
+            status = "diverged"
+            break
+        x = history.y_end
+    return ClosedLoopResult(
+        t=np.array(times), outputs=np.array(outputs).reshape(-1, C.shape[0]),
+        inputs=np.array(inputs).reshape(-1, mpc.weights.n_inputs), status=status,
+        controller="surrogate", n_rhs=0, wall_time_s=time.perf_counter() - started,
+    )

@@ -231,3 +231,24 @@ class FullOrderModel:
         if last is not None and np.array_equal(last[0], q):
             return last[1]
         return perturbation_jacobian(self.perturbation, q)[1]
+
+
+def held_then_trim(model_at: Callable[[FloatArray], InternalModel], n_held: int, H: int) -> Callable[[FloatArray], InternalModel]:
+    """Mechanism experiment (issue 11): the model ``model_at(s_T)`` held for the first ``n_held`` horizon steps
+    only, then the trim model ``model_at(0)``: a time-varying model (A (H, n, n), B (H, n, m)[, c (H, n)]) for
+    the Riccati solver. ``n_held = H`` is the seed's frozen model; ``n_held = 0`` the linear (trim) MPC."""
+    if not 0 <= n_held <= H:
+        raise ValueError(f"n_held must be in 0..{H}, got {n_held}")
+    trim: list[InternalModel] = []
+
+    def model(x: FloatArray) -> InternalModel:
+        x = np.asarray(x, dtype=float)
+        if not trim:
+            trim.append(model_at(np.zeros_like(x)))
+        held = model_at(x)
+        at_trim = trim[0]
+        if len(held) == 3 and len(at_trim) == 2:
+            at_trim = (*at_trim, np.zeros(x.size))
+        return tuple(np.stack([held[j]] * n_held + [at_trim[j]] * (H - n_held)) for j in range(len(held)))  # type: ignore[return-value]
+
+    return model
