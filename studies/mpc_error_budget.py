@@ -58,6 +58,7 @@ FULL_MODELS = [
     ("RTI, 15-state ROM", None, 15, False, "rti"),
 ]
 QUICK_MODELS = [FULL_MODELS[0], FULL_MODELS[5]]
+RUN_ORDER = (0, 4, 8, 7, 6, 5, 1, 3, 2, 9, 10)  # the expensive full-order rows early on the workers
 ALWAYS = (1.0, 1.5, 2.0)
 
 
@@ -180,6 +181,8 @@ def main() -> None:
     args = parser.parse_args()
     threadpool_limits(1)
     models = QUICK_MODELS if args.quick else FULL_MODELS
+    if not args.quick:
+        models = [models[i] for i in RUN_ORDER]
     if args.models:
         models = [models[int(i)] for i in args.models.split(",")]
     amplitudes = [1.0] if args.quick else [1.0, 1.5, 2.0, 3.0, 4.0, 6.0]

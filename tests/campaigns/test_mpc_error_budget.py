@@ -13,13 +13,15 @@ import numpy as np
 import pytest
 
 from tests.control.test_internal_models import N_U, N_X, _random_system
-from vfapipe.campaigns.closed_loop import closed_loop
+from vfapipe.campaigns.closed_loop import closed_loop, linear_closed_loop
 from vfapipe.campaigns.mpc_error_budget import (
     horizon_error_history,
     plan_prediction_error,
+    surrogate_closed_loop,
 )
 from vfapipe.config.schema import IntegratorConfig
-from vfapipe.control.internal_models import MPCInternalModel, affine_zoh, jacobian_model
+from vfapipe.control.internal_models import MPCInternalModel, affine_zoh, jacobian_model, rom_eq19_model
+from vfapipe.control.mpc import MPCWeights, RelinearisingMPC
 from vfapipe.rom.quadratic import QuadraticROM
 from vfapipe.trim.perturbation import OUTPUT_NAMES
 
@@ -106,3 +108,20 @@ def test_wrong_internal_model_error_equals_the_exact_zoh_difference(plant):
     difference = expected[0] - expected[1]
     assert np.abs(difference).max() > 1e-2 * np.abs(expected[1]).max()  # a visible model error
     np.testing.assert_allclose(error, difference, rtol=0, atol=1e-7 * np.abs(expected[1]).max())
+
+
+def test_surrogate_closed_loop_on_a_linear_plant_is_the_exact_zoh_linear_loop(plant):
+    """surrogate_closed_loop with ẋ = S_A x + S_B u (DOP853, rtol 1e-8) and with the exponential integrator on
+    the linear part S_A (exact for a linear plant) against the exact-ZOH linear loop linear_closed_loop."""
+    S_A, S_B, C, _ = plant
+    rom = QuadraticROM(A_r=S_A, B_r=S_B, C_r=C, Q_r=np.zeros((N_X, N_X, N_X)), R=np.eye(N_X), R_pinv=np.eye(N_X))
+    x0 = 0.1 * np.ones(N_X)
+    reference = linear_closed_loop(S_A, S_B, C, rom, x0, duration=4.0, dt=DT)
+    scale = np.abs(reference.outputs).max()
+    for linear_part, tolerance in ((None, 1e-6), (S_A, 1e-9)):
+        mpc = RelinearisingMPC(rom_eq19_model(rom, DT), C, MPCWeights.paper(), 15, update=False)
+        run = surrogate_closed_loop(lambda x, u: S_A @ x + S_B @ u, x0, mpc, np.eye(N_X), C, 1e3, duration=4.0,
+                                    dt=DT, linear_part=linear_part)
+        assert run.status == "completed" and run.t.size == reference.t.size
+        np.testing.assert_allclose(run.outputs, reference.outputs, rtol=0, atol=tolerance * scale)
+        np.testing.assert_allclose(run.inputs, reference.inputs, rtol=0, atol=tolerance * np.abs(reference.inputs).max())

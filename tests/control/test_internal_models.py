@@ -15,8 +15,10 @@ from scipy.linalg import expm
 from vfapipe.control.internal_models import (
     affine_zoh,
     central_jacobian,
+    held_then_trim,
     jacobian_model,
     quadratic_eq19_model,
+    quadratic_eq19_model_from_jacobian,
     quadratic_matrix,
     rom_eq19_model,
     rom_jacobian_model,
@@ -119,3 +121,72 @@ def test_e_rom_jacobian_form_agrees_with_central_differences_and_eq19_in_the_fir
     # away from s_T they differ (state-dependent coefficient vs Jacobian): the reason (e) is a separate oracle
     other = s + 0.3
     assert np.abs((A_j @ other + c_j) - A_19 @ other).max() > 1e-3
+
+
+def test_held_then_trim_spans_the_frozen_and_the_linear_mpc():
+    """held_then_trim with N = H is the seed's frozen eq. (19) MPC, with N = 0 the linear (trim) MPC: same plans
+    to 1e-10; in between the plan differs from both (the mechanism experiment is not a no-op)."""
+    S_A, S_B, C, Q = _random_system()
+    rom = QuadraticROM(A_r=S_A, B_r=S_B, C_r=C, Q_r=Q, R=np.eye(N_X), R_pinv=np.eye(N_X))
+    model_at, weights = rom_eq19_model(rom, DT), MPCWeights.paper()
+    s = 0.4 * np.random.default_rng(6).standard_normal(N_X)
+
+    def plan(model, update):
+        mpc = RelinearisingMPC(model, C, weights, H=15, update=update)
+        mpc.step(s)
+        return mpc.last_plan
+
+    frozen, linear = plan(model_at, True), plan(model_at, False)
+    scale = np.abs(frozen).max()
+    np.testing.assert_allclose(plan(held_then_trim(model_at, 15, 15), True), frozen, rtol=0, atol=1e-10 * scale)
+    np.testing.assert_allclose(plan(held_then_trim(model_at, 0, 15), True), linear, rtol=0, atol=1e-10 * scale)
+    middle = plan(held_then_trim(model_at, 5, 15), True)
+    assert min(np.abs(middle - frozen).max(), np.abs(middle - linear).max()) > 1e-4 * scale
+
+
+def test_c_from_jacobians_equals_the_rhs_polarisation_on_a_quadratic_model():
+    """(c) from two Jacobians, Q(x) = |x| [J(h x̂) − J(−h x̂)] / (4h), is exact for a quadratic model: the same
+    (Ā, B̄) as the right-hand-side path of :func:`quadratic_eq19_model` to 1e-10."""
+    S_A, S_B, _, Q = _random_system()
+
+    def g(q, u):
+        return S_A @ q + np.einsum("ijk,j,k->i", Q, q, q) + S_B @ u
+
+    x = np.random.default_rng(7).standard_normal(N_X)
+    scale = np.linspace(0.5, 2.0, N_X)
+    A_j, B_j = quadratic_eq19_model_from_jacobian(lambda q: S_A + 2.0 * np.einsum("ijk,j->ik", Q, q), S_A, S_B,
+                                                  DT, scale=scale)(x)
+    A_r, B_r = quadratic_eq19_model(g, S_A, S_B, DT)(x)
+    np.testing.assert_allclose(A_j, A_r, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(B_j, B_r, rtol=0, atol=1e-10)
+
+
+def test_perturbation_jacobian_agrees_with_central_differences_away_from_trim():
+    """(d) / full-order RTI: the closed-form Jacobian of the exact perturbation model at a state far from the
+    (pitched, gravity-on) reference — elastic, lag and attitude perturbations, flaps and thrust on — against
+    central differences of PerturbationModel.rhs (round-off / O(h²): 6e-11 relative measured); FullOrderModel hands the RTI the same
+    pair."""
+    from tests.helpers import shipped
+    from tests.trim.test_perturbation import CLEAN_AERO, N_MODES, PITCH, perturbation_model
+    from vfapipe.aero.model import build_aeroelastic_system
+    from vfapipe.control.internal_models import FullOrderModel, perturbation_jacobian
+    from vfapipe.structure.model import build_structural_model
+    from vfapipe.structure.rotations import elementary_rotation
+
+    cfg = shipped("flying_wing", f"modes.n_modes={N_MODES}", *CLEAN_AERO)
+    model = build_structural_model(cfg)
+    pm = perturbation_model(cfg, build_aeroelastic_system(cfg, model), model, elementary_rotation("x", PITCH))
+    rng = np.random.default_rng(8)
+    scale = pm.state_scales()
+    q = 1e-2 * scale * rng.standard_normal(pm.size)
+    q[pm.psi] = [0.1, -0.2, 0.3]
+    u = np.array([0.05, -0.03, 2.0, 1.0, 0.02, -0.5])
+    J, G = perturbation_jacobian(pm, q, u)
+    J_fd, G_fd = central_jacobian(lambda x, v: pm.rhs(x, v), q, u, scale=scale, h=1e-6)
+    for block in (np.s_[:, :], np.s_[:, pm.psi], np.s_[pm.psi, :]):  # measured: 6e-11 relative in each
+        np.testing.assert_allclose(J[block], J_fd[block], rtol=0, atol=1e-8 * np.abs(J_fd[block]).max())
+    np.testing.assert_allclose(G, G_fd, rtol=0, atol=1e-8 * np.abs(G_fd).max())
+    assert np.abs(J[pm.psi][:, pm.psi]).max() > 1e-3  # the attitude block is exercised
+    full = FullOrderModel.of(pm)
+    np.testing.assert_array_equal(full.jacobian(q, u), J)
+    np.testing.assert_array_equal(full.input_matrix(q), G)
