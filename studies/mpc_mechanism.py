@@ -255,8 +255,53 @@ def group_eig(case: Case) -> list[dict]:
     return rows
 
 
+def group_mixed(case: Case) -> list[dict]:
+    """The seed's "linear MPC" read literally: only the state transition matrix S̄_rA,0 frozen at trim, "all
+    other settings unchanged" (B̄(s_T) = Φ1(s_T) S_rB still re-linearised); and the converse."""
+    rom, dt = case.rom, case.dt
+    A0, B0 = rom_eq19_model(rom, dt)(np.zeros(rom.n_states))
+    variants = (("MPC with Ā(0) frozen, B̄(s_T) updated", lambda s: (A0, rom_eq19_model(rom, dt)(s)[1])),
+                ("MPC with Ā(s_T) updated, B̄(0) frozen", lambda s: (rom_eq19_model(rom, dt)(s)[0], B0)))
+    models = [MPCInternalModel(label, model_at, rom.C_r, rom.R) for label, model_at in variants]
+    return [run_ladder(m.name, lambda q, m=m: case.run(q, internal=m)) for m in models]
+
+
+def group_fine(case: Case) -> list[dict]:
+    """Finer ladders for the setups in which the linear MPC fails between q11(0) = 1 and 1.5."""
+    p, rom, art = case.perturbation, case.rom, case.art
+    speed, ladder = abs(p.trim_speed), (0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.5)
+    newton_metres = unit_weights(case.weights, {"M1": 1e3, "M2": 1e3}, {})
+
+    def on_rom_plant(q11, weights, update=False):
+        mpc = RelinearisingMPC(rom_eq19_model(rom, case.dt), rom.C_r, weights, case.H, update=update)
+        return surrogate_closed_loop(rom.rhs, rom.R @ case.q0(q11), mpc, np.eye(rom.n_states), rom.C_r, speed,
+                                     dt=case.dt)
+
+    g = full_quadratic_rhs(p.rhs, art["S_A"], art["S_B"], scale=p.state_scales())
+
+    def on_quadratic_plant(q11, weights):
+        mpc = RelinearisingMPC(rom_eq19_model(rom, case.dt), rom.C_r, weights, case.H, update=False)
+        return surrogate_closed_loop(g, case.q0(q11), mpc, rom.R, art["S_C"], speed, dt=case.dt,
+                                     linear_part=art["S_A"])
+
+    return [
+        run_ladder("linear MPC, plant = 15-state ROM", lambda q: on_rom_plant(q, case.weights), ladder),
+        run_ladder("nonlinear MPC (a), plant = 15-state ROM", lambda q: on_rom_plant(q, case.weights, True), ladder),
+        run_ladder("linear MPC, plant = 15-state ROM, moments in Nm", lambda q: on_rom_plant(q, newton_metres), ladder),
+        run_ladder("linear MPC, full nonlinear plant, moments in Nm",
+                   lambda q: case.run(q, "linear", weights=newton_metres), ladder),
+        run_ladder("nonlinear MPC (a), full nonlinear plant, moments in Nm",
+                   lambda q: case.run(q, "nonlinear", weights=newton_metres), ladder),
+        run_ladder("linear MPC, plant = full-order quadratic model", lambda q: on_quadratic_plant(q, case.weights),
+                   ladder),
+        run_ladder("linear MPC, plant = full-order quadratic model, moments in Nm",
+                   lambda q: on_quadratic_plant(q, newton_metres), ladder),
+    ]
+
+
 GROUPS = {"horizon": group_horizon, "held": group_held, "seed_linear": group_seed_linear,
-          "thrust": group_thrust, "eig": group_eig}
+          "thrust": group_thrust, "eig": group_eig, "mixed": group_mixed,
+          "fine": group_fine}
 
 
 def ladder_table(rows: list[dict]) -> list[str]:
@@ -277,7 +322,7 @@ def write_doc(path: Path, results: dict[str, list[dict]]) -> None:
              "Full nonlinear plant unless stated, paper weights, H = 15, v2(0) = -1.0 q11(0) m/s, 25-s runs, seed"
              " stability criterion; each ladder runs q11(0) = 0.6, 1, 1.5, 2, 3, 4, 6 until the first unstable"
              " run (0.4, 0.2 if 0.6 is unstable).", ""]
-    for group in ("horizon", "held", "seed_linear"):
+    for group in ("horizon", "held", "seed_linear", "fine", "mixed"):
         if group in results:
             lines += [f"## {group}", ""] + ladder_table(results[group]) + [""]
     if "thrust" in results:
