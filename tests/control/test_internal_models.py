@@ -190,3 +190,21 @@ def test_perturbation_jacobian_agrees_with_central_differences_away_from_trim():
     full = FullOrderModel.of(pm)
     np.testing.assert_array_equal(full.jacobian(q, u), J)
     np.testing.assert_array_equal(full.input_matrix(q), G)
+
+
+def test_held_then_trim_on_a_linear_plant_is_the_linear_mpc():
+    """The offered variant (re-linearised model for the first step, trim model after) on a linear model
+    (Q = 0): every re-linearisation is the trim model, so the closed loop on the exact ZOH plant is the linear
+    MPC's to 1e-10."""
+    S_A, S_B, C, _ = _random_system()
+    rom = QuadraticROM(A_r=S_A, B_r=S_B, C_r=C, Q_r=np.zeros((N_X, N_X, N_X)), R=np.eye(N_X), R_pinv=np.eye(N_X))
+    A, B, _ = affine_zoh(S_A, S_B, np.zeros(N_X), DT)
+    weights = MPCWeights.paper()
+    linear = RelinearisingMPC(rom_eq19_model(rom, DT), C, weights, H=15, update=False)
+    held = RelinearisingMPC(held_then_trim(rom_eq19_model(rom, DT), 1, 15), C, weights, H=15, update=True)
+    x_lin = x_held = np.ones(N_X)
+    for _ in range(50):
+        u_lin, u_held = linear.step(x_lin), held.step(x_held)
+        assert np.abs(u_held - u_lin).max() <= 1e-10 * max(np.abs(u_lin).max(), 1e-3)
+        x_lin, x_held = A @ x_lin + B @ u_lin, A @ x_held + B @ u_held
+    assert np.abs(x_held - x_lin).max() <= 1e-10
