@@ -11,6 +11,9 @@ paper weights, H = 15, v2(0) = -1.0 q11(0) m/s), each a q11(0) ladder run until 
   full-order quadratic model instead of the full nonlinear plant), the feedback map (lag states dropped), output
   and input units in the weights (angles/rates in deg, moments in Nm, flaps in deg), the disturbance sign
   (v2(0) = +0.6 q11(0)).
+* ``terminal``: terminal weight W4 = W1 instead of 300 W1.
+* ``mixed``: the seed's "linear MPC" read literally (only Ā frozen at trim, B̄(s_T) updated) and the converse.
+* ``fine``: finer ladders (0.6 … 1.5) for the setups whose linear MPC fails between 1 and 1.5.
 * ``thrust``: thrust channels in other units (total over the five engines, or a fifth) at q11(0) = 1.
 * ``eig``: growth rates of the frozen model along runs: log ρ(Ā(s_T)) / Δt of the model the MPC holds over
   its horizon, against log ρ(Π_i Ā(s_{T+i})) / (H Δt) of the same model evaluated along the states the
@@ -50,6 +53,8 @@ from vfapipe.trim.perturbation import OUTPUT_NAMES  # noqa: E402
 
 DEG = 180.0 / np.pi
 LADDER = (0.6, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0)
+ROM_ONLY = {"value": False}  # --rom-only: skip the full-order (d) variants (each run costs minutes)
+HELD_STEPS = {"value": (1, 5)}
 
 
 class Case:
@@ -120,15 +125,18 @@ def group_horizon(case: Case) -> list[dict]:
     for H in (5, 10):
         rows.append(run_ladder(f"(a) 15-state eq. (19), H = {H}", lambda q, H=H: case.run(q, H=H)))
         rows.append(run_ladder(f"linear MPC 15-state, H = {H}", lambda q, H=H: case.run(q, "linear", H=H)))
-        rows.append(run_ladder(f"(d) exact full-order, H = {H}", lambda q, H=H: case.run(q, internal=d, H=H)))
+        if not ROM_ONLY["value"]:
+            rows.append(run_ladder(f"(d) exact full-order, H = {H}", lambda q, H=H: case.run(q, internal=d, H=H)))
     return rows
 
 
 def group_held(case: Case) -> list[dict]:
     rows = []
     a, d = case.model("rom_eq19"), case.model("full_jacobian")
-    for n in (1, 5):
-        for label, model in (("(a) 15-state eq. (19)", a), ("(d) exact full-order", d)):
+    variants = (("(a) 15-state eq. (19)", a),) if ROM_ONLY["value"] else (("(a) 15-state eq. (19)", a),
+                                                                          ("(d) exact full-order", d))
+    for n in HELD_STEPS["value"]:
+        for label, model in variants:
             held = MPCInternalModel(f"{model.name}_held{n}", held_then_trim(model.model_at, n, case.H), model.C,
                                     model.feedback)
             rows.append(run_ladder(f"{label} held {n} step(s), then trim", lambda q, m=held: case.run(q, internal=m)))
@@ -215,12 +223,11 @@ def group_eig(case: Case) -> list[dict]:
     a, d = case.model("rom_eq19"), case.model("full_jacobian")
     trim_a = np.log(np.abs(np.linalg.eigvals(a.model_at(np.zeros(15))[0])).max()) / case.dt
     trim_d = np.log(np.abs(np.linalg.eigvals(d.model_at(np.zeros(case.perturbation.size))[0])).max()) / case.dt
-    for label, model, controller, q11, trim in (
-        ("(a) 15-state eq. (19), nonlinear MPC", a, "nonlinear", 2.0, trim_a),
-        ("(a) model along the linear MPC's run", a, "linear", 2.0, trim_a),
-        ("(d) exact full-order, nonlinear MPC", d, "nonlinear", 4.0, trim_d),
-        ("(d) model along the full-order linear MPC's run", d, "linear", 4.0, trim_d),
-    ):
+    runs = [("(a) 15-state eq. (19), nonlinear MPC", a, "nonlinear", 2.0, trim_a),
+            ("(a) model along the linear MPC's run", a, "linear", 2.0, trim_a),
+            ("(d) exact full-order, nonlinear MPC", d, "nonlinear", 2.0, trim_d),
+            ("(d) model along the full-order linear MPC's run", d, "linear", 2.0, trim_d)]
+    for label, model, controller, q11, trim in runs[:2] if ROM_ONLY["value"] else runs:
         run = case.run(q11, controller, internal=model)
         states = run.plant_states
         s = np.array([model.feedback @ case.perturbation.from_full(x) for x in states])
@@ -299,9 +306,18 @@ def group_fine(case: Case) -> list[dict]:
     ]
 
 
+def group_terminal(case: Case) -> list[dict]:
+    """Terminal weight W4 = W1 instead of the seed's 300 W1: the plan is no longer decided by the prediction at
+    the end of the horizon, where a model frozen at s_T is least accurate."""
+    w = case.weights
+    weights = MPCWeights(W1=w.W1, W2=w.W2, W3=w.W3, W4=w.W1)
+    return [run_ladder("(a) 15-state eq. (19), W4 = W1", lambda q: case.run(q, weights=weights)),
+            run_ladder("linear MPC 15-state, W4 = W1", lambda q: case.run(q, "linear", weights=weights))]
+
+
 GROUPS = {"horizon": group_horizon, "held": group_held, "seed_linear": group_seed_linear,
           "thrust": group_thrust, "eig": group_eig, "mixed": group_mixed,
-          "fine": group_fine}
+          "fine": group_fine, "terminal": group_terminal}
 
 
 def ladder_table(rows: list[dict]) -> list[str]:
@@ -322,7 +338,7 @@ def write_doc(path: Path, results: dict[str, list[dict]]) -> None:
              "Full nonlinear plant unless stated, paper weights, H = 15, v2(0) = -1.0 q11(0) m/s, 25-s runs, seed"
              " stability criterion; each ladder runs q11(0) = 0.6, 1, 1.5, 2, 3, 4, 6 until the first unstable"
              " run (0.4, 0.2 if 0.6 is unstable).", ""]
-    for group in ("horizon", "held", "seed_linear", "fine", "mixed"):
+    for group in ("horizon", "held", "terminal", "seed_linear", "fine", "mixed"):
         if group in results:
             lines += [f"## {group}", ""] + ladder_table(results[group]) + [""]
     if "thrust" in results:
@@ -362,7 +378,11 @@ def main() -> None:
     parser.add_argument("--groups", default=",".join(GROUPS))
     parser.add_argument("--out", type=Path, default=REPO / "results" / "mpc_mechanism")
     parser.add_argument("--doc", type=Path, default=REPO / "docs" / "mpc_mechanism_tables.md")
+    parser.add_argument("--rom-only", action="store_true", help="skip the full-order (d) variants")
+    parser.add_argument("--held", default="1,5", help="held steps N of the 'held' group")
     args = parser.parse_args()
+    ROM_ONLY["value"] = args.rom_only
+    HELD_STEPS["value"] = tuple(int(n) for n in args.held.split(","))
     threadpool_limits(1)
     args.out.mkdir(parents=True, exist_ok=True)
     case = Case(REPO / "results" / "mpc_error_budget" / "plain")
