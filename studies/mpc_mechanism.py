@@ -14,6 +14,7 @@ paper weights, H = 15, v2(0) = -1.0 q11(0) m/s), each a q11(0) ladder run until 
 * ``terminal``: terminal weight W4 = W1 instead of 300 W1.
 * ``mixed``: the seed's "linear MPC" read literally (only Ā frozen at trim, B̄(s_T) updated) and the converse.
 * ``fine``: finer ladders (0.6 … 1.5) for the setups whose linear MPC fails between 1 and 1.5.
+* ``thrust_ladder``: both MPCs with the thrust weights 25x cheaper.
 * ``thrust``: thrust channels in other units (total over the five engines, or a fifth) at q11(0) = 1.
 * ``eig``: growth rates of the frozen model along runs: log ρ(Ā(s_T)) / Δt of the model the MPC holds over
   its horizon, against log ρ(Π_i Ā(s_{T+i})) / (H Δt) of the same model evaluated along the states the
@@ -315,9 +316,17 @@ def group_terminal(case: Case) -> list[dict]:
             run_ladder("linear MPC 15-state, W4 = W1", lambda q: case.run(q, "linear", weights=weights))]
 
 
+def group_thrust_ladder(case: Case) -> list[dict]:
+    """Ladders with the thrust weights 25x cheaper (thrust in units of a fifth of the per-engine N)."""
+    weights = unit_weights(case.weights, {}, {2: 0.2, 3: 0.2, 5: 0.2})
+    return [run_ladder("(a) 15-state eq. (19), thrust weights / 25", lambda q: case.run(q, weights=weights)),
+            run_ladder("linear MPC 15-state, thrust weights / 25", lambda q: case.run(q, "linear", weights=weights))]
+
+
 GROUPS = {"horizon": group_horizon, "held": group_held, "seed_linear": group_seed_linear,
           "thrust": group_thrust, "eig": group_eig, "mixed": group_mixed,
-          "fine": group_fine, "terminal": group_terminal}
+          "fine": group_fine, "terminal": group_terminal,
+          "thrust_ladder": group_thrust_ladder}
 
 
 def ladder_table(rows: list[dict]) -> list[str]:
@@ -338,7 +347,7 @@ def write_doc(path: Path, results: dict[str, list[dict]]) -> None:
              "Full nonlinear plant unless stated, paper weights, H = 15, v2(0) = -1.0 q11(0) m/s, 25-s runs, seed"
              " stability criterion; each ladder runs q11(0) = 0.6, 1, 1.5, 2, 3, 4, 6 until the first unstable"
              " run (0.4, 0.2 if 0.6 is unstable).", ""]
-    for group in ("horizon", "held", "terminal", "seed_linear", "fine", "mixed"):
+    for group in ("horizon", "held", "terminal", "thrust_ladder", "seed_linear", "fine", "mixed"):
         if group in results:
             lines += [f"## {group}", ""] + ladder_table(results[group]) + [""]
     if "thrust" in results:
