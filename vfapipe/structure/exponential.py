@@ -16,7 +16,8 @@ of length L (the 0.2-s ZOH control interval in the closed loop), so only a ladde
 the φ-matrices are computed once per run (Taylor series of hJ / 2^s and the doubling formulas of Skaflestad &
 Wright, Appl. Numer. Math. 59, 2009) and reused for every interval: restarting at an input jump costs nothing.
 When the state moves far from the anchor the remainder becomes stiff, the step controller halves the step, and
-J is re-evaluated at the current state once the steps fall below ``refresh_substeps`` per segment.
+J is re-evaluated at the current state once the steps fall three levels below those after the last evaluation,
+and at every segment start while the segments need 2^6 or more steps (:data:`REFRESH_LEVEL`).
 """
 
 from __future__ import annotations
@@ -162,6 +163,14 @@ def etdrk4_step(rhs: Rhs, J: FloatArray, m: StepMatrices, t: float, h: float, y:
     return y_new, m.b2 @ (Da + Db - Dc)
 
 
+REFRESH_LEVEL = 6
+"""Segment level from which J is re-evaluated at every segment start (far from the anchor). A refresh (closed-form J
+plus the φ-matrix ladder of the 367-state plant) costs about as much as 2^6 ETDRK4 steps' RHS calls (4 per step),
+and a J taken at the segment start lets the steps grow: measured on the Fig. 11 point v2(0) = 1 m/s, M2(0) = 40 kNm
+under the linear MPC (levels 7-8 from the start), 2.25x fewer RHS calls over the first 3 s, outputs changed by
+< 4e-5 of their peaks (the integrator's tolerance). Near trim (levels 0-3) nothing changes."""
+
+
 @dataclass
 class ExponentialRun:
     """Raw result of :func:`integrate_exponential`: samples ``t`` (T,), ``y`` (T, n); ``y_end`` (n,) the state
@@ -200,6 +209,7 @@ def integrate_exponential(
     divergence_limit: float = 1e8,
     refresh_levels: int = 3,
     max_level: int = 40,
+    refresh_level: int | None = REFRESH_LEVEL,
 ) -> ExponentialRun:
     """Integrate y' = rhs(t, y) from y0 (n,) over [0, t_end] with ETDRK4 (:func:`etdrk4_step`).
 
@@ -207,7 +217,8 @@ def integrate_exponential(
     k starts from the previous segment's, grows by one on a rejected step (RMS of error / (atol + rtol |y|) > 1)
     and falls by one when the error is below 1/10 and the position allows the doubled step. When k exceeds the
     level reached just after the last Jacobian evaluation by ``refresh_levels``, J is re-evaluated at the
-    segment start (once per segment). A non-finite state or max|y| > ``divergence_limit`` ends the run with
+    segment start (once per segment); J is also re-evaluated at the start of every segment that begins at level
+    k >= ``refresh_level`` (None: never), keeping k (:data:`REFRESH_LEVEL`). A non-finite state or max|y| > ``divergence_limit`` ends the run with
     success False and message "diverged"; k > ``max_level`` ends it with "step size too small".
     """
     lin = linearisation
@@ -234,6 +245,9 @@ def integrate_exponential(
         if level > lin.base_level + refresh_levels:
             lin.refresh(y)
             refreshed, level = True, lin.base_level
+        elif refresh_level is not None and level >= refresh_level and not refreshed:
+            lin.refresh(y)
+            refreshed = True
         fy = f(t, y)
         while True:
             h = length / 2.0**level
