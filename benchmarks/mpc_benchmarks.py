@@ -2,11 +2,14 @@
 
 Timed (median of single calls after warm-up, BLAS capped to one thread; the machine may be shared: compare the
 ratios within one run):
-  relinearise        eq. (19)-(20) at a state s (one expm of size 2 N_s + 6)
-  condensed          condensed QP of eq. (21) built and solved (the seed's formulation, the former default)
-  riccati            Riccati recursion of eq. (21) factorised and solved (the default solver)
-  nonlinear step     RelinearisingMPC.step, update=True (relinearise + solve), Riccati / condensed
-  linear step        RelinearisingMPC.step, update=False (solve only), Riccati / condensed
+  relinearise        eq. (19)-(20) at a state s: DiscreteModelBuilder (own φ1, the MPC's model) / one scipy expm
+                     of size 2 N_s + 6 (relinearised_discrete_model, the reference)
+  condensed fast     CondensedSolver factor + solve (the default solver's fast path)
+  condensed          condensed QP of eq. (21) built and solved (the seed's formulation)
+  riccati            Riccati recursion of eq. (21) factorised and solved (the fallback)
+  nonlinear step     RelinearisingMPC.step, update=True (relinearise + solve): default "auto", Riccati, the former
+                     default (Riccati with the expm model), condensed
+  linear step        RelinearisingMPC.step, update=False (solve only)
   constrained step   linear MPC step with input bounds active (OSQP on the sparse QP)
 
     python benchmarks/mpc_benchmarks.py [--case results/flying_wing] [--out results/mpc_benchmarks.json]
@@ -15,6 +18,7 @@ ratios within one run):
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import statistics
 import sys
@@ -30,9 +34,15 @@ if str(REPO) not in sys.path:
 
 from vfapipe.config.loader import load_config  # noqa: E402
 from vfapipe.control.constraints import InputBounds  # noqa: E402
-from vfapipe.control.mpc import MPCWeights, RelinearisingMPC, condensed_qp, riccati_factor  # noqa: E402
+from vfapipe.control.mpc import (  # noqa: E402
+    CondensedSolver,
+    MPCWeights,
+    RelinearisingMPC,
+    condensed_qp,
+    riccati_factor,
+)
 from vfapipe.pipeline import rom_from_artefact, stage_reduce  # noqa: E402
-from vfapipe.rom.discrete import relinearised_discrete_model  # noqa: E402
+from vfapipe.rom.discrete import DiscreteModelBuilder, relinearised_discrete_model  # noqa: E402
 
 DT, H = 0.2, 15
 
@@ -48,6 +58,49 @@ def median_us(function, calls: int = 300) -> float:
     return 1e6 * statistics.median(times)
 
 
+def measure(rom, calls: int = 300) -> dict:
+    """Medians [µs] of the MPC pieces on the 15-state ROM ``rom`` (keys as printed by :func:`main`)."""
+    weights = MPCWeights.paper()
+    s = 0.05 * np.random.default_rng(0).standard_normal(rom.n_states)  # a state a few % off trim
+    fast_model = DiscreteModelBuilder(rom, DT)
+    A, B = fast_model(s)
+
+    def model_at(x):
+        return relinearised_discrete_model(rom, x, DT)
+
+    solvers = ("auto", "riccati", "condensed")
+    nonlinear = {name: RelinearisingMPC(fast_model, rom.C_r, weights, H, update=True, solver=name) for name in solvers}
+    nonlinear_expm = RelinearisingMPC(model_at, rom.C_r, weights, H, update=True, solver="riccati")  # the former default
+    linear = {name: RelinearisingMPC(fast_model, rom.C_r, weights, H, update=False, solver=name) for name in solvers}
+    peak = np.abs(linear["riccati"].step(s))
+    linear["riccati"].reset()
+    bounds = InputBounds(-0.5 * peak, 0.5 * peak, np.full(6, -np.inf), np.full(6, np.inf))
+    constrained = RelinearisingMPC(fast_model, rom.C_r, weights, H, update=False, bounds=bounds)
+    condensed_solver = CondensedSolver(rom.C_r, weights, H)
+    time_us = functools.partial(median_us, calls=calls)
+    results = {
+        "relinearise_expm_us": time_us(lambda: model_at(s)),
+        "relinearise_us": time_us(lambda: fast_model(s)),
+        "condensed_fast_factor_solve_us": time_us(lambda: condensed_solver.factor(A, B).solve(s)),
+        "condensed_build_solve_us": time_us(lambda: condensed_qp(A, B, rom.C_r, weights, H).solve(s)),
+        "riccati_factor_solve_us": time_us(lambda: riccati_factor(A, B, rom.C_r, weights, H).solve(s)),
+        "nonlinear_step_us": time_us(lambda: nonlinear["auto"].step(s)),
+        "nonlinear_step_riccati_us": time_us(lambda: nonlinear["riccati"].step(s)),
+        "nonlinear_step_riccati_expm_us": time_us(lambda: nonlinear_expm.step(s)),
+        "nonlinear_step_condensed_us": time_us(lambda: nonlinear["condensed"].step(s)),
+        "linear_step_us": time_us(lambda: linear["auto"].step(s)),
+        "linear_step_riccati_us": time_us(lambda: linear["riccati"].step(s)),
+        "linear_step_condensed_us": time_us(lambda: linear["condensed"].step(s)),
+        "constrained_linear_step_us": median_us(lambda: (constrained.reset(), constrained.step(s)), calls=20),
+    }
+    constrained.reset()
+    constrained.step(s)
+    results["constrained_step_bounds_active"] = bool(constrained.bounds_active)
+    results["fast_path_taken"] = condensed_solver.factor(A, B) is not None
+    results["speedup_nonlinear_step"] = results["nonlinear_step_riccati_expm_us"] / results["nonlinear_step_us"]
+    return results
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--case", type=Path, default=Path("results/flying_wing"))
@@ -56,36 +109,7 @@ def main() -> None:
     threadpool_limits(1)
     cfg = load_config(REPO / "configs" / "flying_wing.yaml")
     _, _, _, reduced = stage_reduce(cfg, args.case, log=lambda message: None)
-    rom = rom_from_artefact(reduced.artefact, 15)
-    weights = MPCWeights.paper()
-    s = 0.05 * np.random.default_rng(0).standard_normal(rom.n_states)  # a state a few % off trim
-    A, B = relinearised_discrete_model(rom, s, DT)
-
-    def model_at(x):
-        return relinearised_discrete_model(rom, x, DT)
-
-    nonlinear = {name: RelinearisingMPC(model_at, rom.C_r, weights, H, update=True, solver=name)
-                 for name in ("riccati", "condensed")}
-    linear = {name: RelinearisingMPC(model_at, rom.C_r, weights, H, update=False, solver=name)
-              for name in ("riccati", "condensed")}
-    peak = np.abs(linear["riccati"].step(s))
-    linear["riccati"].reset()
-    bounds = InputBounds(-0.5 * peak, 0.5 * peak, np.full(6, -np.inf), np.full(6, np.inf))
-    constrained = RelinearisingMPC(model_at, rom.C_r, weights, H, update=False, bounds=bounds)
-    results = {
-        "relinearise_us": median_us(lambda: model_at(s)),
-        "condensed_build_solve_us": median_us(lambda: condensed_qp(A, B, rom.C_r, weights, H).solve(s)),
-        "riccati_factor_solve_us": median_us(lambda: riccati_factor(A, B, rom.C_r, weights, H).solve(s)),
-        "nonlinear_step_riccati_us": median_us(lambda: nonlinear["riccati"].step(s)),
-        "nonlinear_step_condensed_us": median_us(lambda: nonlinear["condensed"].step(s)),
-        "linear_step_riccati_us": median_us(lambda: linear["riccati"].step(s)),
-        "linear_step_condensed_us": median_us(lambda: linear["condensed"].step(s)),
-        "constrained_linear_step_us": median_us(lambda: (constrained.reset(), constrained.step(s)), calls=20),
-    }
-    constrained.reset()
-    constrained.step(s)
-    results["constrained_step_bounds_active"] = bool(constrained.bounds_active)
-    results["speedup_nonlinear_step"] = results["nonlinear_step_condensed_us"] / results["nonlinear_step_riccati_us"]
+    results = measure(rom_from_artefact(reduced.artefact, 15))
     for key, value in results.items():
         print(f"{key:32s} {value:10.1f}" if isinstance(value, float) else f"{key:32s} {value}")
     if args.out is not None:

@@ -27,7 +27,7 @@ from vfapipe.control.constraints import InputBounds
 from vfapipe.control.internal_models import MPCInternalModel
 from vfapipe.control.mpc import MPCWeights, RelinearisingMPC
 from vfapipe.control.rti import RealTimeIterationMPC
-from vfapipe.rom.discrete import relinearised_discrete_model
+from vfapipe.rom.discrete import DiscreteModelBuilder
 from vfapipe.rom.quadratic import QuadraticROM
 from vfapipe.structure.solvers import integrate_with
 from vfapipe.trim.perturbation import OUTPUT_NAMES, PerturbationModel
@@ -161,10 +161,9 @@ def mpc_controller(
 ) -> RelinearisingMPC:
     """MPC of eq. (21) on the ROM: internal model (S̄_rA, S̄_rB) of eq. (20) re-linearised at s_T every step
     (``update=True``, nonlinear MPC) or frozen at trim s = 0 (``update=False``, linear MPC; THEORY §9.3);
-    optional input saturation / rate limits ``bounds``."""
-    return RelinearisingMPC(
-        lambda s: relinearised_discrete_model(rom, s, dt), rom.C_r, weights, H, update=update, bounds=bounds
-    )
+    optional input saturation / rate limits ``bounds``. The model is :class:`~vfapipe.rom.discrete.DiscreteModelBuilder`
+    (eq. (19)-(20) to rounding, without scipy's ``expm``)."""
+    return RelinearisingMPC(DiscreteModelBuilder(rom, dt), rom.C_r, weights, H, update=update, bounds=bounds)
 
 
 def closed_loop(

@@ -23,7 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from vfapipe.control.mpc import MPCWeights, RiccatiFactor, _horizon_sequence
+from vfapipe.control.mpc import CondensedFactor, MPCWeights, RiccatiFactor, _horizon_sequence
 
 FloatArray = NDArray[np.float64]
 
@@ -110,7 +110,7 @@ def _sparse_qp(
 
 
 def constrained_plan(
-    factor: RiccatiFactor,
+    factor: RiccatiFactor | CondensedFactor,
     bounds: InputBounds,
     s_T: ArrayLike,
     Y_ref: ArrayLike | None = None,
@@ -120,7 +120,7 @@ def constrained_plan(
 ) -> tuple[FloatArray, FloatArray, bool]:
     """(U* (H, n_u), X (H, n_x), bounds_active) of eq. (21) with the box constraints ``bounds``.
 
-    ``factor`` is the Riccati factorisation of the internal model (A, B, C, weights, H); the other arguments
+    ``factor`` is the Riccati (or condensed fast-path) factorisation of the internal model (A, B, C, weights, H); the other arguments
     as in :meth:`RiccatiFactor.solve`. ``bounds_active`` is False when the unconstrained optimum is feasible
     (then returned unchanged). Otherwise OSQP solves the sparse QP (tolerances 1e-10, polished) and each ν_i is
     projected on the interval admissible after ν_{i-1} (removing the solver's residual infeasibility of the

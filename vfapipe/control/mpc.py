@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import block_diag, cho_factor, cho_solve
-from scipy.linalg.lapack import dpotrf, dpotrs
+from scipy.linalg.lapack import dpocon, dpotrf, dpotrs
 
 if TYPE_CHECKING:
     from vfapipe.control.constraints import InputBounds
@@ -435,7 +435,179 @@ def riccati_factor(A: ArrayLike, B: ArrayLike, C: ArrayLike, weights: MPCWeights
     return RiccatiFactor(A, B, C, weights, Kz, gains[:, :, n_z:], Muz, P_next, closed_loop)
 
 
-Solver = Literal["riccati", "condensed"]
+RCOND_MIN = 1e-9
+"""Smallest reciprocal 1-norm condition number (LAPACK ``dpocon`` estimate) of the condensed Hessian for which
+:class:`CondensedSolver` keeps the condensed optimum. Measured against a sparse-KKT reference on 15-state plants
+with an unstable pair σ ± 0.56i (H = 15, paper weights): relative error ≈ 1e-18 / rcond (9e-10 at rcond 1.1e-9,
+σ = 1 s⁻¹); the flying wing's ROM has rcond ≈ 2.6e-8 at trim. Below it the Riccati recursion is used."""
+GROWTH_MAX = 1e4
+"""Largest max |entry| of A^k (k ≤ H) for the condensed fast path: beyond it the free response and the gradient
+lose digits to cancellation (the unstable re-linearised models far from trim), and the Riccati recursion is used."""
+
+
+@dataclass(frozen=True, eq=False)
+class CondensedFactor:
+    """Cholesky-factorised condensed QP of eq. (21) (THEORY §9.2) with the solve interface of
+    :class:`RiccatiFactor` (built by :meth:`CondensedSolver.factor`).
+
+    ``cholesky`` (H n_u, H n_u) lower factor of the Hessian 𝓗; ``state_to_gradient`` (H n_u, n_x) =
+    Γᵀ W̄ 𝒞𝒜, ``output_map_t`` (H n_u, H n_y) = Γᵀ W̄ with Γ the block-Toeplitz output map of Markov parameters
+    Θ_j = C A^j B; ``powers`` (H + 1, n_x, n_x) A^j and ``impulse`` (H, n_x, n_u) A^j B for the predicted states;
+    ``solver`` the :class:`CondensedSolver` with the constant parts.
+    """
+
+    A: FloatArray
+    B: FloatArray
+    C: FloatArray
+    weights: MPCWeights
+    horizon: int
+    cholesky: FloatArray
+    state_to_gradient: FloatArray
+    output_map_t: FloatArray
+    powers: FloatArray
+    impulse: FloatArray
+    solver: CondensedSolver
+
+    def gradient(self, s_T: FloatArray, Y_ref: FloatArray, U_ref: FloatArray, u_prev: FloatArray,
+                 affine_outputs: FloatArray | None) -> FloatArray:
+        """g (H n_u,) of J(U) = Uᵀ𝓗U + 2gᵀU + const; ``affine_outputs`` (H, n_y) = C Σ_{j<k} A^j c, k = 1..H."""
+        g = self.state_to_gradient @ s_T + self.solver.previous_input_to_gradient @ u_prev
+        if affine_outputs is not None or np.any(Y_ref):
+            error = -Y_ref if affine_outputs is None else affine_outputs - Y_ref
+            g += self.output_map_t @ error.ravel()
+        if np.any(U_ref):
+            g -= (U_ref @ self.weights.W2).ravel()
+        return g
+
+    def solve(
+        self,
+        s_T: ArrayLike,
+        Y_ref: ArrayLike | None = None,
+        U_ref: ArrayLike | None = None,
+        u_prev: ArrayLike | None = None,
+        affine: ArrayLike | None = None,
+    ) -> tuple[FloatArray, FloatArray]:
+        """(U* (H, n_u), predicted states ξ_{T+1..T+H} (H, n_x)) of eq. (21); arguments as in
+        :meth:`RiccatiFactor.solve` (``affine`` (n_x,) time-invariant here)."""
+        H, n_u, n_x = self.horizon, self.B.shape[1], self.A.shape[0]
+        s_T = np.asarray(s_T, dtype=float)
+        Y_ref = _horizon_sequence(Y_ref, H, self.C.shape[0], "Y_ref")
+        U_ref = _horizon_sequence(U_ref, H, n_u, "U_ref")
+        previous = np.zeros(n_u) if u_prev is None else np.asarray(u_prev, dtype=float)
+        affine_states = None
+        if affine is not None and np.any(affine):
+            affine_states = np.cumsum(self.powers[:H] @ np.asarray(affine, dtype=float), axis=0)  # Σ_{j<k} A^j c
+        g = self.gradient(s_T, Y_ref, U_ref, previous, None if affine_states is None else affine_states @ self.C.T)
+        U = -dpotrs(self.cholesky, g, lower=1)[0].reshape(H, n_u)
+        # ξ_{T+k} = A^k s_T + Σ_{l<k} A^{k-1-l} B ν_l (+ Σ_{j<k} A^j c): impulse responses of every input, summed
+        responses = (self.impulse.reshape(H * n_x, n_u) @ U.T).reshape(H, n_x, H)  # [j, :, l] = A^j B ν_l
+        s = self.solver
+        states = self.powers[1:] @ s_T + np.where(s.causal[:, :, None], responses[s.lag, :, s.column], 0.0).sum(axis=1)
+        if affine_states is not None:
+            states += affine_states
+        return U, states
+
+    def first_step_gains(self) -> tuple[FloatArray, FloatArray]:
+        """Gains K_s (n_u, n_x), K_u (n_u, n_u) of ν_T* at zero references (as :meth:`RiccatiFactor.first_step_gains`)."""
+        n_u, n_x = self.B.shape[1], self.A.shape[0]
+        rhs = np.hstack([self.state_to_gradient, self.solver.previous_input_to_gradient])
+        first_rows = -dpotrs(self.cholesky, rhs, lower=1)[0][:n_u]
+        return first_rows[:, :n_x], first_rows[:, n_x:]
+
+
+class CondensedSolver:
+    """Condensed fast path of eq. (21) for fixed C (n_y, n_x), weights and horizon H (THEORY §9.2).
+
+    The Hessian 𝓗 = Γᵀ W̄ Γ + I⊗W2 + Dᵀ(I⊗W3)D is built from the Markov parameters Θ_j = C A^j B (j < H) without the
+    dense (H n_y, H n_u) product: block (k, l), k ≤ l, of Γᵀ(I⊗W1)Γ is Σ_{j=0}^{H-1-l} Θ_{j+l-k}ᵀ W1 Θ_j, a
+    cumulative sum along the block diagonals of X[a, b] = Θ_aᵀ W1 Θ_b, and the terminal weight adds
+    Θ_{H-1-k}ᵀ (W4 − W1) Θ_{H-1-l}. The powers A^j [I | B] come from log2(H + 1) doublings. A fixed number of
+    array operations per factorisation (none per horizon step), against ~15 LAPACK/BLAS calls per step of
+    the Riccati recursion. :meth:`factor` returns None when the condensed problem is numerically unsound
+    (Cholesky fails, rcond < :data:`RCOND_MIN` or max |A^k| > :data:`GROWTH_MAX`), so that the caller falls
+    back to :func:`riccati_factor`; where it is accepted the optimum is the Riccati one to ~1e-9.
+    """
+
+    def __init__(self, C: ArrayLike, weights: MPCWeights, H: int) -> None:
+        self.C = np.asarray(C, dtype=float)
+        self.weights, self.horizon = weights, H
+        n_y, n_u = self.C.shape[0], weights.n_inputs
+        if n_y != weights.n_outputs:
+            raise ValueError("weights do not match the size of C")
+        if H < 1:
+            raise ValueError("the horizon H must be >= 1")
+        k, l = np.meshgrid(np.arange(H), np.arange(H), indexing="ij")
+        self.causal = k >= l  # (H, H) block (k, l) of Γ is Θ_{k-l} for k >= l
+        self.lag = np.where(self.causal, k - l, 0)
+        self.column = l
+        self.toeplitz = np.where(self.causal, k - l, H)  # index H: a zero block
+        # Γᵀ W̄ block (l, m) = (W_m Θ_{m-l})ᵀ: gathered from [W1 Θ_0..W1 Θ_{H-1}, W4 Θ_0..W4 Θ_{H-1}, 0]
+        m_index, l_index = k, l
+        self.weighted_index = np.where(m_index >= l_index, m_index - l_index + np.where(m_index == H - 1, H, 0), 2 * H).T
+        # block diagonals of Γᵀ(I⊗W1)Γ as suffix sums: diagonal δ = l − k (row δ + H − 1), reversed position
+        # q = H − 1 − |δ| − min(k, l); the gather reads block (k, l) = (min + max(−δ, 0), min + max(δ, 0)) of Xr
+        delta = np.arange(-(H - 1), H)[:, None]
+        position = H - 1 - np.abs(delta) - np.arange(H)[None, :]  # min(k, l) of reversed position q
+        valid = position >= 0
+        rows, cols = position + np.maximum(-delta, 0), position + np.maximum(delta, 0)
+        self.diagonal_gather = np.where(valid, rows * H + cols, H * H)  # (2H − 1, H); H·H: a zero block
+        self.diagonal_row = (l - k) + H - 1  # (H, H) block (k, l) -> (diagonal, reversed position)
+        self.diagonal_position = H - 1 - np.abs(l - k) - np.minimum(k, l)
+        self.terminal_extra = weights.W4 - weights.W1
+        rate = np.eye(H * n_u) - np.eye(H * n_u, k=-n_u)
+        rate_weight = np.kron(np.eye(H), weights.W3)
+        self.constant_hessian = np.kron(np.eye(H), weights.W2) + rate.T @ rate_weight @ rate
+        self.previous_input_to_gradient = -(rate.T @ rate_weight)[:, :n_u]  # −Dᵀ W̄3 E1
+        self.n_doublings = int(np.ceil(np.log2(H + 1)))
+
+    def factor(self, A: ArrayLike, B: ArrayLike) -> CondensedFactor | None:
+        """Factorised condensed QP for A (n_x, n_x), B (n_x, n_u), or None if numerically unsound (see class)."""
+        A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+        C, w, H = self.C, self.weights, self.horizon
+        n_x, n_u = B.shape
+        n_y = C.shape[0]
+        if A.ndim != 2 or not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+            return None
+        blocks = np.concatenate([np.eye(n_x), B], axis=1)[None]  # (1, n_x, n_x + n_u): A^0 [I | B]
+        power = A
+        for level in range(self.n_doublings):  # blocks j = 0..2^(level+1) − 1
+            blocks = np.concatenate([blocks, power @ blocks])
+            if level + 1 < self.n_doublings:
+                power = power @ power
+        powers, impulse = blocks[: H + 1, :, :n_x], blocks[:H, :, n_x:]
+        if np.abs(powers).max() > GROWTH_MAX:
+            return None
+        markov = C @ impulse  # (H, n_y, n_u) Θ_j
+        stacked = markov.transpose(1, 0, 2).reshape(n_y, H * n_u)  # [Θ_0 … Θ_{H-1}]
+        reversed_stack = stacked.reshape(n_y, H, n_u)[:, ::-1].reshape(n_y, H * n_u)  # [Θ_{H-1} … Θ_0]
+        # Xr[a, b] = Θ_{H-1-a}ᵀ W1 Θ_{H-1-b}; block (k, l) of Γᵀ(I⊗W1)Γ = Σ_{m ≥ max(k,l)} Θ_{m-k}ᵀ W1 Θ_{m-l}
+        # is Σ_{t ≥ 0} Xr[k+t, l+t] (m = H-1-t): a suffix sum along each block diagonal of Xr
+        weighted_reversed = reversed_stack.T @ np.concatenate([w.W1 @ reversed_stack, self.terminal_extra @ reversed_stack],
+                                                              axis=1)
+        n = H * n_u
+        blocks = np.empty((H * H + 1, n_u, n_u))
+        blocks[: H * H] = weighted_reversed[:, :n].reshape(H, n_u, H, n_u).transpose(0, 2, 1, 3).reshape(H * H, n_u, n_u)
+        blocks[H * H] = 0.0
+        suffix = np.cumsum(blocks[self.diagonal_gather], axis=1)  # (2H − 1, H, n_u, n_u)
+        hessian = suffix[self.diagonal_row, self.diagonal_position].transpose(0, 2, 1, 3).reshape(n, n)
+        hessian += weighted_reversed[:, n:]  # terminal Θ_{H-1-k}ᵀ (W4 − W1) Θ_{H-1-l}
+        hessian += self.constant_hessian
+        cholesky, info = dpotrf(hessian, lower=1, clean=1)
+        if info != 0:
+            return None
+        rcond, info = dpocon(cholesky, float(np.abs(hessian).sum(axis=0).max()), uplo="L")
+        if info != 0 or rcond < RCOND_MIN:
+            return None
+        weighted_markov = np.concatenate([
+            (w.W1 @ stacked).reshape(n_y, H, n_u), (w.W4 @ stacked).reshape(n_y, H, n_u), np.zeros((n_y, 1, n_u))
+        ], axis=1)  # (n_y, 2H + 1, n_u)
+        output_map_t = weighted_markov[:, self.weighted_index].transpose(1, 3, 2, 0).reshape(n, H * n_y)  # Γᵀ W̄
+        free_outputs = (C @ powers[1:]).reshape(H * n_y, n_x)  # 𝒞𝒜: C A^k, k = 1..H
+        return CondensedFactor(A, B, C, w, H, cholesky, output_map_t @ free_outputs, output_map_t, powers, impulse,
+                               self)
+
+
+Solver = Literal["auto", "riccati", "condensed"]
 InternalModel = tuple[FloatArray, FloatArray] | tuple[FloatArray, FloatArray, FloatArray]
 
 
@@ -448,13 +620,14 @@ class RelinearisingMPC:
     with ``update=False`` (linear MPC) it is built once from ``model_at(0)`` (trim) at construction and reused.
     The previous applied input u_{T-1} of (21d) starts at zero (trim) and is updated by :meth:`step`.
 
-    ``solver``: "riccati" (default) solves eq. (21) by the Riccati recursion of :func:`riccati_factor`, sound for
-    unstable re-linearised models; "condensed" is the dense condensed form of :func:`condensed_qp` (THEORY §9.2,
+    ``solver``: "auto" (default) solves eq. (21) by the condensed fast path of :class:`CondensedSolver` and falls
+    back to the Riccati recursion where that is numerically unsound; "riccati" always uses the Riccati recursion of
+    :func:`riccati_factor`, sound for unstable re-linearised models; "condensed" is the dense condensed form of :func:`condensed_qp` (THEORY §9.2,
     the seed's formulation; ill-conditioned with powers of an unstable A, kept for comparison). After a step,
     ``last_plan`` (H, n_u) is the optimal input sequence and ``last_prediction`` (H, n_x) the internal model's
-    predicted states ξ_{T+1..T+H} under it (Riccati solver only; None with "condensed").
+    predicted states ξ_{T+1..T+H} under it ("auto" and "riccati"; None with "condensed").
 
-    ``bounds`` (:class:`~vfapipe.control.constraints.InputBounds`, Riccati solver only) adds input saturation and
+    ``bounds`` (:class:`~vfapipe.control.constraints.InputBounds`, "auto" or "riccati") adds input saturation and
     rate limits (:func:`~vfapipe.control.constraints.constrained_plan`); ``bounds_active`` then tells whether
     the last step's plan was changed by them.
     """
@@ -466,13 +639,13 @@ class RelinearisingMPC:
         weights: MPCWeights,
         H: int,
         update: bool,
-        solver: Solver = "riccati",
+        solver: Solver = "auto",
         bounds: InputBounds | None = None,
     ) -> None:
-        if solver not in ("riccati", "condensed"):
-            raise ValueError(f"solver must be 'riccati' or 'condensed', got {solver!r}")
-        if bounds is not None and solver != "riccati":
-            raise ValueError("input bounds need solver='riccati' (the constrained QP starts from its plan)")
+        if solver not in ("auto", "riccati", "condensed"):
+            raise ValueError(f"solver must be 'auto', 'riccati' or 'condensed', got {solver!r}")
+        if bounds is not None and solver == "condensed":
+            raise ValueError("input bounds need solver='auto' or 'riccati' (the constrained QP starts from its plan)")
         self.bounds = bounds
         self.bounds_active = False
         self.model_at = model_at
@@ -482,13 +655,16 @@ class RelinearisingMPC:
         self.update = update
         self.solver = solver
         self.n_states = self.C.shape[1]
+        self.fast = CondensedSolver(self.C, weights, H) if solver == "auto" else None
         self.u_prev = np.zeros(weights.n_inputs)
         self.affine: FloatArray | None = None
-        self.qp: CondensedMPC | RiccatiFactor | None = None if update else self._build(np.zeros(self.n_states))
+        self.qp: CondensedMPC | RiccatiFactor | CondensedFactor | None = (
+            None if update else self._build(np.zeros(self.n_states))
+        )
         self.last_plan: FloatArray | None = None
         self.last_prediction: FloatArray | None = None
 
-    def _build(self, s: FloatArray) -> CondensedMPC | RiccatiFactor:
+    def _build(self, s: FloatArray) -> CondensedMPC | RiccatiFactor | CondensedFactor:
         model = self.model_at(s)
         A_bar, B_bar = model[0], model[1]
         self.affine = None if len(model) == 2 else np.asarray(model[2], dtype=float)  # type: ignore[misc]
@@ -496,6 +672,10 @@ class RelinearisingMPC:
             if self.affine is not None:
                 raise ValueError("the condensed solver has no affine term: use solver='riccati'")
             return condensed_qp(A_bar, B_bar, self.C, self.weights, self.horizon)
+        if self.fast is not None:
+            factor = self.fast.factor(A_bar, B_bar)
+            if factor is not None:
+                return factor
         return riccati_factor(A_bar, B_bar, self.C, self.weights, self.horizon)
 
     def step(
@@ -511,7 +691,7 @@ class RelinearisingMPC:
             self.last_plan, self.last_prediction, self.bounds_active = constrained_plan(
                 self.qp, self.bounds, s_T, Y_ref, U_ref, self.u_prev, self.affine  # type: ignore[arg-type]
             )
-        elif isinstance(self.qp, RiccatiFactor):
+        elif isinstance(self.qp, (RiccatiFactor, CondensedFactor)):
             self.last_plan, self.last_prediction = self.qp.solve(s_T, Y_ref, U_ref, self.u_prev, self.affine)
         else:
             self.last_plan = self.qp.solve(s_T, Y_ref, U_ref, self.u_prev)
