@@ -30,6 +30,7 @@ from vfapipe.campaigns.closed_loop import (
     phugoid_mode,
     symmetric_elastic_mode,
 )
+from vfapipe.control.constraints import InputBounds
 from vfapipe.control.mpc import MPCWeights
 from vfapipe.pipeline import rom_from_artefact, stage_reduce
 
@@ -211,3 +212,41 @@ def test_nonlinear_effects_grow_with_the_disturbance_and_both_mpcs_still_stabili
             f"thrust [{thrust.min():.2f}, {thrust.max():.2f}] N, {run.wall_time_s:.1f} s wall"
         )
         assert np.max(np.abs(flaps)) < 20.0 and np.max(np.abs(thrust)) < 50.0, name
+
+
+@pytest.fixture(scope="module")
+def saturation_runs(case):
+    """Nonlinear MPC on the full plant from q11(0) = 1 (default speed loss) over 2 s: unconstrained, with loose
+    bounds (10x every channel's peak command and increment) and with δs within ±5° at ≤ 30°/s."""
+    perturbation, rom, S_A = case
+    q0 = phugoid_initial_condition(perturbation, S_A, 1.0)
+    free = closed_loop(perturbation, rom, q0, "nonlinear", duration=2.0, dt=DT, H=HORIZON)
+    peaks = np.abs(free.inputs).max(axis=0)
+    steps = np.abs(np.diff(np.vstack([np.zeros(6), free.inputs]), axis=0)).max(axis=0)
+    loose = InputBounds(-10 * peaks, 10 * peaks, -10 * steps, 10 * steps)
+    flap, rate = np.radians(5.0), np.radians(30.0) * DT
+    tight = InputBounds(np.r_[-flap, np.full(5, -np.inf)], np.r_[flap, np.full(5, np.inf)],
+                        np.r_[-rate, np.full(5, -np.inf)], np.r_[rate, np.full(5, np.inf)])
+    runs = {name: closed_loop(perturbation, rom, q0, "nonlinear", duration=2.0, dt=DT, H=HORIZON, bounds=bounds)
+            for name, bounds in (("loose", loose), ("tight", tight))}
+    return free, runs, flap, rate
+
+
+def test_loose_input_bounds_leave_the_closed_loop_unchanged(saturation_runs):
+    free, runs, _, _ = saturation_runs
+    assert runs["loose"].status == free.status == "completed"
+    assert not runs["loose"].bounds_active.any()
+    np.testing.assert_array_equal(runs["loose"].inputs, free.inputs)
+    np.testing.assert_array_equal(runs["loose"].outputs, free.outputs)
+
+
+def test_no_commanded_input_exceeds_active_bounds(saturation_runs):
+    """The unconstrained MPC commands δs beyond 5° (measured −16.9° minimum over 25 s at q11(0) = 1); with the
+    bound every command and every increment from u_{-1} = 0 stays within it, and the bound is reached."""
+    free, runs, flap, rate = saturation_runs
+    assert np.abs(free.inputs[:, 0]).max() > 1.5 * flap
+    tight = runs["tight"]
+    assert tight.bounds_active.any() and tight.status == "completed"
+    assert np.abs(tight.inputs[:, 0]).max() <= flap * (1 + 1e-12)
+    increments = np.diff(np.concatenate([[0.0], tight.inputs[:, 0]]))
+    assert np.abs(increments).max() <= rate * (1 + 1e-12)
