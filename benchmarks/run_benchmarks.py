@@ -358,6 +358,10 @@ def rom_case(quick: bool) -> dict:
             coupled = replace(rom, N_r=N_r)
             rhs_c = time_per_call(lambda rom=coupled, s=s, u=u: rom.rhs(s, u))
             disc_c = time_per_call(lambda rom=coupled, s=s, u=u: relinearised_discrete_model(rom, s, 0.2, u))
+            if size == 15:  # MPC step pieces (benchmarks/mpc_benchmarks.py), medians [µs], as top-level mpc_* keys
+                from benchmarks.mpc_benchmarks import measure
+
+                record["mpc"] = {f"mpc_{key}": value for key, value in measure(rom, calls=100).items()}
             record["roms"].append({"size": int(size), "rhs_us": rhs.median_s * 1e6, "relinearise_ms": disc.median_s * 1e3,
                                    "coupling_tensor_s": coupling_s, "rhs_coupled_us": rhs_c.median_s * 1e6,
                                    "relinearise_coupled_ms": disc_c.median_s * 1e3})
@@ -462,6 +466,7 @@ def run(quick: bool) -> dict:
     return {
         **jacobians,
         **plant,
+        **rom.pop("mpc", {}),
         "aeroelastic": aero,
         "rom": rom,
         "quadratic_terms": cases,

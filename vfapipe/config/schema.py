@@ -672,12 +672,17 @@ class ControlConfig:
     input_bounds: dict[str, ChannelBoundsConfig] = option(
         "Input saturation (beyond the seed, which has none): channel name (Table 2) -> {lower, upper} bounds of the "
         "commanded increment w.r.t. trim (rad, N per engine), enforced in the MPC's QP (OSQP). Empty (default): "
-        "unconstrained, as the seed.",
+        "unconstrained, as the seed. A physically sensible set for the flying wing (docs/saturation_regions.md): "
+        "delta_s +-18 deg, delta_d +-9 deg, delta_a +-3 deg (so that every flap segment, delta_s +- delta_d +- "
+        "delta_a, stays within +-30 deg), F_s -25...+35 N, F_d +-11 N, F_a +-1 N (every engine between 0.2 and "
+        "84 N around its 37.2-N trim thrust); these admit the seed's Fig. 10 commands at q11(0) = 1.",
         default_factory=dict,
     )
     rate_bounds: dict[str, float] = option(
         "Input rate limits: channel name -> largest |rate| of the commanded input (rad/s, N/s per engine), enforced "
-        "on the change per control interval (|nu_i - nu_(i-1)| <= rate dt_s). Empty (default): none.",
+        "on the change per control interval (|nu_i - nu_(i-1)| <= rate dt_s). Empty (default): none. Used with the "
+        "bounds above (docs/saturation_regions.md): 60 deg/s (1.047 rad/s) on the flap channels, 50 N/s on the "
+        "thrust channels.",
         default_factory=dict,
         min=0.0,
         exclusive_min=True,
