@@ -18,7 +18,6 @@ ratios within one run):
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 import statistics
 import sys
@@ -58,6 +57,21 @@ def median_us(function, calls: int = 300) -> float:
     return 1e6 * statistics.median(times)
 
 
+def interleaved_medians_us(functions: dict, calls: int) -> dict:
+    """{name: median µs} with the functions called in turn, one call each per round (load drifts on a shared
+    machine then affect every entry alike, so the ratios hold)."""
+    times: dict = {name: [] for name in functions}
+    for _ in range(10):
+        for function in functions.values():
+            function()
+    for _ in range(calls):
+        for name, function in functions.items():
+            started = time.perf_counter()
+            function()
+            times[name].append(time.perf_counter() - started)
+    return {name: 1e6 * statistics.median(values) for name, values in times.items()}
+
+
 def measure(rom, calls: int = 300) -> dict:
     """Medians [µs] of the MPC pieces on the 15-state ROM ``rom`` (keys as printed by :func:`main`)."""
     weights = MPCWeights.paper()
@@ -77,22 +91,22 @@ def measure(rom, calls: int = 300) -> dict:
     bounds = InputBounds(-0.5 * peak, 0.5 * peak, np.full(6, -np.inf), np.full(6, np.inf))
     constrained = RelinearisingMPC(fast_model, rom.C_r, weights, H, update=False, bounds=bounds)
     condensed_solver = CondensedSolver(rom.C_r, weights, H)
-    time_us = functools.partial(median_us, calls=calls)
-    results = {
-        "relinearise_expm_us": time_us(lambda: model_at(s)),
-        "relinearise_us": time_us(lambda: fast_model(s)),
-        "condensed_fast_factor_solve_us": time_us(lambda: condensed_solver.factor(A, B).solve(s)),
-        "condensed_build_solve_us": time_us(lambda: condensed_qp(A, B, rom.C_r, weights, H).solve(s)),
-        "riccati_factor_solve_us": time_us(lambda: riccati_factor(A, B, rom.C_r, weights, H).solve(s)),
-        "nonlinear_step_us": time_us(lambda: nonlinear["auto"].step(s)),
-        "nonlinear_step_riccati_us": time_us(lambda: nonlinear["riccati"].step(s)),
-        "nonlinear_step_riccati_expm_us": time_us(lambda: nonlinear_expm.step(s)),
-        "nonlinear_step_condensed_us": time_us(lambda: nonlinear["condensed"].step(s)),
-        "linear_step_us": time_us(lambda: linear["auto"].step(s)),
-        "linear_step_riccati_us": time_us(lambda: linear["riccati"].step(s)),
-        "linear_step_condensed_us": time_us(lambda: linear["condensed"].step(s)),
-        "constrained_linear_step_us": median_us(lambda: (constrained.reset(), constrained.step(s)), calls=20),
+    pieces = {
+        "relinearise_expm_us": lambda: model_at(s),
+        "relinearise_us": lambda: fast_model(s),
+        "condensed_fast_factor_solve_us": lambda: condensed_solver.factor(A, B).solve(s),
+        "condensed_build_solve_us": lambda: condensed_qp(A, B, rom.C_r, weights, H).solve(s),
+        "riccati_factor_solve_us": lambda: riccati_factor(A, B, rom.C_r, weights, H).solve(s),
+        "nonlinear_step_us": lambda: nonlinear["auto"].step(s),
+        "nonlinear_step_riccati_us": lambda: nonlinear["riccati"].step(s),
+        "nonlinear_step_riccati_expm_us": lambda: nonlinear_expm.step(s),
+        "nonlinear_step_condensed_us": lambda: nonlinear["condensed"].step(s),
+        "linear_step_us": lambda: linear["auto"].step(s),
+        "linear_step_riccati_us": lambda: linear["riccati"].step(s),
+        "linear_step_condensed_us": lambda: linear["condensed"].step(s),
     }
+    results = interleaved_medians_us(pieces, calls)
+    results["constrained_linear_step_us"] = median_us(lambda: (constrained.reset(), constrained.step(s)), calls=20)
     constrained.reset()
     constrained.step(s)
     results["constrained_step_bounds_active"] = bool(constrained.bounds_active)

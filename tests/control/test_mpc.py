@@ -392,15 +392,17 @@ def test_time_varying_riccati_matches_sparse_kkt() -> None:
 
 
 # ---------------------------------------------------------------------------------------------- condensed fast path
-@pytest.mark.parametrize("sigma", [0.06, 1.0, 2.0, 5.0])
+@pytest.mark.parametrize("sigma", [0.06, 0.6, 1.0, 5.0])
 def test_condensed_fast_path_matches_sparse_kkt_or_falls_back(sigma: float) -> None:
-    """CondensedSolver on the H = 15 unstable pair with references, u_{T-1} and an affine term: at σ = 0.06
-    (trim phugoid) and σ = 1 s⁻¹ (rcond ≈ 1e-9) it keeps the condensed optimum, equal to the sparse-KKT reference
-    to 1e-8; at σ = 2 (rcond ≈ 5e-12) and 5 s⁻¹ (|eig A|^H = 3e6) it declines and the MPC's default solver
-    ('auto') falls back to the Riccati recursion, again equal to the reference."""
+    """CondensedSolver on the H = 15 unstable pair (outputs scaled by 0.1) with references, u_{T-1} and an affine
+    term: at σ = 0.06 (trim phugoid) and 0.6 s⁻¹ the condition bound λ_min(W2)/‖𝓗‖₁ is ≥ RCOND_MIN and it keeps
+    the condensed optimum, equal to the sparse-KKT reference to 1e-8; at σ = 1 (bound 4e-10) and 5 s⁻¹
+    (|eig A|^H = 3e6) it declines and the MPC's default solver ('auto') falls back to the Riccati recursion,
+    again equal to the reference."""
     from vfapipe.control.mpc import CondensedFactor, CondensedSolver
 
     A, B, C = _fast_unstable_plant(sigma)
+    C = 0.1 * C
     H, weights = 15, MPCWeights.paper()
     rng = np.random.default_rng(7)
     s_T = rng.standard_normal(15)
@@ -408,11 +410,11 @@ def test_condensed_fast_path_matches_sparse_kkt_or_falls_back(sigma: float) -> N
     u_prev, affine = 0.1 * rng.standard_normal(N_INPUTS), 0.1 * rng.standard_normal(15)
     reference = _sparse_kkt_solution(A, B, C, weights, H, s_T, Y_ref, U_ref, u_prev, affine)
     factor = CondensedSolver(C, weights, H).factor(A, B)
-    assert (factor is not None) == (sigma <= 1.0)
+    assert (factor is not None) == (sigma < 1.0)
     mpc = RelinearisingMPC(lambda s: (A, B, affine), C, weights, H=H, update=True)
     mpc.u_prev = u_prev
     mpc.step(s_T, Y_ref, U_ref)
-    assert isinstance(mpc.qp, CondensedFactor) == (sigma <= 1.0)
+    assert isinstance(mpc.qp, CondensedFactor) == (sigma < 1.0)
     assert np.abs(mpc.last_plan - reference).max() <= 1e-8 * np.abs(reference).max()
     state = s_T
     for i in range(H):

@@ -17,6 +17,7 @@ with row k holding step T+1+k for outputs and T+k for inputs.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
@@ -24,7 +25,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import block_diag, cho_factor, cho_solve
-from scipy.linalg.lapack import dpocon, dpotrf, dpotrs
+from scipy.linalg.lapack import dpotrf, dpotrs
 
 if TYPE_CHECKING:
     from vfapipe.control.constraints import InputBounds
@@ -436,10 +437,12 @@ def riccati_factor(A: ArrayLike, B: ArrayLike, C: ArrayLike, weights: MPCWeights
 
 
 RCOND_MIN = 1e-9
-"""Smallest reciprocal 1-norm condition number (LAPACK ``dpocon`` estimate) of the condensed Hessian for which
-:class:`CondensedSolver` keeps the condensed optimum. Measured against a sparse-KKT reference on 15-state plants
-with an unstable pair σ ± 0.56i (H = 15, paper weights): relative error ≈ 1e-18 / rcond (9e-10 at rcond 1.1e-9,
-σ = 1 s⁻¹); the flying wing's ROM has rcond ≈ 2.6e-8 at trim. Below it the Riccati recursion is used."""
+"""Smallest reciprocal condition number of the condensed Hessian for which :class:`CondensedSolver` keeps the
+condensed optimum, checked on the rigorous lower bound λ_min(W2) / ‖𝓗‖₁ ≤ 1 / cond₂(𝓗) (𝓗 ⪰ I⊗W2 because the
+output and rate terms are positive semidefinite). Measured against a sparse-KKT reference on 15-state plants with
+an unstable pair σ ± 0.56i (H = 15, paper weights): relative error ≈ 4e-18 cond₂(𝓗) (1e-9 at cond 2.4e8), so the
+accepted optima are within ~4e-9 of it; the flying wing's ROM at trim has the bound 2.6e-8. Below it the Riccati
+recursion is used."""
 GROWTH_MAX = 1e4
 """Largest max |entry| of A^k (k ≤ H) for the condensed fast path: beyond it the free response and the gradient
 lose digits to cancellation (the unstable re-linearised models far from trim), and the Riccati recursion is used."""
@@ -450,10 +453,11 @@ class CondensedFactor:
     """Cholesky-factorised condensed QP of eq. (21) (THEORY §9.2) with the solve interface of
     :class:`RiccatiFactor` (built by :meth:`CondensedSolver.factor`).
 
-    ``cholesky`` (H n_u, H n_u) lower factor of the Hessian 𝓗; ``state_to_gradient`` (H n_u, n_x) =
-    Γᵀ W̄ 𝒞𝒜, ``output_map_t`` (H n_u, H n_y) = Γᵀ W̄ with Γ the block-Toeplitz output map of Markov parameters
-    Θ_j = C A^j B; ``powers`` (H + 1, n_x, n_x) A^j and ``impulse`` (H, n_x, n_u) A^j B for the predicted states;
-    ``solver`` the :class:`CondensedSolver` with the constant parts.
+    ``cholesky`` (H n_u, H n_u) lower factor of the Hessian 𝓗; ``markov_t`` (H n_u, n_y) the stacked transposed
+    Markov parameters Θ_jᵀ = (C A^j B)ᵀ, j < H; ``powers`` (H + 1, n_x, n_x) A^j and ``impulse`` (H, n_x, n_u)
+    A^j B for the free response and the predicted states; ``solver`` the :class:`CondensedSolver` with the
+    constant parts. The output part of the gradient, Γᵀ W̄ e (Γ the block-Toeplitz output map), is the
+    correlation Σ_{m ≥ l} Θ_{m-l}ᵀ (W_m e_m), one product and a gather: Γ is never formed.
     """
 
     A: FloatArray
@@ -462,19 +466,41 @@ class CondensedFactor:
     weights: MPCWeights
     horizon: int
     cholesky: FloatArray
-    state_to_gradient: FloatArray
-    output_map_t: FloatArray
+    markov_t: FloatArray
     powers: FloatArray
     impulse: FloatArray
     solver: CondensedSolver
 
+    @functools.cached_property
+    def state_to_gradient(self) -> FloatArray:
+        """Γᵀ W̄ 𝒞𝒜 (H n_u, n_x), computed on first use and then used by :meth:`gradient` (repeated solves)."""
+        return self.output_gradient(self.C @ self.powers[1:])
+
+    def output_gradient(self, errors: FloatArray) -> FloatArray:
+        """Γᵀ W̄ vec(e) (H n_u, ...) for output errors e (H, n_y, ...) at steps T+1..T+H (trailing axes kept)."""
+        solver, H = self.solver, self.horizon
+        weighted = np.einsum("mij,mj...->mi...", solver.output_weights, errors)  # W_m e_m
+        n_y = errors.shape[1]
+        products = (self.markov_t @ weighted.reshape(H * n_y, -1).reshape(H, n_y, -1).transpose(1, 0, 2).reshape(
+            n_y, -1)).reshape(H, -1, H, *errors.shape[2:] or (1,))  # [a, i, m, ...] = (Θ_aᵀ W_m e_m)_i
+        n_u = products.shape[1]
+        terms = products[solver.correlation_lag, :, solver.correlation_step]  # (H_l, H_m, n_u, ...)
+        summed = np.where(solver.correlation_mask.reshape(H, H, *([1] * (terms.ndim - 2))), terms, 0.0).sum(axis=1)
+        return summed.reshape(H * n_u, *errors.shape[2:])
+
     def gradient(self, s_T: FloatArray, Y_ref: FloatArray, U_ref: FloatArray, u_prev: FloatArray,
-                 affine_outputs: FloatArray | None) -> FloatArray:
-        """g (H n_u,) of J(U) = Uᵀ𝓗U + 2gᵀU + const; ``affine_outputs`` (H, n_y) = C Σ_{j<k} A^j c, k = 1..H."""
-        g = self.state_to_gradient @ s_T + self.solver.previous_input_to_gradient @ u_prev
-        if affine_outputs is not None or np.any(Y_ref):
-            error = -Y_ref if affine_outputs is None else affine_outputs - Y_ref
-            g += self.output_map_t @ error.ravel()
+                 affine_states: FloatArray | None) -> FloatArray:
+        """g (H n_u,) of J(U) = Uᵀ𝓗U + 2gᵀU + const; ``affine_states`` (H, n_x) = Σ_{j<k} A^j c, k = 1..H."""
+        g = self.solver.previous_input_to_gradient @ u_prev
+        if "state_to_gradient" in self.__dict__:  # precomputed for repeated solves (the linear MPC)
+            g += self.state_to_gradient @ s_T
+            if affine_states is not None or np.any(Y_ref):
+                g += self.output_gradient((0.0 if affine_states is None else affine_states @ self.C.T) - Y_ref)
+        else:
+            free = self.powers[1:] @ s_T  # (H, n_x): A^k s_T
+            if affine_states is not None:
+                free = free + affine_states
+            g += self.output_gradient(free @ self.C.T - Y_ref)
         if np.any(U_ref):
             g -= (U_ref @ self.weights.W2).ravel()
         return g
@@ -497,7 +523,7 @@ class CondensedFactor:
         affine_states = None
         if affine is not None and np.any(affine):
             affine_states = np.cumsum(self.powers[:H] @ np.asarray(affine, dtype=float), axis=0)  # Σ_{j<k} A^j c
-        g = self.gradient(s_T, Y_ref, U_ref, previous, None if affine_states is None else affine_states @ self.C.T)
+        g = self.gradient(s_T, Y_ref, U_ref, previous, affine_states)
         U = -dpotrs(self.cholesky, g, lower=1)[0].reshape(H, n_u)
         # ξ_{T+k} = A^k s_T + Σ_{l<k} A^{k-1-l} B ν_l (+ Σ_{j<k} A^j c): impulse responses of every input, summed
         responses = (self.impulse.reshape(H * n_x, n_u) @ U.T).reshape(H, n_x, H)  # [j, :, l] = A^j B ν_l
@@ -524,7 +550,7 @@ class CondensedSolver:
     Θ_{H-1-k}ᵀ (W4 − W1) Θ_{H-1-l}. The powers A^j [I | B] come from log2(H + 1) doublings. A fixed number of
     array operations per factorisation (none per horizon step), against ~15 LAPACK/BLAS calls per step of
     the Riccati recursion. :meth:`factor` returns None when the condensed problem is numerically unsound
-    (Cholesky fails, rcond < :data:`RCOND_MIN` or max |A^k| > :data:`GROWTH_MAX`), so that the caller falls
+    (Cholesky fails, the condition bound λ_min(W2)/‖𝓗‖₁ < :data:`RCOND_MIN` or max |A^k| > :data:`GROWTH_MAX`), so that the caller falls
     back to :func:`riccati_factor`; where it is accepted the optimum is the Riccati one to ~1e-9.
     """
 
@@ -541,9 +567,11 @@ class CondensedSolver:
         self.lag = np.where(self.causal, k - l, 0)
         self.column = l
         self.toeplitz = np.where(self.causal, k - l, H)  # index H: a zero block
-        # Γᵀ W̄ block (l, m) = (W_m Θ_{m-l})ᵀ: gathered from [W1 Θ_0..W1 Θ_{H-1}, W4 Θ_0..W4 Θ_{H-1}, 0]
-        m_index, l_index = k, l
-        self.weighted_index = np.where(m_index >= l_index, m_index - l_index + np.where(m_index == H - 1, H, 0), 2 * H).T
+        # Γᵀ W̄ e, block l = Σ_{m ≥ l} Θ_{m-l}ᵀ W_m e_m: gather [l, m] -> (lag m − l, step m), masked m ≥ l
+        self.correlation_mask = l >= k  # indexed [l, m] with l = k (rows), m = l (columns) of the meshgrid
+        self.correlation_lag, self.correlation_step = np.where(self.correlation_mask, l - k, 0), l
+        self.output_weights = np.stack([weights.W1] * (H - 1) + [weights.W4])  # (H, n_y, n_y)
+        self.input_weight_floor = float(np.linalg.eigvalsh(weights.W2).min())  # λ_min(W2) ≤ λ_min(𝓗)
         # block diagonals of Γᵀ(I⊗W1)Γ as suffix sums: diagonal δ = l − k (row δ + H − 1), reversed position
         # q = H − 1 − |δ| − min(k, l); the gather reads block (k, l) = (min + max(−δ, 0), min + max(δ, 0)) of Xr
         delta = np.arange(-(H - 1), H)[:, None]
@@ -595,16 +623,9 @@ class CondensedSolver:
         cholesky, info = dpotrf(hessian, lower=1, clean=1)
         if info != 0:
             return None
-        rcond, info = dpocon(cholesky, float(np.abs(hessian).sum(axis=0).max()), uplo="L")
-        if info != 0 or rcond < RCOND_MIN:
+        if self.input_weight_floor < RCOND_MIN * float(np.abs(hessian).sum(axis=0).max()):  # cond bound
             return None
-        weighted_markov = np.concatenate([
-            (w.W1 @ stacked).reshape(n_y, H, n_u), (w.W4 @ stacked).reshape(n_y, H, n_u), np.zeros((n_y, 1, n_u))
-        ], axis=1)  # (n_y, 2H + 1, n_u)
-        output_map_t = weighted_markov[:, self.weighted_index].transpose(1, 3, 2, 0).reshape(n, H * n_y)  # Γᵀ W̄
-        free_outputs = (C @ powers[1:]).reshape(H * n_y, n_x)  # 𝒞𝒜: C A^k, k = 1..H
-        return CondensedFactor(A, B, C, w, H, cholesky, output_map_t @ free_outputs, output_map_t, powers, impulse,
-                               self)
+        return CondensedFactor(A, B, C, w, H, cholesky, np.ascontiguousarray(stacked.T), powers, impulse, self)
 
 
 Solver = Literal["auto", "riccati", "condensed"]
@@ -675,6 +696,8 @@ class RelinearisingMPC:
         if self.fast is not None:
             factor = self.fast.factor(A_bar, B_bar)
             if factor is not None:
+                if not self.update:  # reused at every step: precompute the state-to-gradient map
+                    _ = factor.state_to_gradient
                 return factor
         return riccati_factor(A_bar, B_bar, self.C, self.weights, self.horizon)
 
