@@ -1,7 +1,7 @@
 """Speed of one MPC step (re-linearise + solve) on the flying wing's 15-state ROM, H = 15 (issue 11).
 
-Timed (median of single calls after warm-up, BLAS capped to one thread; the machine may be shared: compare the
-ratios within one run):
+Timed (median CPU time of single calls after warm-up, interleaved, BLAS capped to one thread; the machine may be
+shared: CPU time excludes descheduled time, and the ratios within one run are reliable):
   relinearise        eq. (19)-(20) at a state s: DiscreteModelBuilder (own φ1, the MPC's model) / one scipy expm
                      of size 2 N_s + 6 (relinearised_discrete_model, the reference)
   condensed fast     CondensedSolver factor + solve (the default solver's fast path)
@@ -58,17 +58,18 @@ def median_us(function, calls: int = 300) -> float:
 
 
 def interleaved_medians_us(functions: dict, calls: int) -> dict:
-    """{name: median µs} with the functions called in turn, one call each per round (load drifts on a shared
-    machine then affect every entry alike, so the ratios hold)."""
+    """{name: median µs of CPU time (``time.thread_time``: time the thread was descheduled on a shared machine
+    does not count)} with the functions called in turn, one call each per round (load drifts affect every entry
+    alike, so the ratios hold)."""
     times: dict = {name: [] for name in functions}
     for _ in range(10):
         for function in functions.values():
             function()
     for _ in range(calls):
         for name, function in functions.items():
-            started = time.perf_counter()
+            started = time.thread_time()
             function()
-            times[name].append(time.perf_counter() - started)
+            times[name].append(time.thread_time() - started)
     return {name: 1e6 * statistics.median(values) for name, values in times.items()}
 
 

@@ -526,9 +526,10 @@ class CondensedFactor:
         g = self.gradient(s_T, Y_ref, U_ref, previous, affine_states)
         U = -dpotrs(self.cholesky, g, lower=1)[0].reshape(H, n_u)
         # ξ_{T+k} = A^k s_T + Σ_{l<k} A^{k-1-l} B ν_l (+ Σ_{j<k} A^j c): impulse responses of every input, summed
-        responses = (self.impulse.reshape(H * n_x, n_u) @ U.T).reshape(H, n_x, H)  # [j, :, l] = A^j B ν_l
+        responses = np.zeros((H + 1, n_x, H))  # [j, :, l] = A^j B ν_l; j = H: zero (non-causal pairs)
+        responses[:H] = (self.impulse.reshape(H * n_x, n_u) @ U.T).reshape(H, n_x, H)
         s = self.solver
-        states = self.powers[1:] @ s_T + np.where(s.causal[:, :, None], responses[s.lag, :, s.column], 0.0).sum(axis=1)
+        states = self.powers[1:] @ s_T + responses[s.toeplitz, :, s.column].sum(axis=1)
         if affine_states is not None:
             states += affine_states
         return U, states
@@ -544,14 +545,15 @@ class CondensedFactor:
 class CondensedSolver:
     """Condensed fast path of eq. (21) for fixed C (n_y, n_x), weights and horizon H (THEORY §9.2).
 
-    The Hessian 𝓗 = Γᵀ W̄ Γ + I⊗W2 + Dᵀ(I⊗W3)D is built from the Markov parameters Θ_j = C A^j B (j < H) without the
-    dense (H n_y, H n_u) product: block (k, l), k ≤ l, of Γᵀ(I⊗W1)Γ is Σ_{j=0}^{H-1-l} Θ_{j+l-k}ᵀ W1 Θ_j, a
-    cumulative sum along the block diagonals of X[a, b] = Θ_aᵀ W1 Θ_b, and the terminal weight adds
-    Θ_{H-1-k}ᵀ (W4 − W1) Θ_{H-1-l}. The powers A^j [I | B] come from log2(H + 1) doublings. A fixed number of
-    array operations per factorisation (none per horizon step), against ~15 LAPACK/BLAS calls per step of
-    the Riccati recursion. :meth:`factor` returns None when the condensed problem is numerically unsound
-    (Cholesky fails, the condition bound λ_min(W2)/‖𝓗‖₁ < :data:`RCOND_MIN` or max |A^k| > :data:`GROWTH_MAX`), so that the caller falls
-    back to :func:`riccati_factor`; where it is accepted the optimum is the Riccati one to ~1e-9.
+    The Hessian 𝓗 = Γᵀ W̄ Γ + I⊗W2 + Dᵀ(I⊗W3)D is built from the Markov parameters Θ_j = C A^j B (j < H) without
+    the dense (H n_y, H n_u) output map Γ: block (k, l) of Γᵀ(I⊗W1)Γ is Σ_{m ≥ max(k,l)} Θ_{m-k}ᵀ W1 Θ_{m-l}, a
+    suffix sum along the block diagonals of Xr[a, b] = Θ_{H-1-a}ᵀ W1 Θ_{H-1-b} (one product, one gather, one
+    cumulative sum), and the terminal weight adds Θ_{H-1-k}ᵀ (W4 − W1) Θ_{H-1-l}. The powers A^j [I | B] come
+    from ceil(log2(H + 1)) doublings. A fixed number of array operations per factorisation (none per horizon
+    step), against ~10 LAPACK/BLAS calls per step of the Riccati recursion. :meth:`factor` returns None when the
+    condensed problem is numerically unsound (Cholesky fails, the condition bound λ_min(W2)/‖𝓗‖₁ <
+    :data:`RCOND_MIN`, or max |A^k| > :data:`GROWTH_MAX`), so that the caller falls back to
+    :func:`riccati_factor`; where it is accepted the optimum is the Riccati one to a few 1e-9 (relative).
     """
 
     def __init__(self, C: ArrayLike, weights: MPCWeights, H: int) -> None:
@@ -564,7 +566,6 @@ class CondensedSolver:
             raise ValueError("the horizon H must be >= 1")
         k, l = np.meshgrid(np.arange(H), np.arange(H), indexing="ij")
         self.causal = k >= l  # (H, H) block (k, l) of Γ is Θ_{k-l} for k >= l
-        self.lag = np.where(self.causal, k - l, 0)
         self.column = l
         self.toeplitz = np.where(self.causal, k - l, H)  # index H: a zero block
         # Γᵀ W̄ e, block l = Σ_{m ≥ l} Θ_{m-l}ᵀ W_m e_m: gather [l, m] -> (lag m − l, step m), masked m ≥ l
