@@ -250,3 +250,22 @@ def test_no_commanded_input_exceeds_active_bounds(saturation_runs):
     assert np.abs(tight.inputs[:, 0]).max() <= flap * (1 + 1e-12)
     increments = np.diff(np.concatenate([[0.0], tight.inputs[:, 0]]))
     assert np.abs(increments).max() <= rate * (1 + 1e-12)
+
+
+def test_bounded_qp_far_from_trim_is_solved_not_failed(case):
+    """Fig. 11 point v2(0) = 3 m/s, M2(0) = 30 kNm under the re-linearising MPC with the documented bounds
+    (docs/saturation_regions.md): OSQP does not converge at 1e-10 within 200 000 iterations on this badly
+    scaled QP (measured), the tolerance ladder solves it, and the command respects every bound (it used to end
+    the run as "mpc_failed" at t = 0 although the QP is feasible: holding u_{-1} = 0 satisfies all bounds)."""
+    perturbation, rom, S_A = case
+    q0 = combined_initial_condition(perturbation, S_A, 3.0, 30.0)
+    flaps, thrust, rate = np.radians([18.0, 9.0, 3.0]), np.array([25.0, 35.0, 11.0, 1.0]), np.radians(60.0) * DT
+    bounds = InputBounds(np.array([-flaps[0], -flaps[1], -thrust[0], -thrust[2], -flaps[2], -thrust[3]]),
+                         np.array([flaps[0], flaps[1], thrust[1], thrust[2], flaps[2], thrust[3]]),
+                         -np.array([rate, rate, 50 * DT, 50 * DT, rate, 50 * DT]),
+                         np.array([rate, rate, 50 * DT, 50 * DT, rate, 50 * DT]))
+    mpc = mpc_controller(rom, DT, HORIZON, MPCWeights.paper(), update=True, bounds=bounds)
+    u = mpc.step(rom.R @ q0)
+    assert mpc.bounds_active
+    assert np.all(u >= bounds.lower - 1e-12) and np.all(u <= bounds.upper + 1e-12)
+    assert np.all(np.abs(u) <= np.abs(bounds.rate_upper) * (1 + 1e-12))  # from u_{-1} = 0

@@ -27,6 +27,13 @@ from vfapipe.control.mpc import CondensedFactor, MPCWeights, RiccatiFactor, _hor
 
 FloatArray = NDArray[np.float64]
 
+OSQP_TOLERANCES = ((1e-10, 200_000), (1e-8, 20_000), (1e-6, 20_000))
+"""OSQP (eps_abs = eps_rel, max_iter) tried in turn, warm-started from the previous attempt; the first that solves
+is kept. 1e-10 is the default accuracy; on badly scaled QPs of models re-linearised far from trim it may not converge
+(measured at the Fig. 11 point v2(0) = 3 m/s, M2(0) = 30 kNm with the documented bounds: 200 000 iterations
+without convergence at 1e-10, solved in 650 at 1e-8 with the objective within 2e-8 of the 1e-10 iterate), and
+"mpc_failed" should only mean a QP without solution. The final projection keeps every bound exactly."""
+
 FEASIBILITY_TOLERANCE = 1e-9
 """Relative slack [fraction of the bound width] within which an unconstrained plan counts as feasible."""
 
@@ -122,7 +129,8 @@ def constrained_plan(
 
     ``factor`` is the Riccati (or condensed fast-path) factorisation of the internal model (A, B, C, weights, H); the other arguments
     as in :meth:`RiccatiFactor.solve`. ``bounds_active`` is False when the unconstrained optimum is feasible
-    (then returned unchanged). Otherwise OSQP solves the sparse QP (tolerances 1e-10, polished) and each ν_i is
+    (then returned unchanged). Otherwise OSQP solves the sparse QP (tolerances 1e-10, polished; looser ones of
+    :data:`OSQP_TOLERANCES` if that does not converge) and each ν_i is
     projected on the interval admissible after ν_{i-1} (removing the solver's residual infeasibility of the
     order of its tolerance, so that no input or increment exceeds a bound); the states are re-predicted from
     the projected inputs. Raises
@@ -143,12 +151,19 @@ def constrained_plan(
     Y_ref = np.array(_horizon_sequence(Y_ref, H, C.shape[0], "Y_ref"))
     U_ref = np.array(_horizon_sequence(U_ref, H, n_u, "U_ref"))
     P, q, A_c, lower, upper = _sparse_qp(A, B, C, weights, s_T, Y_ref, U_ref, previous, c, bounds)
-    solver = osqp.OSQP()
-    solver.setup(P, q, A_c, lower, upper, eps_abs=1e-10, eps_rel=1e-10, max_iter=200_000, polishing=True,
-                 verbose=False)
-    solver.warm_start(x=np.concatenate([U.ravel(), X.ravel()]))
-    result = solver.solve(raise_error=False)
-    if result.info.status_val not in (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE):
+    start = np.concatenate([U.ravel(), X.ravel()])
+    solved = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+    for eps, max_iter in OSQP_TOLERANCES:
+        solver = osqp.OSQP()
+        solver.setup(P, q, A_c, lower, upper, eps_abs=eps, eps_rel=eps, max_iter=max_iter, polishing=True,
+                     verbose=False)
+        solver.warm_start(x=start)
+        result = solver.solve(raise_error=False)
+        if result.info.status_val in solved:
+            break
+        if np.all(np.isfinite(result.x)):
+            start = result.x
+    else:
         raise np.linalg.LinAlgError(f"OSQP: {result.info.status}")
     U = result.x[: H * n_u].reshape(H, n_u).copy()
     states, state, applied = np.empty((H, n_x)), s_T, previous
