@@ -3,6 +3,10 @@ classification unchanged: re-run points of the default 8 x 8 grid with the curre
 `stable` with reference records of a sweep made before the change (per-point JSON of sweeps/stability_regions/).
 
     python studies/verify_refresh_policy.py REFERENCE_DIR OUT.jsonl [--case results/flying_wing]
+        [--set dotted.path=VALUE ...] [--status mpc_failed ...]
+
+``--set``: the config overrides of the reference sweep (e.g. input bounds); ``--status``: re-run only points
+whose reference status is one of these (e.g. to redo the "mpc_failed" points after a solver fix).
 
 Points are taken next to each controller's stability boundary first (the largest stable and the smallest
 unstable v2(0) of every M2(0) row), then the rest, cheapest first; one JSON line per finished point.
@@ -27,13 +31,14 @@ from vfapipe.io.artefacts import read_content_digest  # noqa: E402
 from vfapipe.pipeline import closed_loop_case  # noqa: E402
 
 
-def reference_records(directory: Path) -> dict[tuple[str, float, float], dict]:
-    """{(controller, v2, M2): record} of the newest record per point in ``directory``."""
+def reference_records(directory: Path, overrides: list[str] | None = None) -> dict[tuple[str, float, float], dict]:
+    """{(controller, v2, M2): record} of the newest record per point in ``directory`` made with the config
+    ``overrides`` (default none)."""
     records = {}
     for path in sorted(directory.glob("*.json"), key=lambda p: p.stat().st_mtime):
         record = json.loads(path.read_text())
         fields = dict(item[1:].split("=", 1) for item in record["_overrides"] if item.startswith("@"))
-        if "v2_m_s" in fields and not [o for o in record["_overrides"] if not o.startswith("@")]:
+        if "v2_m_s" in fields and [o for o in record["_overrides"] if not o.startswith("@")] == (overrides or []):
             records[(fields["controller"], float(fields["v2_m_s"]), float(fields["M2_kNm"]))] = record
     return records
 
@@ -58,10 +63,14 @@ def main() -> None:
     parser.add_argument("reference", type=Path)
     parser.add_argument("out", type=Path)
     parser.add_argument("--case", type=Path, default=Path("results/flying_wing"))
+    parser.add_argument("--set", dest="overrides", action="append", default=[])
+    parser.add_argument("--status", action="append", default=[])
     args = parser.parse_args()
     threadpool_limits(1)
-    records = reference_records(args.reference)
-    case = closed_loop_case(str(REPO / "configs" / "flying_wing.yaml"), (), str(args.case),
+    records = reference_records(args.reference, args.overrides)
+    if args.status:
+        records = {key: record for key, record in records.items() if record["status"] in args.status}
+    case = closed_loop_case(str(REPO / "configs" / "flying_wing.yaml"), tuple(args.overrides), str(args.case),
                             read_content_digest(args.case / "rom.h5"))
     done = set()
     if args.out.exists():
@@ -76,7 +85,8 @@ def main() -> None:
             "point": list(key), "status": result.status, "stable": is_stable(result),
             "reference_status": reference["status"], "reference_stable": reference["stable"],
             "same": result.status == reference["status"] and is_stable(result) == reference["stable"],
-            "n_rhs": result.n_rhs, "reference_n_rhs": reference["n_rhs"],
+            "n_rhs": result.n_rhs, "bounds_reached": None if result.bounds_active is None else bool(
+                result.bounds_active.any()), "reference_n_rhs": reference["n_rhs"],
             "final_time_s": float(result.t[-1]), "reference_final_time_s": float(reference["t"][-1]),
             "wall_time_s": time.perf_counter() - started, "reference_wall_time_s": reference["wall_time_s"],
         }
