@@ -87,7 +87,8 @@ def main() -> None:
             "same": result.status == reference["status"] and is_stable(result) == reference["stable"],
             "n_rhs": result.n_rhs, "bounds_reached": None if result.bounds_active is None else bool(
                 result.bounds_active.any()), "reference_n_rhs": reference["n_rhs"],
-            "final_time_s": float(result.t[-1]), "reference_final_time_s": float(reference["t"][-1]),
+            "final_time_s": float(result.t[-1]) if result.t.size else None,
+            "reference_final_time_s": float(reference["t"][-1]) if reference["t"] else None,
             "wall_time_s": time.perf_counter() - started, "reference_wall_time_s": reference["wall_time_s"],
         }
         with args.out.open("a") as handle:
