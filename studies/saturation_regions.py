@@ -32,6 +32,27 @@ def records(directory: Path) -> dict[tuple[str, float, float], dict]:
     return found
 
 
+DOCUMENTED_BOUNDS = {  # docs/saturation_regions.md: channel -> (lower, upper) [rad | N per engine]
+    "delta_s": (-np.radians(18.0), np.radians(18.0)), "delta_d": (-np.radians(9.0), np.radians(9.0)),
+    "F_s": (-25.0, 35.0), "F_d": (-11.0, 11.0), "delta_a": (-np.radians(3.0), np.radians(3.0)), "F_a": (-1.0, 1.0),
+}
+INPUT_NAMES = ("delta_s", "delta_d", "F_s", "F_d", "delta_a", "F_a")
+
+
+def channels_at_bound(found: dict, name: str) -> dict[str, int]:
+    """{channel: number of the controller's runs in which the command reached a documented bound (1e-9 rel.)}."""
+    counts = dict.fromkeys(INPUT_NAMES, 0)
+    for key, record in found.items():
+        inputs = np.asarray(record["inputs"], dtype=float).reshape(-1, 6)
+        if key[0] != name or inputs.size == 0:
+            continue
+        for k, channel in enumerate(INPUT_NAMES):
+            low, high = DOCUMENTED_BOUNDS[channel]
+            tolerance = 1e-9 * (high - low)
+            counts[channel] += bool(np.any(inputs[:, k] <= low + tolerance) or np.any(inputs[:, k] >= high - tolerance))
+    return counts
+
+
 def table(found: dict, label: str) -> None:
     control = ControlConfig()
     v2_grid, m2_grid = control.v2_amplitudes_m_s, control.M2_amplitudes_kNm
@@ -59,9 +80,11 @@ def table(found: dict, label: str) -> None:
     for name, (fraction, n_done) in fractions.items():
         reached = sum(bool(r.get("bounds_reached")) for k, r in found.items() if k[0] == name)
         statuses = sorted({r["status"] for k, r in found.items() if k[0] == name})
+        at_bound = channels_at_bound(found, name)
         print(f"\n* {name}: {n_done}/64 runs, stable-area fraction "
               f"{'n/a (partial)' if fraction is None else f'{fraction:.3f}'}, bounds reached in {reached} runs, "
-              f"statuses {statuses}")
+              f"statuses {statuses}; runs with a channel at its documented bound: "
+              f"{', '.join(f'{c} {n}' for c, n in at_bound.items())}")
     if fractions["linear"][0] and fractions["nonlinear"][0] is not None:
         print(f"* area ratio nonlinear / linear: {fractions['nonlinear'][0] / fractions['linear'][0]:.3f}")
 
