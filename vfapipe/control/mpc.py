@@ -17,6 +17,7 @@ with row k holding step T+1+k for outputs and T+k for inputs.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
@@ -435,7 +436,200 @@ def riccati_factor(A: ArrayLike, B: ArrayLike, C: ArrayLike, weights: MPCWeights
     return RiccatiFactor(A, B, C, weights, Kz, gains[:, :, n_z:], Muz, P_next, closed_loop)
 
 
-Solver = Literal["riccati", "condensed"]
+RCOND_MIN = 1e-9
+"""Smallest reciprocal condition number of the condensed Hessian for which :class:`CondensedSolver` keeps the
+condensed optimum, checked on the rigorous lower bound λ_min(W2) / ‖𝓗‖₁ ≤ 1 / cond₂(𝓗) (𝓗 ⪰ I⊗W2 because the
+output and rate terms are positive semidefinite). Measured against a sparse-KKT reference on 15-state plants with
+an unstable pair σ ± 0.56i (H = 15, paper weights): relative error ≈ 4e-18 cond₂(𝓗) (1e-9 at cond 2.4e8), so the
+accepted optima are within ~4e-9 of it; the flying wing's ROM at trim has the bound 2.6e-8. Below it the Riccati
+recursion is used."""
+GROWTH_MAX = 1e4
+"""Largest max |entry| of A^k (k ≤ H) for the condensed fast path: beyond it the free response and the gradient
+lose digits to cancellation (the unstable re-linearised models far from trim), and the Riccati recursion is used."""
+
+
+@dataclass(frozen=True, eq=False)
+class CondensedFactor:
+    """Cholesky-factorised condensed QP of eq. (21) (THEORY §9.2) with the solve interface of
+    :class:`RiccatiFactor` (built by :meth:`CondensedSolver.factor`).
+
+    ``cholesky`` (H n_u, H n_u) lower factor of the Hessian 𝓗; ``markov_t`` (H n_u, n_y) the stacked transposed
+    Markov parameters Θ_jᵀ = (C A^j B)ᵀ, j < H; ``powers`` (H + 1, n_x, n_x) A^j and ``impulse`` (H, n_x, n_u)
+    A^j B for the free response and the predicted states; ``solver`` the :class:`CondensedSolver` with the
+    constant parts. The output part of the gradient, Γᵀ W̄ e (Γ the block-Toeplitz output map), is the
+    correlation Σ_{m ≥ l} Θ_{m-l}ᵀ (W_m e_m), one product and a gather: Γ is never formed.
+    """
+
+    A: FloatArray
+    B: FloatArray
+    C: FloatArray
+    weights: MPCWeights
+    horizon: int
+    cholesky: FloatArray
+    markov_t: FloatArray
+    powers: FloatArray
+    impulse: FloatArray
+    solver: CondensedSolver
+
+    @functools.cached_property
+    def state_to_gradient(self) -> FloatArray:
+        """Γᵀ W̄ 𝒞𝒜 (H n_u, n_x), computed on first use and then used by :meth:`gradient` (repeated solves)."""
+        return self.output_gradient(self.C @ self.powers[1:])
+
+    def output_gradient(self, errors: FloatArray) -> FloatArray:
+        """Γᵀ W̄ vec(e) (H n_u, ...) for output errors e (H, n_y, ...) at steps T+1..T+H (trailing axes kept)."""
+        solver, H = self.solver, self.horizon
+        weighted = np.einsum("mij,mj...->mi...", solver.output_weights, errors)  # W_m e_m
+        n_y = errors.shape[1]
+        products = (self.markov_t @ weighted.reshape(H * n_y, -1).reshape(H, n_y, -1).transpose(1, 0, 2).reshape(
+            n_y, -1)).reshape(H, -1, H, *errors.shape[2:] or (1,))  # [a, i, m, ...] = (Θ_aᵀ W_m e_m)_i
+        n_u = products.shape[1]
+        terms = products[solver.correlation_lag, :, solver.correlation_step]  # (H_l, H_m, n_u, ...)
+        summed = np.where(solver.correlation_mask.reshape(H, H, *([1] * (terms.ndim - 2))), terms, 0.0).sum(axis=1)
+        return summed.reshape(H * n_u, *errors.shape[2:])
+
+    def gradient(self, s_T: FloatArray, Y_ref: FloatArray, U_ref: FloatArray, u_prev: FloatArray,
+                 affine_states: FloatArray | None) -> FloatArray:
+        """g (H n_u,) of J(U) = Uᵀ𝓗U + 2gᵀU + const; ``affine_states`` (H, n_x) = Σ_{j<k} A^j c, k = 1..H."""
+        g = self.solver.previous_input_to_gradient @ u_prev
+        if "state_to_gradient" in self.__dict__:  # precomputed for repeated solves (the linear MPC)
+            g += self.state_to_gradient @ s_T
+            if affine_states is not None or np.any(Y_ref):
+                g += self.output_gradient((0.0 if affine_states is None else affine_states @ self.C.T) - Y_ref)
+        else:
+            free = self.powers[1:] @ s_T  # (H, n_x): A^k s_T
+            if affine_states is not None:
+                free = free + affine_states
+            g += self.output_gradient(free @ self.C.T - Y_ref)
+        if np.any(U_ref):
+            g -= (U_ref @ self.weights.W2).ravel()
+        return g
+
+    def solve(
+        self,
+        s_T: ArrayLike,
+        Y_ref: ArrayLike | None = None,
+        U_ref: ArrayLike | None = None,
+        u_prev: ArrayLike | None = None,
+        affine: ArrayLike | None = None,
+    ) -> tuple[FloatArray, FloatArray]:
+        """(U* (H, n_u), predicted states ξ_{T+1..T+H} (H, n_x)) of eq. (21); arguments as in
+        :meth:`RiccatiFactor.solve` (``affine`` (n_x,) time-invariant here)."""
+        H, n_u, n_x = self.horizon, self.B.shape[1], self.A.shape[0]
+        s_T = np.asarray(s_T, dtype=float)
+        Y_ref = _horizon_sequence(Y_ref, H, self.C.shape[0], "Y_ref")
+        U_ref = _horizon_sequence(U_ref, H, n_u, "U_ref")
+        previous = np.zeros(n_u) if u_prev is None else np.asarray(u_prev, dtype=float)
+        affine_states = None
+        if affine is not None and np.any(affine):
+            affine_states = np.cumsum(self.powers[:H] @ np.asarray(affine, dtype=float), axis=0)  # Σ_{j<k} A^j c
+        g = self.gradient(s_T, Y_ref, U_ref, previous, affine_states)
+        U = -dpotrs(self.cholesky, g, lower=1)[0].reshape(H, n_u)
+        # ξ_{T+k} = A^k s_T + Σ_{l<k} A^{k-1-l} B ν_l (+ Σ_{j<k} A^j c): impulse responses of every input, summed
+        responses = np.zeros((H + 1, n_x, H))  # [j, :, l] = A^j B ν_l; j = H: zero (non-causal pairs)
+        responses[:H] = (self.impulse.reshape(H * n_x, n_u) @ U.T).reshape(H, n_x, H)
+        s = self.solver
+        states = self.powers[1:] @ s_T + responses[s.toeplitz, :, s.column].sum(axis=1)
+        if affine_states is not None:
+            states += affine_states
+        return U, states
+
+    def first_step_gains(self) -> tuple[FloatArray, FloatArray]:
+        """Gains K_s (n_u, n_x), K_u (n_u, n_u) of ν_T* at zero references (as :meth:`RiccatiFactor.first_step_gains`)."""
+        n_u, n_x = self.B.shape[1], self.A.shape[0]
+        rhs = np.hstack([self.state_to_gradient, self.solver.previous_input_to_gradient])
+        first_rows = -dpotrs(self.cholesky, rhs, lower=1)[0][:n_u]
+        return first_rows[:, :n_x], first_rows[:, n_x:]
+
+
+class CondensedSolver:
+    """Condensed fast path of eq. (21) for fixed C (n_y, n_x), weights and horizon H (THEORY §9.2).
+
+    The Hessian 𝓗 = Γᵀ W̄ Γ + I⊗W2 + Dᵀ(I⊗W3)D is built from the Markov parameters Θ_j = C A^j B (j < H) without
+    the dense (H n_y, H n_u) output map Γ: block (k, l) of Γᵀ(I⊗W1)Γ is Σ_{m ≥ max(k,l)} Θ_{m-k}ᵀ W1 Θ_{m-l}, a
+    suffix sum along the block diagonals of Xr[a, b] = Θ_{H-1-a}ᵀ W1 Θ_{H-1-b} (one product, one gather, one
+    cumulative sum), and the terminal weight adds Θ_{H-1-k}ᵀ (W4 − W1) Θ_{H-1-l}. The powers A^j [I | B] come
+    from ceil(log2(H + 1)) doublings. A fixed number of array operations per factorisation (none per horizon
+    step), against ~10 LAPACK/BLAS calls per step of the Riccati recursion. :meth:`factor` returns None when the
+    condensed problem is numerically unsound (Cholesky fails, the condition bound λ_min(W2)/‖𝓗‖₁ <
+    :data:`RCOND_MIN`, or max |A^k| > :data:`GROWTH_MAX`), so that the caller falls back to
+    :func:`riccati_factor`; where it is accepted the optimum is the Riccati one to a few 1e-9 (relative).
+    """
+
+    def __init__(self, C: ArrayLike, weights: MPCWeights, H: int) -> None:
+        self.C = np.asarray(C, dtype=float)
+        self.weights, self.horizon = weights, H
+        n_y, n_u = self.C.shape[0], weights.n_inputs
+        if n_y != weights.n_outputs:
+            raise ValueError("weights do not match the size of C")
+        if H < 1:
+            raise ValueError("the horizon H must be >= 1")
+        k, l = np.meshgrid(np.arange(H), np.arange(H), indexing="ij")
+        self.causal = k >= l  # (H, H) block (k, l) of Γ is Θ_{k-l} for k >= l
+        self.column = l
+        self.toeplitz = np.where(self.causal, k - l, H)  # index H: a zero block
+        # Γᵀ W̄ e, block l = Σ_{m ≥ l} Θ_{m-l}ᵀ W_m e_m: gather [l, m] -> (lag m − l, step m), masked m ≥ l
+        self.correlation_mask = l >= k  # indexed [l, m] with l = k (rows), m = l (columns) of the meshgrid
+        self.correlation_lag, self.correlation_step = np.where(self.correlation_mask, l - k, 0), l
+        self.output_weights = np.stack([weights.W1] * (H - 1) + [weights.W4])  # (H, n_y, n_y)
+        self.input_weight_floor = float(np.linalg.eigvalsh(weights.W2).min())  # λ_min(W2) ≤ λ_min(𝓗)
+        # block diagonals of Γᵀ(I⊗W1)Γ as suffix sums: diagonal δ = l − k (row δ + H − 1), reversed position
+        # q = H − 1 − |δ| − min(k, l); the gather reads block (k, l) = (min + max(−δ, 0), min + max(δ, 0)) of Xr
+        delta = np.arange(-(H - 1), H)[:, None]
+        position = H - 1 - np.abs(delta) - np.arange(H)[None, :]  # min(k, l) of reversed position q
+        valid = position >= 0
+        rows, cols = position + np.maximum(-delta, 0), position + np.maximum(delta, 0)
+        self.diagonal_gather = np.where(valid, rows * H + cols, H * H)  # (2H − 1, H); H·H: a zero block
+        self.diagonal_row = (l - k) + H - 1  # (H, H) block (k, l) -> (diagonal, reversed position)
+        self.diagonal_position = H - 1 - np.abs(l - k) - np.minimum(k, l)
+        self.terminal_extra = weights.W4 - weights.W1
+        rate = np.eye(H * n_u) - np.eye(H * n_u, k=-n_u)
+        rate_weight = np.kron(np.eye(H), weights.W3)
+        self.constant_hessian = np.kron(np.eye(H), weights.W2) + rate.T @ rate_weight @ rate
+        self.previous_input_to_gradient = -(rate.T @ rate_weight)[:, :n_u]  # −Dᵀ W̄3 E1
+        self.n_doublings = int(np.ceil(np.log2(H + 1)))
+
+    def factor(self, A: ArrayLike, B: ArrayLike) -> CondensedFactor | None:
+        """Factorised condensed QP for A (n_x, n_x), B (n_x, n_u), or None if numerically unsound (see class)."""
+        A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+        C, w, H = self.C, self.weights, self.horizon
+        n_x, n_u = B.shape
+        n_y = C.shape[0]
+        if A.ndim != 2 or not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+            return None
+        blocks = np.concatenate([np.eye(n_x), B], axis=1)[None]  # (1, n_x, n_x + n_u): A^0 [I | B]
+        power = A
+        for level in range(self.n_doublings):  # blocks j = 0..2^(level+1) − 1
+            blocks = np.concatenate([blocks, power @ blocks])
+            if level + 1 < self.n_doublings:
+                power = power @ power
+        powers, impulse = blocks[: H + 1, :, :n_x], blocks[:H, :, n_x:]
+        if np.abs(powers).max() > GROWTH_MAX:
+            return None
+        markov = C @ impulse  # (H, n_y, n_u) Θ_j
+        stacked = markov.transpose(1, 0, 2).reshape(n_y, H * n_u)  # [Θ_0 … Θ_{H-1}]
+        reversed_stack = stacked.reshape(n_y, H, n_u)[:, ::-1].reshape(n_y, H * n_u)  # [Θ_{H-1} … Θ_0]
+        # Xr[a, b] = Θ_{H-1-a}ᵀ W1 Θ_{H-1-b}; block (k, l) of Γᵀ(I⊗W1)Γ = Σ_{m ≥ max(k,l)} Θ_{m-k}ᵀ W1 Θ_{m-l}
+        # is Σ_{t ≥ 0} Xr[k+t, l+t] (m = H-1-t): a suffix sum along each block diagonal of Xr
+        weighted_reversed = reversed_stack.T @ np.concatenate([w.W1 @ reversed_stack, self.terminal_extra @ reversed_stack],
+                                                              axis=1)
+        n = H * n_u
+        blocks = np.empty((H * H + 1, n_u, n_u))
+        blocks[: H * H] = weighted_reversed[:, :n].reshape(H, n_u, H, n_u).transpose(0, 2, 1, 3).reshape(H * H, n_u, n_u)
+        blocks[H * H] = 0.0
+        suffix = np.cumsum(blocks[self.diagonal_gather], axis=1)  # (2H − 1, H, n_u, n_u)
+        hessian = suffix[self.diagonal_row, self.diagonal_position].transpose(0, 2, 1, 3).reshape(n, n)
+        hessian += weighted_reversed[:, n:]  # terminal Θ_{H-1-k}ᵀ (W4 − W1) Θ_{H-1-l}
+        hessian += self.constant_hessian
+        cholesky, info = dpotrf(hessian, lower=1, clean=1)
+        if info != 0:
+            return None
+        if self.input_weight_floor < RCOND_MIN * float(np.abs(hessian).sum(axis=0).max()):  # cond bound
+            return None
+        return CondensedFactor(A, B, C, w, H, cholesky, np.ascontiguousarray(stacked.T), powers, impulse, self)
+
+
+Solver = Literal["auto", "riccati", "condensed"]
 InternalModel = tuple[FloatArray, FloatArray] | tuple[FloatArray, FloatArray, FloatArray]
 
 
@@ -448,13 +642,14 @@ class RelinearisingMPC:
     with ``update=False`` (linear MPC) it is built once from ``model_at(0)`` (trim) at construction and reused.
     The previous applied input u_{T-1} of (21d) starts at zero (trim) and is updated by :meth:`step`.
 
-    ``solver``: "riccati" (default) solves eq. (21) by the Riccati recursion of :func:`riccati_factor`, sound for
-    unstable re-linearised models; "condensed" is the dense condensed form of :func:`condensed_qp` (THEORY §9.2,
+    ``solver``: "auto" (default) solves eq. (21) by the condensed fast path of :class:`CondensedSolver` and falls
+    back to the Riccati recursion where that is numerically unsound; "riccati" always uses the Riccati recursion of
+    :func:`riccati_factor`, sound for unstable re-linearised models; "condensed" is the dense condensed form of :func:`condensed_qp` (THEORY §9.2,
     the seed's formulation; ill-conditioned with powers of an unstable A, kept for comparison). After a step,
     ``last_plan`` (H, n_u) is the optimal input sequence and ``last_prediction`` (H, n_x) the internal model's
-    predicted states ξ_{T+1..T+H} under it (Riccati solver only; None with "condensed").
+    predicted states ξ_{T+1..T+H} under it ("auto" and "riccati"; None with "condensed").
 
-    ``bounds`` (:class:`~vfapipe.control.constraints.InputBounds`, Riccati solver only) adds input saturation and
+    ``bounds`` (:class:`~vfapipe.control.constraints.InputBounds`, "auto" or "riccati") adds input saturation and
     rate limits (:func:`~vfapipe.control.constraints.constrained_plan`); ``bounds_active`` then tells whether
     the last step's plan was changed by them.
     """
@@ -466,13 +661,13 @@ class RelinearisingMPC:
         weights: MPCWeights,
         H: int,
         update: bool,
-        solver: Solver = "riccati",
+        solver: Solver = "auto",
         bounds: InputBounds | None = None,
     ) -> None:
-        if solver not in ("riccati", "condensed"):
-            raise ValueError(f"solver must be 'riccati' or 'condensed', got {solver!r}")
-        if bounds is not None and solver != "riccati":
-            raise ValueError("input bounds need solver='riccati' (the constrained QP starts from its plan)")
+        if solver not in ("auto", "riccati", "condensed"):
+            raise ValueError(f"solver must be 'auto', 'riccati' or 'condensed', got {solver!r}")
+        if bounds is not None and solver == "condensed":
+            raise ValueError("input bounds need solver='auto' or 'riccati' (the constrained QP starts from its plan)")
         self.bounds = bounds
         self.bounds_active = False
         self.model_at = model_at
@@ -482,13 +677,16 @@ class RelinearisingMPC:
         self.update = update
         self.solver = solver
         self.n_states = self.C.shape[1]
+        self.fast = CondensedSolver(self.C, weights, H) if solver == "auto" else None
         self.u_prev = np.zeros(weights.n_inputs)
         self.affine: FloatArray | None = None
-        self.qp: CondensedMPC | RiccatiFactor | None = None if update else self._build(np.zeros(self.n_states))
+        self.qp: CondensedMPC | RiccatiFactor | CondensedFactor | None = (
+            None if update else self._build(np.zeros(self.n_states))
+        )
         self.last_plan: FloatArray | None = None
         self.last_prediction: FloatArray | None = None
 
-    def _build(self, s: FloatArray) -> CondensedMPC | RiccatiFactor:
+    def _build(self, s: FloatArray) -> CondensedMPC | RiccatiFactor | CondensedFactor:
         model = self.model_at(s)
         A_bar, B_bar = model[0], model[1]
         self.affine = None if len(model) == 2 else np.asarray(model[2], dtype=float)  # type: ignore[misc]
@@ -496,6 +694,12 @@ class RelinearisingMPC:
             if self.affine is not None:
                 raise ValueError("the condensed solver has no affine term: use solver='riccati'")
             return condensed_qp(A_bar, B_bar, self.C, self.weights, self.horizon)
+        if self.fast is not None:
+            factor = self.fast.factor(A_bar, B_bar)
+            if factor is not None:
+                if not self.update:  # reused at every step: precompute the state-to-gradient map
+                    _ = factor.state_to_gradient
+                return factor
         return riccati_factor(A_bar, B_bar, self.C, self.weights, self.horizon)
 
     def step(
@@ -511,7 +715,7 @@ class RelinearisingMPC:
             self.last_plan, self.last_prediction, self.bounds_active = constrained_plan(
                 self.qp, self.bounds, s_T, Y_ref, U_ref, self.u_prev, self.affine  # type: ignore[arg-type]
             )
-        elif isinstance(self.qp, RiccatiFactor):
+        elif isinstance(self.qp, (RiccatiFactor, CondensedFactor)):
             self.last_plan, self.last_prediction = self.qp.solve(s_T, Y_ref, U_ref, self.u_prev, self.affine)
         else:
             self.last_plan = self.qp.solve(s_T, Y_ref, U_ref, self.u_prev)
