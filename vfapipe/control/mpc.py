@@ -593,10 +593,10 @@ class CondensedSolver:
         """Factorised condensed QP for A (n_x, n_x), B (n_x, n_u), or None if numerically unsound (see class)."""
         A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
         C, w, H = self.C, self.weights, self.horizon
+        if A.ndim != 2 or B.ndim != 2 or not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+            return None  # a time-varying model (H, n, n) is the Riccati recursion's
         n_x, n_u = B.shape
         n_y = C.shape[0]
-        if A.ndim != 2 or not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
-            return None
         blocks = np.concatenate([np.eye(n_x), B], axis=1)[None]  # (1, n_x, n_x + n_u): A^0 [I | B]
         power = A
         for level in range(self.n_doublings):  # blocks j = 0..2^(level+1) − 1
