@@ -18,6 +18,7 @@ import pytest
 from typer.testing import CliRunner
 
 from tests.helpers import CONFIGS
+from vfapipe.campaigns.mpc_campaigns import grid_cell_areas
 from vfapipe.cli import app
 from vfapipe.config.loader import load_config
 from vfapipe.io.artefacts import read_artefact
@@ -131,11 +132,13 @@ def _expected(out_dir) -> dict[str, dict[str, float | str]]:
         fig10[f"nonlinear MPC, q11(0) = 1: max {channel}"] = values.max()
     expected["fig10"] = fig10
     regions = read_artefact(out_dir / "closed_loop" / "stability_regions.h5")
-    fractions = {name: regions[f"{name}/stable"].mean() for name in ("linear", "nonlinear")}
-    expected["fig11"] = {"linear MPC: stable fraction of the v2(0) x M2(0) grid": fractions["linear"],
-                         "nonlinear MPC: stable fraction of the v2(0) x M2(0) grid": fractions["nonlinear"],
-                         "grid points": regions["linear/stable"].size,
+    weights = grid_cell_areas(regions["v2_amplitudes_m_s"], regions["M2_amplitudes_kNm"])
+    fractions = {name: (weights * regions[f"{name}/stable"]).sum() / weights.sum() for name in ("linear", "nonlinear")}
+    expected["fig11"] = {"grid points": regions["linear/stable"].size,
                          "stable area ratio nonlinear / linear": fractions["nonlinear"] / fractions["linear"]}
+    for name in ("linear", "nonlinear"):
+        expected["fig11"][f"{name} MPC: stable area fraction of the v2(0) x M2(0) grid"] = fractions[name]
+        expected["fig11"][f"{name} MPC: stable grid points"] = int(regions[f"{name}/stable"].sum())
     expected.update(_expected_tracking(read_artefact(out_dir / "closed_loop" / "tracking.h5")))
     return expected
 

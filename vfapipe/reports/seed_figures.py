@@ -402,24 +402,30 @@ def _draw_fig11(art: Artefact, paths: Sequence[Path]) -> None:
 
 
 def _measure_fig11(art: Artefact, ctx: ReportContext) -> Finding:
+    """Stable-area fractions weighted by grid-cell area (the `stable_area_fraction` of `vfa sweep-stability
+    --json`: the grid is non-uniform) and the plain count of stable grid points."""
     controllers = list(art.attrs["controllers"])
+    fractions = dict(art.attrs["stable_area_fraction"])
     counts = {c: int(np.count_nonzero(art[f"{c}/stable"])) for c in controllers}
     total = int(art[f"{controllers[0]}/stable"].size)
-    measured = [Measured(f"{c} MPC: stable fraction of the v2(0) x M2(0) grid", counts[c] / total, "",
-                         "", f"closed_loop/stability_regions.h5 {c}/stable") for c in controllers]
-    measured.append(Measured("grid points", total, "", "", "closed_loop/stability_regions.h5 v2_amplitudes_m_s x "
-                                                          "M2_amplitudes_kNm"))
-    if not {"linear", "nonlinear"} <= set(counts):
+    source = "closed_loop/stability_regions.h5"
+    measured = []
+    for c in controllers:
+        measured.append(Measured(f"{c} MPC: stable area fraction of the v2(0) x M2(0) grid", fractions[c], "", "",
+                                 f"{source} attrs stable_area_fraction"))
+        measured.append(Measured(f"{c} MPC: stable grid points", counts[c], "", "", f"{source} {c}/stable"))
+    measured.append(Measured("grid points", total, "", "", f"{source} v2_amplitudes_m_s x M2_amplitudes_kNm"))
+    if not {"linear", "nonlinear"} <= set(fractions):
         return Finding(measured, "not assessed", "needs both the linear and the nonlinear MPC")
-    lin, non = counts["linear"], counts["nonlinear"]
-    ratio = non / lin if lin else None
+    lin, non = fractions["linear"], fractions["nonlinear"]
+    ratio = art.attrs.get("area_ratio_nonlinear_to_linear")
     measured.append(Measured("stable area ratio nonlinear / linear", ratio, "", "> 1 ('significant expansion')",
-                             "closed_loop/stability_regions.h5 */stable"))
-    if lin == total and non == total:
+                             f"{source} attrs area_ratio_nonlinear_to_linear"))
+    detail = (f"stable area {non:.3f} (re-linearising) against {lin:.3f} (linear); "
+              f"{counts['nonlinear']} and {counts['linear']} of {total} grid points")
+    if counts["linear"] == total and counts["nonlinear"] == total:
         return Finding(measured, "inconclusive", "every grid point is stable under both MPCs")
-    if non > lin:
-        return Finding(measured, "yes", f"the re-linearising MPC is stable on {non} of {total} points, the linear on {lin}")
-    return Finding(measured, "no", f"the re-linearising MPC is stable on {non} of {total} points, the linear on {lin}")
+    return Finding(measured, "yes" if non > lin else "no", detail)
 
 
 # ----------------------------------------------------------------------------------------------- Figs. 13-16
