@@ -322,6 +322,14 @@ def _sparse_kkt_solution(A, B, C, weights, H, s_T, Y_ref, U_ref, u_prev, affine)
     return np.array([solution[index] for index in u_index])
 
 
+def _random_qp_data(H: int) -> tuple[np.ndarray, ...]:
+    """(s_T (15,), Y_ref (H, n_y), U_ref (H, n_u), u_prev (n_u,), affine (15,)): the issue-11 QP test's data."""
+    rng = np.random.default_rng(7)
+    s_T = rng.standard_normal(15)
+    Y_ref, U_ref = 0.1 * rng.standard_normal((H, N_OUTPUTS)), 0.1 * rng.standard_normal((H, N_INPUTS))
+    return s_T, Y_ref, U_ref, 0.1 * rng.standard_normal(N_INPUTS), 0.1 * rng.standard_normal(15)
+
+
 @pytest.mark.parametrize("sigma", [0.06, 5.0])
 def test_riccati_solver_matches_sparse_kkt_where_condensed_fails(sigma: float) -> None:
     """H = 15, 15 states, paper weights, references, u_{T-1} and an affine term. σ = 0.06 s⁻¹ is the trim
@@ -330,10 +338,7 @@ def test_riccati_solver_matches_sparse_kkt_where_condensed_fails(sigma: float) -
     reference to 1e-8 in both cases; the condensed form fails at σ = 5."""
     A, B, C = _fast_unstable_plant(sigma)
     H, weights = 15, MPCWeights.paper()
-    rng = np.random.default_rng(7)
-    s_T = rng.standard_normal(15)
-    Y_ref, U_ref = 0.1 * rng.standard_normal((H, N_OUTPUTS)), 0.1 * rng.standard_normal((H, N_INPUTS))
-    u_prev, affine = 0.1 * rng.standard_normal(N_INPUTS), 0.1 * rng.standard_normal(15)
+    s_T, Y_ref, U_ref, u_prev, affine = _random_qp_data(H)
     reference = _sparse_kkt_solution(A, B, C, weights, H, s_T, Y_ref, U_ref, u_prev, affine)
     U, X = riccati_factor(A, B, C, weights, H).solve(s_T, Y_ref, U_ref, u_prev, affine)
     assert np.abs(U - reference).max() <= 1e-8 * np.abs(reference).max()
@@ -404,10 +409,7 @@ def test_condensed_fast_path_matches_sparse_kkt_or_falls_back(sigma: float) -> N
     A, B, C = _fast_unstable_plant(sigma)
     C = 0.1 * C
     H, weights = 15, MPCWeights.paper()
-    rng = np.random.default_rng(7)
-    s_T = rng.standard_normal(15)
-    Y_ref, U_ref = 0.1 * rng.standard_normal((H, N_OUTPUTS)), 0.1 * rng.standard_normal((H, N_INPUTS))
-    u_prev, affine = 0.1 * rng.standard_normal(N_INPUTS), 0.1 * rng.standard_normal(15)
+    s_T, Y_ref, U_ref, u_prev, affine = _random_qp_data(H)
     reference = _sparse_kkt_solution(A, B, C, weights, H, s_T, Y_ref, U_ref, u_prev, affine)
     factor = CondensedSolver(C, weights, H).factor(A, B)
     assert (factor is not None) == (sigma < 1.0)

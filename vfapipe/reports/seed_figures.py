@@ -135,20 +135,11 @@ def control_rom_size(rom: Artefact, cfg: ModelConfig) -> int:
 BODE_MAX_DB, BODE_MAX_DEG = 1.0, 5.0  # "well preserved" below 1 rad/s, read as <= 1 dB and <= 5 deg
 
 
+FIGURES = "vfapipe.reports.figures"  # draw hooks as "module:function": matplotlib imported on first use
+
+
 def _load_rom(ctx: ReportContext) -> Artefact | None:
     return ctx.artefact("rom.h5")
-
-
-def _draw_bode(rom: Artefact, paths: Sequence[Path]) -> None:
-    from vfapipe.reports.figures import plot_bode
-
-    plot_bode(rom, paths)
-
-
-def _draw_poles(rom: Artefact, paths: Sequence[Path]) -> None:
-    from vfapipe.reports.figures import plot_poles
-
-    plot_poles(rom, paths)
 
 
 def _measure_bode(rom: Artefact, ctx: ReportContext) -> Finding:
@@ -328,18 +319,6 @@ def _load_disturbance(ctx: ReportContext) -> Artefact | None:
     return ctx.artefact("closed_loop/disturbance.h5")
 
 
-def _draw_fig09(art: Artefact, paths: Sequence[Path]) -> None:
-    from vfapipe.reports.figures import plot_closed_loop_responses
-
-    plot_closed_loop_responses(art, paths)
-
-
-def _draw_fig10(art: Artefact, paths: Sequence[Path]) -> None:
-    from vfapipe.reports.figures import plot_closed_loop_inputs
-
-    plot_closed_loop_inputs(art, paths)
-
-
 def _measure_fig09(art: Artefact, ctx: ReportContext) -> Finding:
     amplitudes = art["q11_amplitudes"].tolist()
     controllers = [c for c in art.attrs["controllers"] if c != "linear_system"]
@@ -393,12 +372,6 @@ def _measure_fig10(art: Artefact, ctx: ReportContext) -> Finding:
 
 def _load_regions(ctx: ReportContext) -> Artefact | None:
     return ctx.artefact("closed_loop/stability_regions.h5")
-
-
-def _draw_fig11(art: Artefact, paths: Sequence[Path]) -> None:
-    from vfapipe.reports.figures import plot_stability_regions
-
-    plot_stability_regions(art, paths)
 
 
 def _measure_fig11(art: Artefact, ctx: ReportContext) -> Finding:
@@ -460,12 +433,12 @@ REGISTRY: tuple[SeedFigure, ...] = (
     SeedFigure(
         "fig04", "Bode plots of the full linear model and the ROMs",
         "Below 1 rad/s the 15-state ROM preserves v3/δs and ω3/δa of the full linear model.",
-        ("rom.h5",), lambda ctx: [ctx.command("reduce")], _load_rom, _draw_bode, _measure_bode,
+        ("rom.h5",), lambda ctx: [ctx.command("reduce")], _load_rom, f"{FIGURES}:plot_bode", _measure_bode,
     ),
     SeedFigure(
         "fig05", "Poles near the origin",
         "The only unstable pair is the phugoid, and the 15-state ROM keeps the poles near the origin.",
-        ("rom.h5",), lambda ctx: [ctx.command("reduce")], _load_rom, _draw_poles, _measure_poles,
+        ("rom.h5",), lambda ctx: [ctx.command("reduce")], _load_rom, f"{FIGURES}:plot_poles", _measure_poles,
     ),
     SeedFigure(
         "fig07", "Open-loop response to a symmetric flap pulse δs = 2°",
@@ -485,20 +458,20 @@ REGISTRY: tuple[SeedFigure, ...] = (
         "fig09", "Closed-loop disturbance rejection: outputs",
         "The linear MPC stabilises phugoid disturbances up to q11(0) = 0.6, the re-linearising MPC up to 2.0.",
         ("closed_loop/disturbance.h5",), lambda ctx: [ctx.command("disturbance")],
-        _load_disturbance, _draw_fig09, _measure_fig09,
+        _load_disturbance, f"{FIGURES}:plot_closed_loop_responses", _measure_fig09,
     ),
     SeedFigure(
         "fig10", "Closed-loop disturbance rejection: inputs",
         "At q11(0) = 1 the re-linearising MPC commands −16.0° < δs < 0.4°, −8.1° < δd < 0.4° (printed \"8.1°\"), "
         "−3.2 N < Fs < 31.0 N, −10.7 N < Fd < 0.8 N: within physical actuator bounds.",
         ("closed_loop/disturbance.h5",), lambda ctx: [ctx.command("disturbance")],
-        _load_disturbance, _draw_fig10, _measure_fig10,
+        _load_disturbance, f"{FIGURES}:plot_closed_loop_inputs", _measure_fig10,
     ),
     SeedFigure(
         "fig11", "Closed-loop stability regions over v2(0) x M2(0)",
         "The re-linearising MPC is stable over a significantly larger region of initial v2 and M2 than the linear MPC.",
         ("closed_loop/stability_regions.h5",), lambda ctx: [ctx.command("sweep-stability")],
-        _load_regions, _draw_fig11, _measure_fig11,
+        _load_regions, f"{FIGURES}:plot_stability_regions", _measure_fig11,
     ),
     _tracking("fig13", "Tracking of circular trajectories (radii 1000 to 150 m)",
               "The nonlinear MPC tracks every circle down to 150 m; the linear MPC goes unstable at 200 m; the 6-DOF "
