@@ -440,7 +440,11 @@ def stage_stability_regions(
     from vfapipe.campaigns.mpc_campaigns import stability_artefact, stability_points
 
     def assemble(case, controllers_, records):
-        return stability_artefact(case.control, controllers_, records, case.perturbation.input_names)
+        from vfapipe.campaigns.validity import AeroValidity
+
+        validity = AeroValidity.of(case.perturbation, case.control.validity_flap_deg,
+                                   case.control.validity_min_speed_ratio)
+        return stability_artefact(case.control, controllers_, records, case.perturbation.input_names, validity)
 
     if not cfg.control.M2_amplitudes_kNm:
         raise ConfigError("control.M2_amplitudes_kNm", "the list is empty", "give at least one amplitude")

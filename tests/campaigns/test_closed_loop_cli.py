@@ -88,6 +88,11 @@ def test_disturbance_json_contract(disturbance):
         assert run["peak_abs"]["v2_m_s"] >= 0.12
         assert disturbance["max_stable_q11"][name] == (0.2 if run["stable"] else None)
         assert disturbance["input_ranges_at_q11_1"][name] is None  # q11(0) = 1 is not among the amplitudes
+        check = disturbance["validity"][name]  # small disturbance: inside the aerodynamic model's validity
+        assert check["outside"] == [False] and 0.95 < check["min_speed_fraction"][0] <= 1.0
+        assert 0.0 < check["peak_flap_deg"][0] < 30.0
+        assert disturbance["max_stable_q11_within_validity"][name] == disturbance["max_stable_q11"][name]
+    assert disturbance["validity"]["limits"] == {"flap_deg": 30.0, "min_speed_fraction": 0.5, "speed_m_s": 12.2}
 
 
 def test_disturbance_artefact_matches_the_json(disturbance):
@@ -154,6 +159,9 @@ def test_stability_sweep_json_contract(stability):
     ratio = stability["area_ratio_nonlinear_to_linear"]
     assert ratio == (pytest.approx(fractions["nonlinear"] / fractions["linear"]) if fractions["linear"] else None)
     assert set(stability["unbracketed"]) <= {"linear", "nonlinear"}
+    for name in stability["controllers"]:  # small initial conditions: inside the model's validity
+        assert stability["validity"][name]["outside"] == [[False, False]]
+        assert stability["stable_area_fraction_within_validity"][name] == fractions[name]
 
 
 def test_stability_sweep_starts_from_the_requested_v2_and_M2(stability):

@@ -35,6 +35,7 @@ from vfapipe.campaigns.closed_loop import (
     linear_closed_loop,
     phugoid_initial_condition,
 )
+from vfapipe.campaigns.validity import AeroValidity, stable_outside_message
 from vfapipe.config.errors import ConfigError
 from vfapipe.config.schema import ControlConfig, IntegratorConfig, ModelConfig
 from vfapipe.control.constraints import InputBounds
@@ -391,9 +392,26 @@ def disturbance_artefact(
             for k, (q11, record) in enumerate(zip(amplitudes, group, strict=True))
         ]
     stable_by_controller = {name: [bool(r["stable"]) for r in group] for name, group in runs.items()}
+    validity = AeroValidity.of(case.perturbation, control.validity_flap_deg, control.validity_min_speed_ratio)
+    checks = {
+        name: validity.check(padded(group, "inputs", n_samples, len(input_names)),
+                             padded(group, "outputs", n_samples, len(OUTPUT_NAMES)))
+        for name, group in runs.items()
+    }
+    for name in controllers:
+        message = stable_outside_message("disturbance", name, stable_by_controller[name], checks[name]["outside"],
+                                         validity)
+        if message:
+            warnings.warn(message, stacklevel=2)
     attrs = {
         "controllers": list(runs),
         "max_stable_q11": {name: max_stable_amplitude(amplitudes, flags) for name, flags in stable_by_controller.items()},
+        "max_stable_q11_within_validity": {
+            name: max_stable_amplitude(amplitudes, [f and not o for f, o in zip(flags, checks[name]["outside"],
+                                                                                 strict=True)])
+            for name, flags in stable_by_controller.items()
+        },
+        "validity": {"limits": validity.limits(), **checks},
         "input_ranges_at_q11_1": {
             name: input_ranges(inputs_at(group, amplitudes, 1.0, n_samples, len(input_names)), input_names)
             if 1.0 in amplitudes else None
@@ -445,11 +463,13 @@ def boundary_bracketed(stable: NDArray[np.bool_]) -> bool:
 
 
 def stability_artefact(
-    control: ControlConfig, controllers: Sequence[str], records: Sequence[dict[str, Any]], input_names: Sequence[str]
+    control: ControlConfig, controllers: Sequence[str], records: Sequence[dict[str, Any]], input_names: Sequence[str],
+    validity: AeroValidity | None = None,
 ) -> tuple[dict[str, Dataset], dict[str, Any]]:
     """(datasets, attrs) of ``closed_loop/stability_regions.h5`` from the records in :func:`stability_points`
     order: stable maps (n_M2, n_v2) per controller, v2 and M2 histories, peak |flap| [deg] and |thrust| [N]
-    commands, and the largest stable v2 per row."""
+    commands, and the largest stable v2 per row. With ``validity``, the (n_M2, n_v2) maps of runs outside the
+    aerodynamic model's validity and the stable area fraction of the runs inside it (``validity`` attrs)."""
     v2_grid, m2_grid = list(control.v2_amplitudes_m_s), list(control.M2_amplitudes_kNm)
     shape = (len(m2_grid), len(v2_grid))
     n_points = shape[0] * shape[1]
@@ -462,6 +482,7 @@ def stability_artefact(
     flap_channels = [k for k, name in enumerate(input_names) if not name.startswith("F_")]
     thrust_channels = [k for k, name in enumerate(input_names) if name.startswith("F_")]
     stable_maps, status_maps, boundaries, flap_peaks, thrust_peaks, bounds_maps = {}, {}, {}, {}, {}, {}
+    validity_maps: dict[str, dict[str, list]] = {}
     for k, name in enumerate(controllers):
         group = records[k * n_points : (k + 1) * n_points]
         outputs = padded(group, "outputs", n_samples, len(OUTPUT_NAMES))
@@ -481,6 +502,19 @@ def stability_artefact(
         status_maps[name] = np.array([r["status"] for r in group]).reshape(shape).tolist()
         bounds_maps[name] = np.array([r.get("bounds_reached") for r in group], dtype=object).reshape(shape).tolist()
         boundaries[name] = largest_stable_v2(stable, v2_grid)
+        if validity is not None:
+            check = validity.check(padded(group, "inputs", n_samples, len(input_names)), outputs)
+            outside = np.array(check["outside"], dtype=bool).reshape(shape)
+            datasets[f"{name}/outside_validity"] = Dataset(
+                outside, "", "(n_M2, n_v2) run leaves the aerodynamic model's validity (campaigns.validity)")
+            validity_maps[name] = {"outside": outside.tolist(),
+                                   "peak_flap_deg": np.array(check["peak_flap_deg"], dtype=object).reshape(shape).tolist(),
+                                   "min_speed_fraction": np.array(check["min_speed_fraction"],
+                                                                  dtype=object).reshape(shape).tolist()}
+            message = stable_outside_message("stability sweep", name, stable.ravel().tolist(), outside.ravel().tolist(),
+                                             validity)
+            if message:
+                warnings.warn(message, stacklevel=2)
     weights = grid_cell_areas(v2_grid, m2_grid)
     fractions = {name: float((weights * np.array(stable_maps[name], dtype=float)).sum() / weights.sum())
                  for name in controllers}
@@ -504,4 +538,10 @@ def stability_artefact(
         "peak_thrust_N": thrust_peaks,
         "bounds_reached": bounds_maps,
     }
+    if validity is not None:
+        inside = {name: weights * (np.array(stable_maps[name], dtype=bool)
+                                   & ~np.array(validity_maps[name]["outside"], dtype=bool)) for name in controllers}
+        attrs["validity"] = {"limits": validity.limits(), **validity_maps}
+        attrs["stable_area_fraction_within_validity"] = {name: float(inside[name].sum() / weights.sum())
+                                                         for name in controllers}
     return datasets, attrs

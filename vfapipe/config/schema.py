@@ -682,6 +682,21 @@ class ControlConfig:
         "84 N around its 37.2-N trim thrust); these admit the seed's Fig. 10 commands at q11(0) = 1.",
         default_factory=dict,
     )
+    validity_flap_deg: float = option(
+        "Largest |flap segment deflection| (trim + commanded increment, every flap of the mixing) for which the "
+        "strip theory's linear flap effectiveness is trusted; a closed-loop run beyond it is flagged 'outside' in "
+        "the campaign JSON ('validity') and a stable one is warned about. 30 deg: thin-airfoil flap theory "
+        "over-predicts the lift of a plain flap from ~15-20 deg and separated flow dominates beyond ~30 deg; the "
+        "same per-segment limit as the saturation set of docs/saturation_regions.md.",
+        30.0, unit="deg", min=0.0, exclusive_min=True,
+    )
+    validity_min_speed_ratio: float = option(
+        "Smallest freestream speed of the reference node, V + v2(t), as a fraction of the trim speed V, for "
+        "which a closed-loop run is inside the model's validity (the strip aerodynamics is linearised about a "
+        "small angle of attack; at half the speed the trim lift needs 4x the lift coefficient, far beyond the "
+        "linear range). Runs below it are flagged as above.",
+        0.5, min=0.0, max=1.0,
+    )
     rate_bounds: dict[str, float] = option(
         "Input rate limits: channel name -> largest |rate| of the commanded input (rad/s, N/s per engine), enforced "
         "on the change per control interval (|nu_i - nu_(i-1)| <= rate dt_s). Empty (default): none. Used with the "

@@ -327,6 +327,10 @@ def _measure_fig09(art: Artefact, ctx: ReportContext) -> Finding:
     measured = [Measured(f"{c} MPC: stability limit q11(0)", limits[c], "", seed.get(c, ""),
                          f"closed_loop/disturbance.h5 {c}/stable, q11_amplitudes") for c in controllers]
     measured.append(Measured("largest q11(0) tried", max(amplitudes), "", "2.0", "closed_loop/disturbance.h5 q11_amplitudes"))
+    within = art.attrs.get("max_stable_q11_within_validity", {})
+    measured += [Measured(f"{c} MPC: stability limit q11(0) within the aerodynamic model's validity", within[c], "",
+                          "", "closed_loop/disturbance.h5 attrs max_stable_q11_within_validity")
+                 for c in controllers if c in within]
     if not {"linear", "nonlinear"} <= set(limits):
         return Finding(measured, "not assessed", "needs both the linear and the nonlinear MPC")
     lin, non = limits["linear"], limits["nonlinear"]
@@ -388,6 +392,9 @@ def _measure_fig11(art: Artefact, ctx: ReportContext) -> Finding:
                                  f"{source} attrs stable_area_fraction"))
         measured.append(Measured(f"{c} MPC: stable grid points", counts[c], "", "", f"{source} {c}/stable"))
     measured.append(Measured("grid points", total, "", "", f"{source} v2_amplitudes_m_s x M2_amplitudes_kNm"))
+    within = art.attrs.get("stable_area_fraction_within_validity", {})
+    measured += [Measured(f"{c} MPC: stable area fraction within the aerodynamic model's validity", within[c], "",
+                          "", f"{source} attrs stable_area_fraction_within_validity") for c in controllers if c in within]
     if not {"linear", "nonlinear"} <= set(fractions):
         return Finding(measured, "not assessed", "needs both the linear and the nonlinear MPC")
     lin, non = fractions["linear"], fractions["nonlinear"]
