@@ -515,6 +515,8 @@ class CondensedFactor:
     ) -> tuple[FloatArray, FloatArray]:
         """(U* (H, n_u), predicted states ξ_{T+1..T+H} (H, n_x)) of eq. (21); arguments as in
         :meth:`RiccatiFactor.solve` (``affine`` (n_x,) time-invariant here)."""
+        if self.solver.compiled and (affine is None or np.ndim(affine) == 1):
+            return self.solver.solve_compiled(self, s_T, Y_ref, U_ref, u_prev, affine)
         H, n_u, n_x = self.horizon, self.B.shape[1], self.A.shape[0]
         s_T = np.asarray(s_T, dtype=float)
         Y_ref = _horizon_sequence(Y_ref, H, self.C.shape[0], "Y_ref")
@@ -554,10 +556,16 @@ class CondensedSolver:
     condensed problem is numerically unsound (Cholesky fails, the condition bound λ_min(W2)/‖𝓗‖₁ <
     :data:`RCOND_MIN`, or max |A^k| > :data:`GROWTH_MAX`), so that the caller falls back to
     :func:`riccati_factor`; where it is accepted the optimum is the Riccati one to a few 1e-9 (relative).
+
+    ``compiled`` (default :data:`vfapipe.jit.ENABLED`) factorises and solves with the compiled kernels of
+    :mod:`vfapipe.control.mpc_kernels` (same checks and optimum; ~10× faster); False keeps the numpy reference.
     """
 
-    def __init__(self, C: ArrayLike, weights: MPCWeights, H: int) -> None:
-        self.C = np.asarray(C, dtype=float)
+    def __init__(self, C: ArrayLike, weights: MPCWeights, H: int, compiled: bool | None = None) -> None:
+        from vfapipe import jit
+
+        self.compiled = jit.ENABLED if compiled is None else bool(compiled) and jit.ENABLED
+        self.C = np.ascontiguousarray(C, dtype=float)
         self.weights, self.horizon = weights, H
         n_y, n_u = self.C.shape[0], weights.n_inputs
         if n_y != weights.n_outputs:
@@ -588,9 +596,15 @@ class CondensedSolver:
         self.constant_hessian = np.kron(np.eye(H), weights.W2) + rate.T @ rate_weight @ rate
         self.previous_input_to_gradient = -(rate.T @ rate_weight)[:, :n_u]  # −Dᵀ W̄3 E1
         self.n_doublings = int(np.ceil(np.log2(H + 1)))
+        self.W1, self.W2 = np.ascontiguousarray(weights.W1), np.ascontiguousarray(weights.W2)
+        self.previous_input_to_gradient = np.ascontiguousarray(self.previous_input_to_gradient)
+        self.zero_outputs, self.zero_inputs = np.zeros((H, n_y)), np.zeros((H, n_u))
+        self.zero_state = np.zeros(self.C.shape[1])
 
     def factor(self, A: ArrayLike, B: ArrayLike) -> CondensedFactor | None:
         """Factorised condensed QP for A (n_x, n_x), B (n_x, n_u), or None if numerically unsound (see class)."""
+        if self.compiled:
+            return self._factor_compiled(A, B)
         A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
         C, w, H = self.C, self.weights, self.horizon
         if A.ndim != 2 or B.ndim != 2 or not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
@@ -627,6 +641,43 @@ class CondensedSolver:
         if self.input_weight_floor < RCOND_MIN * float(np.abs(hessian).sum(axis=0).max()):  # cond bound
             return None
         return CondensedFactor(A, B, C, w, H, cholesky, np.ascontiguousarray(stacked.T), powers, impulse, self)
+
+    def _factor_compiled(self, A: ArrayLike, B: ArrayLike) -> CondensedFactor | None:
+        """:meth:`factor` by :func:`~vfapipe.control.mpc_kernels.condensed_factor_kernel` (same checks)."""
+        from vfapipe.control.mpc_kernels import STATUS_OK, condensed_factor_kernel
+
+        A, B = np.ascontiguousarray(A, dtype=float), np.ascontiguousarray(B, dtype=float)
+        if A.ndim != 2 or B.ndim != 2:
+            return None  # a time-varying model (H, n, n) is the Riccati recursion's
+        status, cholesky, markov_t, powers, impulse = condensed_factor_kernel(
+            A, B, self.C, self.W1, self.terminal_extra, self.constant_hessian, GROWTH_MAX, RCOND_MIN,
+            self.input_weight_floor, self.horizon)
+        if status != STATUS_OK:
+            return None
+        return CondensedFactor(A, B, self.C, self.weights, self.horizon, cholesky, markov_t, powers, impulse, self)
+
+    def solve_compiled(
+        self,
+        factor: CondensedFactor,
+        s_T: ArrayLike,
+        Y_ref: ArrayLike | None,
+        U_ref: ArrayLike | None,
+        u_prev: ArrayLike | None,
+        affine: ArrayLike | None,
+    ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`CondensedFactor.solve` by :func:`~vfapipe.control.mpc_kernels.condensed_solve_kernel`;
+        ``affine`` None or (n_x,)."""
+        from vfapipe.control.mpc_kernels import condensed_solve_kernel
+
+        H, n_u = self.horizon, self.weights.n_inputs
+        Y = self.zero_outputs if Y_ref is None else np.ascontiguousarray(
+            _horizon_sequence(Y_ref, H, self.C.shape[0], "Y_ref"))
+        U = self.zero_inputs if U_ref is None else np.ascontiguousarray(_horizon_sequence(U_ref, H, n_u, "U_ref"))
+        previous = self.zero_inputs[0] if u_prev is None else np.ascontiguousarray(u_prev, dtype=float)
+        c = self.zero_state if affine is None else np.ascontiguousarray(affine, dtype=float)
+        return condensed_solve_kernel(factor.cholesky, factor.markov_t, factor.A, factor.B, self.C,
+                                      self.output_weights, self.W2, self.previous_input_to_gradient,
+                                      np.ascontiguousarray(s_T, dtype=float), Y, U, previous, c)
 
 
 Solver = Literal["auto", "riccati", "condensed"]

@@ -121,11 +121,20 @@ class DiscreteModelBuilder:
     precomputed here: [Q_r(s) | Q_r(s) + Q_r[:, :, j] s_j | N_r(s)] = s · K, K (Ns, 2 Ns² + Ns m). Φ1 =
     Δt φ1(Δt A~(s)) comes from :func:`exp_and_phi1` on the (Ns, Ns) Jacobian instead of an ``expm`` of the
     (2 Ns + m) augmented matrix; the results equal :func:`relinearised_discrete_model`'s to rounding.
+
+    ``compiled`` (default :data:`vfapipe.jit.ENABLED`) evaluates the same algorithm in one compiled call
+    (:func:`vfapipe.rom.discrete_kernels.discrete_model_kernel`); False keeps the numpy reference.
     """
 
-    def __init__(self, rom: QuadraticROM, dt: float) -> None:
+    def __init__(self, rom: QuadraticROM, dt: float, compiled: bool | None = None) -> None:
+        from vfapipe import jit
+
         n, m = rom.n_states, rom.B_r.shape[1]
         self.rom, self.dt, self.n, self.m = rom, float(dt), n, m
+        self.compiled = jit.ENABLED if compiled is None else bool(compiled) and jit.ENABLED
+        self._no_offset = np.zeros((n, n))
+        self._A_r = np.ascontiguousarray(rom.A_r, dtype=float)
+        self._B_r = np.ascontiguousarray(rom.B_r, dtype=float)
         Q = np.asarray(rom.Q_r, dtype=float)
         by_middle = Q.transpose(1, 0, 2).reshape(n, n * n)  # [Q_r(s)]_ik = Q_ijk s_j
         by_last = Q.transpose(2, 0, 1).reshape(n, n * n)  # Q_ikj s_j
@@ -136,6 +145,14 @@ class DiscreteModelBuilder:
 
     def __call__(self, s: FloatArray, u: FloatArray | None = None) -> tuple[FloatArray, FloatArray]:
         """(S̄_A (Ns, Ns), S̄_B (Ns, m)) of eq. (20) at s (Ns,), linearised about the input u (m,) (None = 0)."""
+        if self.compiled:
+            from vfapipe.rom.discrete_kernels import discrete_model_kernel
+
+            offset = self._no_offset
+            if self.rom.N_r is not None and u is not None:
+                offset = np.einsum("ijm,m->ij", self.rom.N_r, np.asarray(u, dtype=float))
+            return discrete_model_kernel(np.asarray(s, dtype=float), self.tensor, self._A_r, self._B_r, offset,
+                                         self.dt, _CHUNKS, PHI_THETA)
         rom, n, nn = self.rom, self.n, self.n * self.n
         terms = np.asarray(s, dtype=float) @ self.tensor
         state_matrix = rom.A_r + terms[:nn].reshape(n, n)
