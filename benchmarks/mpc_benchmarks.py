@@ -11,6 +11,8 @@ shared: CPU time excludes descheduled time, and the ratios within one run are re
                      default (Riccati with the expm model), condensed
   linear step        RelinearisingMPC.step, update=False (solve only)
   constrained step   linear MPC step with input bounds active (OSQP on the sparse QP)
+With numba installed the default pieces run the compiled kernels (vfapipe.jit); the ``*_numpy_us`` entries are
+the numpy reference implementations of the same pieces (``compiled=False``), measured in the same rounds.
 
     python benchmarks/mpc_benchmarks.py [--case results/flying_wing] [--out results/mpc_benchmarks.json]
 """
@@ -78,6 +80,7 @@ def measure(rom, calls: int = 300) -> dict:
     weights = MPCWeights.paper()
     s = 0.05 * np.random.default_rng(0).standard_normal(rom.n_states)  # a state a few % off trim
     fast_model = DiscreteModelBuilder(rom, DT)
+    numpy_model = DiscreteModelBuilder(rom, DT, compiled=False)
     A, B = fast_model(s)
 
     def model_at(x):
@@ -92,17 +95,24 @@ def measure(rom, calls: int = 300) -> dict:
     bounds = InputBounds(-0.5 * peak, 0.5 * peak, np.full(6, -np.inf), np.full(6, np.inf))
     constrained = RelinearisingMPC(fast_model, rom.C_r, weights, H, update=False, bounds=bounds)
     condensed_solver = CondensedSolver(rom.C_r, weights, H)
+    numpy_solver = CondensedSolver(rom.C_r, weights, H, compiled=False)
+    nonlinear_numpy = RelinearisingMPC(numpy_model, rom.C_r, weights, H, update=True, compiled=False)
+    linear_numpy = RelinearisingMPC(numpy_model, rom.C_r, weights, H, update=False, compiled=False)
     pieces = {
         "relinearise_expm_us": lambda: model_at(s),
         "relinearise_us": lambda: fast_model(s),
+        "relinearise_numpy_us": lambda: numpy_model(s),
         "condensed_fast_factor_solve_us": lambda: condensed_solver.factor(A, B).solve(s),
+        "condensed_fast_factor_solve_numpy_us": lambda: numpy_solver.factor(A, B).solve(s),
         "condensed_build_solve_us": lambda: condensed_qp(A, B, rom.C_r, weights, H).solve(s),
         "riccati_factor_solve_us": lambda: riccati_factor(A, B, rom.C_r, weights, H).solve(s),
         "nonlinear_step_us": lambda: nonlinear["auto"].step(s),
+        "nonlinear_step_numpy_us": lambda: nonlinear_numpy.step(s),
         "nonlinear_step_riccati_us": lambda: nonlinear["riccati"].step(s),
         "nonlinear_step_riccati_expm_us": lambda: nonlinear_expm.step(s),
         "nonlinear_step_condensed_us": lambda: nonlinear["condensed"].step(s),
         "linear_step_us": lambda: linear["auto"].step(s),
+        "linear_step_numpy_us": lambda: linear_numpy.step(s),
         "linear_step_riccati_us": lambda: linear["riccati"].step(s),
         "linear_step_condensed_us": lambda: linear["condensed"].step(s),
     }
@@ -113,6 +123,8 @@ def measure(rom, calls: int = 300) -> dict:
     results["constrained_step_bounds_active"] = bool(constrained.bounds_active)
     results["fast_path_taken"] = condensed_solver.factor(A, B) is not None
     results["speedup_nonlinear_step"] = results["nonlinear_step_riccati_expm_us"] / results["nonlinear_step_us"]
+    results["speedup_compiled_nonlinear_step"] = results["nonlinear_step_numpy_us"] / results["nonlinear_step_us"]
+    results["jit_enabled"] = bool(condensed_solver.compiled and fast_model.compiled)
     return results
 
 

@@ -13,6 +13,8 @@ import os
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 try:
     if os.environ.get("VFAPIPE_JIT", "1").strip() == "0":
         raise ImportError("disabled by VFAPIPE_JIT=0")
@@ -36,3 +38,42 @@ def kernel(function: Callable[..., Any]) -> Callable[..., Any]:
     if numba is None:
         return function
     return numba.njit(cache=True, fastmath=FASTMATH, nogil=True)(function)
+
+
+def _blas_gemm() -> Any:
+    """numba's own external BLAS dgemm (what its ``np.dot`` calls; cacheable), or None without numba."""
+    if numba is None:
+        return None
+    from numba import types
+    from numba.np.linalg import _BLAS, ensure_blas
+
+    ensure_blas()
+    return _BLAS().numba_xxgemm(types.float64)
+
+
+_GEMM = _blas_gemm()
+_KIND_DOUBLE, _NO_TRANSPOSE = ord("d"), ord("N")
+
+
+@kernel
+def gemm(A, B, out, beta):  # pragma: no cover - compiled
+    """out (m, n) = A (m, k) @ B (k, n) + beta out for C-contiguous float64 arrays, by one BLAS dgemm call
+    (column-major: outᵀ = Bᵀ Aᵀ + beta outᵀ)."""
+    m, k = A.shape
+    n = B.shape[1]
+    scalars = np.array([1.0, beta])
+    _GEMM(_KIND_DOUBLE, _NO_TRANSPOSE, _NO_TRANSPOSE, n, m, k, scalars[0:1].ctypes, B.ctypes, n, A.ctypes, k,
+          scalars[1:2].ctypes, out.ctypes, n)
+
+
+@kernel
+def matmul(A, B, out):  # pragma: no cover - compiled
+    """out = A @ B (:func:`gemm`). Used instead of ``np.dot`` inside the kernels: the same BLAS call with a
+    fraction of the compile time of numba's ``np.dot`` overloads."""
+    gemm(A, B, out, 0.0)
+
+
+@kernel
+def matmul_accumulate(A, B, out):  # pragma: no cover - compiled
+    """out += A @ B (:func:`gemm`)."""
+    gemm(A, B, out, 1.0)

@@ -544,6 +544,16 @@ class CondensedFactor:
         return first_rows[:, :n_x], first_rows[:, n_x:]
 
 
+def _weight_ratio(W4: FloatArray, W1: FloatArray) -> float:
+    """α ≥ 0 with W4 = α W1 exactly (entrywise, in floating point), else −1."""
+    scale = float(np.abs(W1).max())
+    if scale == 0.0:
+        return -1.0
+    index = np.unravel_index(np.argmax(np.abs(W1)), W1.shape)
+    alpha = float(W4[index] / W1[index])
+    return alpha if alpha >= 0.0 and np.array_equal(W4, alpha * W1) else -1.0
+
+
 class CondensedSolver:
     """Condensed fast path of eq. (21) for fixed C (n_y, n_x), weights and horizon H (THEORY §9.2).
 
@@ -600,6 +610,11 @@ class CondensedSolver:
         self.previous_input_to_gradient = np.ascontiguousarray(self.previous_input_to_gradient)
         self.zero_outputs, self.zero_inputs = np.zeros((H, n_y)), np.zeros((H, n_u))
         self.zero_state = np.zeros(self.C.shape[1])
+        blocks = self.constant_hessian.reshape(H, n_u, H, n_u)  # block tridiagonal: its diagonal and sub-diagonal
+        self.diagonal_blocks = np.ascontiguousarray(blocks[np.arange(H), :, np.arange(H)])  # (H, n_u, n_u)
+        self.off_diagonal_block = np.ascontiguousarray(blocks[1, :, 0] if H > 1 else np.zeros((n_u, n_u)))
+        self.terminal_extra = np.ascontiguousarray(self.terminal_extra)
+        self.terminal_ratio = _weight_ratio(weights.W4, weights.W1)
 
     def factor(self, A: ArrayLike, B: ArrayLike) -> CondensedFactor | None:
         """Factorised condensed QP for A (n_x, n_x), B (n_x, n_u), or None if numerically unsound (see class)."""
@@ -650,8 +665,8 @@ class CondensedSolver:
         if A.ndim != 2 or B.ndim != 2:
             return None  # a time-varying model (H, n, n) is the Riccati recursion's
         status, cholesky, markov_t, powers, impulse = condensed_factor_kernel(
-            A, B, self.C, self.W1, self.terminal_extra, self.constant_hessian, GROWTH_MAX, RCOND_MIN,
-            self.input_weight_floor, self.horizon)
+            A, B, self.C, self.W1, self.terminal_extra, self.terminal_ratio, self.diagonal_blocks,
+            self.off_diagonal_block, GROWTH_MAX, RCOND_MIN, self.input_weight_floor)
         if status != STATUS_OK:
             return None
         return CondensedFactor(A, B, self.C, self.weights, self.horizon, cholesky, markov_t, powers, impulse, self)
@@ -703,6 +718,10 @@ class RelinearisingMPC:
     ``bounds`` (:class:`~vfapipe.control.constraints.InputBounds`, "auto" or "riccati") adds input saturation and
     rate limits (:func:`~vfapipe.control.constraints.constrained_plan`); ``bounds_active`` then tells whether
     the last step's plan was changed by them.
+
+    ``compiled`` (default :data:`vfapipe.jit.ENABLED`) runs the condensed fast path with the compiled kernels
+    (:class:`CondensedSolver`); False keeps the numpy reference. The model ``model_at`` has its own switch
+    (:class:`~vfapipe.rom.discrete.DiscreteModelBuilder`).
     """
 
     def __init__(
@@ -714,6 +733,7 @@ class RelinearisingMPC:
         update: bool,
         solver: Solver = "auto",
         bounds: InputBounds | None = None,
+        compiled: bool | None = None,
     ) -> None:
         if solver not in ("auto", "riccati", "condensed"):
             raise ValueError(f"solver must be 'auto', 'riccati' or 'condensed', got {solver!r}")
@@ -728,7 +748,7 @@ class RelinearisingMPC:
         self.update = update
         self.solver = solver
         self.n_states = self.C.shape[1]
-        self.fast = CondensedSolver(self.C, weights, H) if solver == "auto" else None
+        self.fast = CondensedSolver(self.C, weights, H, compiled) if solver == "auto" else None
         self.u_prev = np.zeros(weights.n_inputs)
         self.affine: FloatArray | None = None
         self.qp: CondensedMPC | RiccatiFactor | CondensedFactor | None = (
@@ -736,6 +756,33 @@ class RelinearisingMPC:
         )
         self.last_plan: FloatArray | None = None
         self.last_prediction: FloatArray | None = None
+        # one compiled call per step (model + condensed factor + solve) when model_at offers its kernel
+        model_kernel = getattr(model_at, "kernel_arguments", None)
+        self._fused = (model_kernel() if callable(model_kernel) and update and bounds is None
+                       and self.fast is not None and self.fast.compiled else None)
+
+    def _step_fused(self, s_T: FloatArray, Y_ref: ArrayLike | None, U_ref: ArrayLike | None) -> None:
+        """:meth:`step` by :func:`~vfapipe.control.mpc_kernels.relinearised_step_kernel` (the model of
+        ``model_at``, the condensed fast path and its solve in one call); the Riccati recursion where the
+        condensed problem is unsound, as in :meth:`_build`."""
+        from vfapipe.control.mpc_kernels import STATUS_OK, relinearised_step_kernel
+
+        fast, H, n_u = self.fast, self.horizon, self.weights.n_inputs
+        Y = fast.zero_outputs if Y_ref is None else np.ascontiguousarray(
+            _horizon_sequence(Y_ref, H, self.C.shape[0], "Y_ref"))
+        U = fast.zero_inputs if U_ref is None else np.ascontiguousarray(_horizon_sequence(U_ref, H, n_u, "U_ref"))
+        status, A, B, cholesky, markov_t, powers, impulse, plan, prediction = relinearised_step_kernel(
+            np.ascontiguousarray(s_T, dtype=float), *self._fused, fast.C, fast.W1, fast.terminal_extra,
+            fast.terminal_ratio, fast.diagonal_blocks, fast.off_diagonal_block, GROWTH_MAX, RCOND_MIN, fast.input_weight_floor,
+            fast.output_weights, fast.W2, fast.previous_input_to_gradient, Y, U,
+            np.ascontiguousarray(self.u_prev, dtype=float), fast.zero_state)
+        self.affine = None
+        if status == STATUS_OK:
+            self.qp = CondensedFactor(A, B, self.C, self.weights, H, cholesky, markov_t, powers, impulse, fast)
+            self.last_plan, self.last_prediction = plan, prediction
+        else:
+            self.qp = riccati_factor(A, B, self.C, self.weights, H)
+            self.last_plan, self.last_prediction = self.qp.solve(s_T, Y_ref, U_ref, self.u_prev)
 
     def _build(self, s: FloatArray) -> CondensedMPC | RiccatiFactor | CondensedFactor:
         model = self.model_at(s)
@@ -758,6 +805,10 @@ class RelinearisingMPC:
     ) -> FloatArray:
         """Applied input u_T (n_u,) for the state s_T (n_x,); references as in :meth:`CondensedMPC.solve`."""
         s_T = np.asarray(s_T, dtype=float)
+        if self._fused is not None:
+            self._step_fused(s_T, Y_ref, U_ref)
+            self.u_prev = self.last_plan[0].copy()
+            return self.u_prev.copy()
         if self.update or self.qp is None:
             self.qp = self._build(s_T)
         if self.bounds is not None:

@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vfapipe.jit import kernel
+from vfapipe.jit import kernel, matmul, matmul_accumulate
+from vfapipe.rom.discrete_kernels import discrete_model_kernel
 
 STATUS_OK, STATUS_NON_FINITE, STATUS_GROWTH, STATUS_CONDITION, STATUS_NOT_DEFINITE = 0, 1, 2, 3, 4
 """Return codes of :func:`condensed_factor_kernel` (anything but OK: the caller uses the Riccati recursion)."""
@@ -27,8 +28,10 @@ STATUS_OK, STATUS_NON_FINITE, STATUS_GROWTH, STATUS_CONDITION, STATUS_NOT_DEFINI
 
 @kernel
 def cholesky_lower(M, L):  # pragma: no cover - compiled
-    """Lower Cholesky factor L (n, n) of the symmetric M (n, n) (read: lower triangle) into L; returns 0, or
-    j + 1 if the pivot of column j is not positive (L then undefined)."""
+    """Lower Cholesky factor L (n, n) of the symmetric M (n, n) (read: lower triangle) into L (may be M itself:
+    in place; the strict upper triangle is zeroed); returns 0, or j + 1 if the pivot of column j is not
+    positive (L then undefined). Left-looking by columns, four rows at a time (each load of row j serves four
+    inner products)."""
     n = M.shape[0]
     for j in range(n):
         pivot = M[j, j]
@@ -39,11 +42,23 @@ def cholesky_lower(M, L):  # pragma: no cover - compiled
         pivot = np.sqrt(pivot)
         L[j, j] = pivot
         inverse = 1.0 / pivot
-        for i in range(j + 1, n):
+        i = j + 1
+        while i + 3 < n:
+            v0, v1, v2, v3 = M[i, j], M[i + 1, j], M[i + 2, j], M[i + 3, j]
+            for k in range(j):
+                ljk = L[j, k]
+                v0 -= L[i, k] * ljk
+                v1 -= L[i + 1, k] * ljk
+                v2 -= L[i + 2, k] * ljk
+                v3 -= L[i + 3, k] * ljk
+            L[i, j], L[i + 1, j], L[i + 2, j], L[i + 3, j] = v0 * inverse, v1 * inverse, v2 * inverse, v3 * inverse
+            i += 4
+        while i < n:
             value = M[i, j]
             for k in range(j):
                 value -= L[i, k] * L[j, k]
             L[i, j] = value * inverse
+            i += 1
         for i in range(j):
             L[i, j] = 0.0
     return 0
@@ -60,71 +75,106 @@ def multiply_add(M, x, out):  # pragma: no cover - compiled
 
 
 @kernel
-def condensed_factor_kernel(A, B, C, W1, terminal_extra, constant_hessian, growth_max, rcond_min,
-                            input_weight_floor, H):  # pragma: no cover - compiled
+def condensed_factor_kernel(A, B, C, W1, terminal_extra, terminal_ratio, diagonal_blocks, off_diagonal_block,
+                            growth_max, rcond_min, input_weight_floor):  # pragma: no cover - compiled
     """(status, L (H n_u, H n_u), markov_t (H n_u, n_y), powers (H + 1, n_x, n_x), impulse (H, n_x, n_u)) of the
-    condensed QP for A (n_x, n_x), B (n_x, n_u), C (n_y, n_x); ``terminal_extra`` = W4 − W1, ``constant_hessian``
-    = I⊗W2 + Dᵀ(I⊗W3)D. ``status`` is one of the STATUS_* codes (checks of :class:`~vfapipe.control.mpc.
-    CondensedSolver`: finite model, max |A^k| ≤ growth_max, λ_min(W2)/‖𝓗‖₁ ≥ rcond_min, 𝓗 ≻ 0)."""
+    condensed QP for A (n_x, n_x), B (n_x, n_u), C (n_y, n_x); ``terminal_extra`` = W4 − W1, ``terminal_ratio``
+    α ≥ 0 if W4 = α W1 exactly (one Gram product instead of two; the seed's α = 300), else −1; the constant part
+    I⊗W2 + Dᵀ(I⊗W3)D is block tridiagonal with ``diagonal_blocks`` (H, n_u, n_u) and the sub-diagonal block
+    ``off_diagonal_block`` (n_u, n_u). ``status`` is one of the STATUS_* codes (the checks of
+    :class:`~vfapipe.control.mpc.CondensedSolver`: finite model, max |A^k| ≤ growth_max,
+    λ_min(W2)/‖𝓗‖₁ ≥ rcond_min, 𝓗 ≻ 0). Only the lower triangle of 𝓗 is formed, in the array that then
+    holds L."""
     n_x, n_u = B.shape
     n_y = C.shape[0]
+    H = diagonal_blocks.shape[0]
     N = H * n_u
     powers = np.empty((H + 1, n_x, n_x))
     impulse = np.empty((H, n_x, n_u))
     markov_t = np.empty((N, n_y))
-    L = np.zeros((N, N))
+    hessian = np.empty((N, N))  # lower triangle: 𝓗, then L
     for i in range(n_x):
         for j in range(n_x):
             if not np.isfinite(A[i, j]):
-                return STATUS_NON_FINITE, L, markov_t, powers, impulse
+                return STATUS_NON_FINITE, hessian, markov_t, powers, impulse
         for j in range(n_u):
             if not np.isfinite(B[i, j]):
-                return STATUS_NON_FINITE, L, markov_t, powers, impulse
-    powers[0] = 0.0
+                return STATUS_NON_FINITE, hessian, markov_t, powers, impulse
     for i in range(n_x):
-        powers[0, i, i] = 1.0
-    growth = 1.0
-    for k in range(1, H + 1):
-        np.dot(A, powers[k - 1], powers[k])
-        power = powers[k].reshape(n_x * n_x)
-        for i in range(n_x * n_x):
-            growth = max(growth, abs(power[i]))
+        for j in range(n_x):
+            powers[0, i, j] = 1.0 if i == j else 0.0
+    known, square = 1, A.copy()  # powers[:known] = A^0..A^{known-1}, square = A^known
+    while known < H + 1:  # doubling: A^{known..2 known-1} = A^{0..known-1} A^known, one product per level
+        count = min(known, H + 1 - known)
+        matmul(powers[:count].reshape(count * n_x, n_x), square,
+               powers[known : known + count].reshape(count * n_x, n_x))
+        known += count
+        if known < H + 1:
+            squared = np.empty((n_x, n_x))
+            matmul(square, square, squared)
+            square = squared
+    growth = 0.0
+    flat_powers = powers.reshape((H + 1) * n_x * n_x)
+    for i in range(flat_powers.size):
+        growth = max(growth, abs(flat_powers[i]))
     if growth > growth_max:
-        return STATUS_GROWTH, L, markov_t, powers, impulse
-    np.dot(powers[:H].reshape(H * n_x, n_x), B, impulse.reshape(H * n_x, n_u))
-    reversed_t = np.empty((N, n_y))  # Rᵀ: block row a = Θ_{H-1-a}ᵀ
-    theta = np.empty((n_y, n_u))
-    for j in range(H):
-        np.dot(C, impulse[j], theta)
-        for c in range(n_u):
-            for y in range(n_y):
-                markov_t[j * n_u + c, y] = theta[y, c]
-                reversed_t[(H - 1 - j) * n_u + c, y] = theta[y, c]
-    weighted = np.empty((n_y, 2 * N))  # [W1 R | (W4 − W1) R]
-    weighted[:, :N] = np.dot(W1, reversed_t.T)
-    weighted[:, N:] = np.dot(terminal_extra, reversed_t.T)
-    gram = np.dot(reversed_t, weighted)  # (N, 2N): [Rᵀ W1 R | Rᵀ (W4 − W1) R]
-    hessian = np.empty((N, N))
-    for i in range(N - 1, -1, -1):  # suffix sums along the block diagonals, bottom-right first
-        if i + n_u < N:
-            for j in range(N - n_u):
-                hessian[i, j] = gram[i, j] + hessian[i + n_u, j + n_u]
-            for j in range(N - n_u, N):
-                hessian[i, j] = gram[i, j]
-        else:
-            for j in range(N):
-                hessian[i, j] = gram[i, j]
-    column_sums = np.zeros(N)
+        return STATUS_GROWTH, hessian, markov_t, powers, impulse
+    matmul(powers[:H].reshape(H * n_x, n_x), B, impulse.reshape(H * n_x, n_u))
+    impulse_columns = np.empty((n_x, N))  # [A^0 B … A^{H-1} B]
+    for i in range(n_x):
+        for j in range(H):
+            for c in range(n_u):
+                impulse_columns[i, j * n_u + c] = impulse[j, i, c]
+    stacked = np.empty((n_y, N))  # [Θ_0 … Θ_{H-1}], Θ_j = C A^j B
+    matmul(C, impulse_columns, stacked)
+    reversed_stack = np.empty((n_y, N))  # R = [Θ_{H-1} … Θ_0]
+    reversed_t = np.empty((N, n_y))  # Rᵀ
+    for y in range(n_y):
+        for j in range(H):
+            for c in range(n_u):
+                value = stacked[y, j * n_u + c]
+                markov_t[j * n_u + c, y] = value
+                reversed_t[(H - 1 - j) * n_u + c, y] = reversed_stack[y, (H - 1 - j) * n_u + c] = value
+    weighted = np.empty((n_y, N))
+    matmul(W1, reversed_stack, weighted)
+    matmul(reversed_t, weighted, hessian)  # Xr = Rᵀ W1 R
+    if terminal_ratio >= 0.0:  # W4 = α W1: the terminal term is (α − 1) Xr, added along the suffix sums
+        extra = terminal_ratio - 1.0
+        previous_rows = np.empty((n_u, N))  # suffix sums of the n_u rows below (ring buffer)
+        for i in range(N - 1, -1, -1):
+            ring = i % n_u
+            below = i + n_u < N
+            for j in range(i + 1):
+                value = hessian[i, j]
+                suffix = value + (previous_rows[ring, j + n_u] if below and j + n_u < N else 0.0)
+                hessian[i, j] = suffix + extra * value
+                previous_rows[ring, j] = suffix
+    else:
+        for i in range(N - n_u - 1, -1, -1):  # suffix sums along the block diagonals, bottom-right first (lower)
+            for j in range(i + 1):
+                hessian[i, j] += hessian[i + n_u, j + n_u]
+        matmul(terminal_extra, reversed_stack, weighted)
+        matmul_accumulate(reversed_t, weighted, hessian)  # + Rᵀ (W4 − W1) R
+    for k in range(H):  # + I⊗W2 + Dᵀ(I⊗W3)D (block tridiagonal)
+        for a in range(n_u):
+            for b in range(a + 1):
+                hessian[k * n_u + a, k * n_u + b] += diagonal_blocks[k, a, b]
+            if k > 0:
+                for b in range(n_u):
+                    hessian[k * n_u + a, (k - 1) * n_u + b] += off_diagonal_block[a, b]
+    column_sums = np.zeros(N)  # ‖𝓗‖₁ from the lower triangle (𝓗 symmetric)
     for i in range(N):
-        for j in range(N):
-            value = hessian[i, j] + gram[i, N + j] + constant_hessian[i, j]
-            hessian[i, j] = value
-            column_sums[j] += abs(value)
+        row_sum = 0.0
+        for j in range(i):
+            value = abs(hessian[i, j])
+            row_sum += value
+            column_sums[j] += value
+        column_sums[i] += row_sum + abs(hessian[i, i])
     if input_weight_floor < rcond_min * column_sums.max():
-        return STATUS_CONDITION, L, markov_t, powers, impulse
-    if cholesky_lower(hessian, L) != 0:
-        return STATUS_NOT_DEFINITE, L, markov_t, powers, impulse
-    return STATUS_OK, L, markov_t, powers, impulse
+        return STATUS_CONDITION, hessian, markov_t, powers, impulse
+    if cholesky_lower(hessian, hessian) != 0:
+        return STATUS_NOT_DEFINITE, hessian, markov_t, powers, impulse
+    return STATUS_OK, hessian, markov_t, powers, impulse
 
 
 @kernel
@@ -139,13 +189,17 @@ def condensed_solve_kernel(L, markov_t, A, B, C, output_weights, W2, previous_in
     g = np.zeros(N)
     multiply_add(previous_input_to_gradient, u_prev, g)
     weighted = np.zeros((H, n_y))  # W_m (C ξ_free,m − y_ref,m)
-    state, error = s_T.copy(), np.empty(n_y)
+    free = np.empty((H + 1, n_x))  # ξ_free: A^k s_T + Σ_{j<k} A^j c
+    error = np.empty(n_y)
+    for i in range(n_x):
+        free[0, i] = s_T[i]
     for m in range(H):
-        previous = state
-        state = affine.copy()
-        multiply_add(A, previous, state)
-        error[:] = -Y_ref[m]
-        multiply_add(C, state, error)
+        for i in range(n_x):
+            free[m + 1, i] = affine[i]
+        multiply_add(A, free[m], free[m + 1])
+        for y in range(n_y):
+            error[y] = -Y_ref[m, y]
+        multiply_add(C, free[m + 1], error)
         multiply_add(output_weights[m], error, weighted[m])
     for l in range(H):  # Γᵀ W̄ e, block l = Σ_{m ≥ l} Θ_{m-l}ᵀ W_m e_m
         for m in range(l, H):
@@ -171,10 +225,39 @@ def condensed_solve_kernel(L, markov_t, A, B, C, output_weights, W2, previous_in
         x_i = g[i]
         for k in range(i):
             g[k] -= L[i, k] * x_i
-    U = -g.reshape(H, n_u)
-    states = np.empty((H, n_x))
+    U = np.empty((H, n_u))
     for i in range(H):
-        states[i] = affine
-        multiply_add(A, s_T if i == 0 else states[i - 1], states[i])
-        multiply_add(B, U[i], states[i])
-    return U, states
+        for c in range(n_u):
+            U[i, c] = -g[i * n_u + c]
+    states = np.empty((H + 1, n_x))  # row 0: s_T
+    for i in range(n_x):
+        states[0, i] = s_T[i]
+    for k in range(H):
+        for i in range(n_x):
+            states[k + 1, i] = affine[i]
+        multiply_add(A, states[k], states[k + 1])
+        multiply_add(B, U[k], states[k + 1])
+    return U, states[1:]
+
+
+@kernel
+def relinearised_step_kernel(s_T, tensor, A_r, B_r, jacobian_offset, dt, chunks, theta, C, W1, terminal_extra,
+                             terminal_ratio, diagonal_blocks, off_diagonal_block, growth_max, rcond_min, input_weight_floor,
+                             output_weights, W2, previous_input_to_gradient, Y_ref, U_ref, u_prev,
+                             affine):  # pragma: no cover - compiled
+    """One re-linearising MPC step in one call: the model (A, B) of eqs. (19)-(20) at s_T
+    (:func:`~vfapipe.rom.discrete_kernels.discrete_model_kernel`, its arguments first), the condensed factor
+    (:func:`condensed_factor_kernel`) and, if it is sound, the solve (:func:`condensed_solve_kernel`).
+
+    Returns (status, A, B, L, markov_t, powers, impulse, U*, ξ_{T+1..T+H}); U* and ξ are zeros unless status is
+    STATUS_OK (the caller then falls back to the Riccati recursion on (A, B))."""
+    A, B = discrete_model_kernel(s_T, tensor, A_r, B_r, jacobian_offset, dt, chunks, theta)
+    status, L, markov_t, powers, impulse = condensed_factor_kernel(
+        A, B, C, W1, terminal_extra, terminal_ratio, diagonal_blocks, off_diagonal_block, growth_max, rcond_min,
+        input_weight_floor)
+    H, n_u = U_ref.shape
+    if status != STATUS_OK:
+        return status, A, B, L, markov_t, powers, impulse, np.zeros((H, n_u)), np.zeros((H, A.shape[0]))
+    U, states = condensed_solve_kernel(L, markov_t, A, B, C, output_weights, W2, previous_input_to_gradient, s_T,
+                                       Y_ref, U_ref, u_prev, affine)
+    return status, A, B, L, markov_t, powers, impulse, U, states

@@ -143,6 +143,15 @@ class DiscreteModelBuilder:
             blocks.append(np.asarray(rom.N_r, dtype=float).transpose(1, 0, 2).reshape(n, n * m))
         self.tensor = np.ascontiguousarray(np.hstack(blocks))
 
+    def kernel_arguments(self) -> tuple | None:
+        """(tensor, A_r, B_r, Ñ u offset (zeros), Δt, Taylor chunks, θ): the model arguments of the compiled
+        :func:`~vfapipe.rom.discrete_kernels.discrete_model_kernel` (linearised about the trim input), for a
+        caller that fuses the model with its own kernel (:class:`~vfapipe.control.mpc.RelinearisingMPC`);
+        None when not compiled."""
+        if not self.compiled:
+            return None
+        return self.tensor, self._A_r, self._B_r, self._no_offset, self.dt, _CHUNKS, PHI_THETA
+
     def __call__(self, s: FloatArray, u: FloatArray | None = None) -> tuple[FloatArray, FloatArray]:
         """(S̄_A (Ns, Ns), S̄_B (Ns, m)) of eq. (20) at s (Ns,), linearised about the input u (m,) (None = 0)."""
         if self.compiled:

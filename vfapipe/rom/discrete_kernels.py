@@ -3,14 +3,14 @@
 Same algorithm as :func:`vfapipe.rom.discrete.exp_and_phi1` and :class:`vfapipe.rom.discrete.DiscreteModelBuilder`
 (the numpy references the tests compare against): the state-dependent matrices as one product s · K, then
 φ1(Δt Ã) by scaling, a Paterson–Stockmeyer Taylor polynomial and doubling, in one call without per-operation
-overhead. The matrix products go to BLAS (numba's ``np.dot``).
+overhead. The matrix products are BLAS calls (:func:`vfapipe.jit.matmul`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from vfapipe.jit import kernel
+from vfapipe.jit import kernel, matmul
 
 
 @kernel
@@ -28,35 +28,34 @@ def exp_and_phi1_kernel(X, chunks, theta):  # pragma: no cover - compiled
     s = 0 if norm <= theta else int(np.ceil(np.log2(norm / theta)))
     scale = 2.0**-s
     powers = np.empty((p + 1, n, n))  # Y^0..Y^p
-    flat = powers.reshape(p + 1, n * n)
-    flat[0] = 0.0
     for i in range(n):
-        powers[0, i, i] = 1.0
-    X_flat = X.reshape(n * n)
-    for k in range(n * n):
-        flat[1, k] = scale * X_flat[k]
+        for j in range(n):
+            powers[0, i, j] = 1.0 if i == j else 0.0
+            powers[1, i, j] = scale * X[i, j]
+    flat = powers.reshape(p + 1, n * n)
     for k in range(2, p + 1):
-        np.dot(powers[k - 1], powers[1], powers[k])
+        matmul(powers[k - 1], powers[1], powers[k])
     phi1 = np.empty((n, n))
     product = np.zeros((n, n))
     phi1_flat, product_flat = phi1.reshape(n * n), product.reshape(n * n)
     for r in range(p, -1, -1):  # Horner in Y^p over the chunks Σ_i c[r, i] Y^i
         if r < p:
-            np.dot(powers[p], phi1, product)
+            matmul(powers[p], phi1, product)
         for k in range(n * n):
             value = product_flat[k]
             for i in range(p):
                 value += chunks[r, i] * flat[i, k]
             phi1_flat[k] = value
-    expY = np.dot(powers[1], phi1)
+    expY = np.empty((n, n))
+    matmul(powers[1], phi1, expY)
     for i in range(n):
         expY[i, i] += 1.0
     squared = np.empty((n, n))
     for _ in range(s):  # φ1(2Y) = ½ φ1(Y)(exp(Y) + I), exp(2Y) = exp(Y)²
-        np.dot(phi1, expY, product)
+        matmul(phi1, expY, product)
         for k in range(n * n):
             phi1_flat[k] = 0.5 * (product_flat[k] + phi1_flat[k])
-        np.dot(expY, expY, squared)
+        matmul(expY, expY, squared)
         expY, squared = squared, expY
     return expY, phi1
 
@@ -68,15 +67,23 @@ def discrete_model_kernel(s, tensor, A_r, B_r, jacobian_offset, dt, chunks, thet
     ``jacobian_offset`` (n, n) added to Ã (N_r u, or zeros)."""
     n, m = B_r.shape
     nn = n * n
-    terms = np.dot(s, tensor)
-    state_matrix = A_r + terms[:nn].copy().reshape(n, n)
-    jacobian = dt * (A_r + terms[nn : 2 * nn].copy().reshape(n, n) + jacobian_offset)
-    input_matrix = B_r.copy()
-    if tensor.shape[1] > 2 * nn:
-        input_matrix += terms[2 * nn :].copy().reshape(n, m)
-    _, phi1 = exp_and_phi1_kernel(jacobian, chunks, theta)
-    Phi1 = dt * phi1
-    A_bar = np.dot(Phi1, state_matrix)
+    terms = np.empty((1, tensor.shape[1]))
+    matmul(s.reshape(1, n), tensor, terms)
+    coupled = tensor.shape[1] > 2 * nn
+    state_matrix, jacobian, input_matrix = np.empty((n, n)), np.empty((n, n)), np.empty((n, m))
+    for i in range(n):
+        for j in range(n):
+            state_matrix[i, j] = A_r[i, j] + terms[0, i * n + j]
+            jacobian[i, j] = dt * (A_r[i, j] + terms[0, nn + i * n + j] + jacobian_offset[i, j])
+        for j in range(m):
+            input_matrix[i, j] = B_r[i, j] + (terms[0, 2 * nn + i * m + j] if coupled else 0.0)
+    _, Phi1 = exp_and_phi1_kernel(jacobian, chunks, theta)
+    for i in range(n):
+        for j in range(n):
+            Phi1[i, j] *= dt
+    A_bar, B_bar = np.empty((n, n)), np.empty((n, m))
+    matmul(Phi1, state_matrix, A_bar)
+    matmul(Phi1, input_matrix, B_bar)
     for i in range(n):
         A_bar[i, i] += 1.0
-    return A_bar, np.dot(Phi1, input_matrix)
+    return A_bar, B_bar
