@@ -57,13 +57,14 @@ _KIND_DOUBLE, _NO_TRANSPOSE = ord("d"), ord("N")
 
 @kernel
 def gemm(A, B, out, beta):  # pragma: no cover - compiled
-    """out (m, n) = A (m, k) @ B (k, n) + beta out for C-contiguous float64 arrays, by one BLAS dgemm call
-    (column-major: outᵀ = Bᵀ Aᵀ + beta outᵀ)."""
+    """out (m, n) = A (m, k) @ B (k, n) + beta out for float64 arrays with unit column stride (C-contiguous or
+    column slices of one), by one BLAS dgemm call (column-major: outᵀ = Bᵀ Aᵀ + beta outᵀ, the row strides as
+    leading dimensions)."""
     m, k = A.shape
     n = B.shape[1]
     scalars = np.array([1.0, beta])
-    _GEMM(_KIND_DOUBLE, _NO_TRANSPOSE, _NO_TRANSPOSE, n, m, k, scalars[0:1].ctypes, B.ctypes, n, A.ctypes, k,
-          scalars[1:2].ctypes, out.ctypes, n)
+    _GEMM(_KIND_DOUBLE, _NO_TRANSPOSE, _NO_TRANSPOSE, n, m, k, scalars[0:1].ctypes, B.ctypes, B.strides[0] // 8,
+          A.ctypes, A.strides[0] // 8, scalars[1:2].ctypes, out.ctypes, out.strides[0] // 8)
 
 
 @kernel

@@ -103,28 +103,34 @@ def condensed_factor_kernel(A, B, C, W1, terminal_extra, terminal_ratio, diagona
     for i in range(n_x):
         for j in range(n_x):
             powers[0, i, j] = 1.0 if i == j else 0.0
-    known, square = 1, A.copy()  # powers[:known] = A^0..A^{known-1}, square = A^known
+    impulse_columns = np.empty((n_x, N))  # [A^0 B … A^{H-1} B]
+    for i in range(n_x):
+        for c in range(n_u):
+            impulse_columns[i, c] = B[i, c]
+    known, square = 1, A.copy()  # powers[:known] = A^0..A^{known-1} (and their impulse columns), square = A^known
     while known < H + 1:  # doubling: A^{known..2 known-1} = A^{0..known-1} A^known, one product per level
         count = min(known, H + 1 - known)
         matmul(powers[:count].reshape(count * n_x, n_x), square,
                powers[known : known + count].reshape(count * n_x, n_x))
+        columns = min(count, H - known)  # A^known [A^0 B … ] for the impulse responses j < H
+        if columns > 0:
+            matmul(square, impulse_columns[:, : columns * n_u],
+                   impulse_columns[:, known * n_u : (known + columns) * n_u])
         known += count
         if known < H + 1:
             squared = np.empty((n_x, n_x))
             matmul(square, square, squared)
             square = squared
-    growth = 0.0
+    exceeded = 0
     flat_powers = powers.reshape((H + 1) * n_x * n_x)
     for i in range(flat_powers.size):
-        growth = max(growth, abs(flat_powers[i]))
-    if growth > growth_max:
+        exceeded += abs(flat_powers[i]) > growth_max
+    if exceeded > 0:
         return STATUS_GROWTH, hessian, markov_t, powers, impulse
-    matmul(powers[:H].reshape(H * n_x, n_x), B, impulse.reshape(H * n_x, n_u))
-    impulse_columns = np.empty((n_x, N))  # [A^0 B … A^{H-1} B]
-    for i in range(n_x):
-        for j in range(H):
+    for j in range(H):
+        for i in range(n_x):
             for c in range(n_u):
-                impulse_columns[i, j * n_u + c] = impulse[j, i, c]
+                impulse[j, i, c] = impulse_columns[i, j * n_u + c]
     stacked = np.empty((n_y, N))  # [Θ_0 … Θ_{H-1}], Θ_j = C A^j B
     matmul(C, impulse_columns, stacked)
     reversed_stack = np.empty((n_y, N))  # R = [Θ_{H-1} … Θ_0]
@@ -201,14 +207,17 @@ def condensed_solve_kernel(L, markov_t, A, B, C, output_weights, W2, previous_in
             error[y] = -Y_ref[m, y]
         multiply_add(C, free[m + 1], error)
         multiply_add(output_weights[m], error, weighted[m])
+    weighted_t = np.empty((n_y, H))
+    for m in range(H):
+        for y in range(n_y):
+            weighted_t[y, m] = weighted[m, y]
+    products = np.empty((N, H))  # [a n_u + c, m] = (Θ_aᵀ W_m e_m)_c
+    matmul(markov_t, weighted_t, products)
     for l in range(H):  # Γᵀ W̄ e, block l = Σ_{m ≥ l} Θ_{m-l}ᵀ W_m e_m
         for m in range(l, H):
             row = (m - l) * n_u
             for c in range(n_u):
-                value = 0.0
-                for y in range(n_y):
-                    value += markov_t[row + c, y] * weighted[m, y]
-                g[l * n_u + c] += value
+                g[l * n_u + c] += products[row + c, m]
     for i in range(H):  # − vec(U_ref W2)
         for c in range(n_u):
             value = 0.0
