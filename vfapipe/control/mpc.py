@@ -751,7 +751,8 @@ class RelinearisingMPC:
         self.fast = CondensedSolver(self.C, weights, H, compiled) if solver == "auto" else None
         self.u_prev = np.zeros(weights.n_inputs)
         self.affine: FloatArray | None = None
-        self.qp: CondensedMPC | RiccatiFactor | CondensedFactor | None = (
+        self._qp_parts: tuple | None = None  # a fused step's factor, built into a CondensedFactor on access
+        self._qp: CondensedMPC | RiccatiFactor | CondensedFactor | None = (
             None if update else self._build(np.zeros(self.n_states))
         )
         self.last_plan: FloatArray | None = None
@@ -760,6 +761,17 @@ class RelinearisingMPC:
         model_kernel = getattr(model_at, "kernel_arguments", None)
         self._fused = (model_kernel() if callable(model_kernel) and update and bounds is None
                        and self.fast is not None and self.fast.compiled else None)
+
+    @property
+    def qp(self) -> CondensedMPC | RiccatiFactor | CondensedFactor | None:
+        """The factorised QP of the last step (of the trim model for a linear MPC before its first step)."""
+        if self._qp_parts is not None:
+            self._qp, self._qp_parts = CondensedFactor(*self._qp_parts), None
+        return self._qp
+
+    @qp.setter
+    def qp(self, value: CondensedMPC | RiccatiFactor | CondensedFactor | None) -> None:
+        self._qp, self._qp_parts = value, None
 
     def _step_fused(self, s_T: FloatArray, Y_ref: ArrayLike | None, U_ref: ArrayLike | None) -> None:
         """:meth:`step` by :func:`~vfapipe.control.mpc_kernels.relinearised_step_kernel` (the model of
@@ -772,13 +784,13 @@ class RelinearisingMPC:
             _horizon_sequence(Y_ref, H, self.C.shape[0], "Y_ref"))
         U = fast.zero_inputs if U_ref is None else np.ascontiguousarray(_horizon_sequence(U_ref, H, n_u, "U_ref"))
         status, A, B, cholesky, markov_t, powers, impulse, plan, prediction = relinearised_step_kernel(
-            np.ascontiguousarray(s_T, dtype=float), *self._fused, fast.C, fast.W1, fast.terminal_extra,
+            s_T if s_T.flags.c_contiguous else np.ascontiguousarray(s_T), *self._fused, fast.C, fast.W1, fast.terminal_extra,
             fast.terminal_ratio, fast.diagonal_blocks, fast.off_diagonal_block, GROWTH_MAX, RCOND_MIN, fast.input_weight_floor,
             fast.output_weights, fast.W2, fast.previous_input_to_gradient, Y, U,
-            np.ascontiguousarray(self.u_prev, dtype=float), fast.zero_state)
+            self.u_prev, fast.zero_state)
         self.affine = None
         if status == STATUS_OK:
-            self.qp = CondensedFactor(A, B, self.C, self.weights, H, cholesky, markov_t, powers, impulse, fast)
+            self._qp_parts = (A, B, self.C, self.weights, H, cholesky, markov_t, powers, impulse, fast)
             self.last_plan, self.last_prediction = plan, prediction
         else:
             self.qp = riccati_factor(A, B, self.C, self.weights, H)
@@ -806,6 +818,7 @@ class RelinearisingMPC:
         """Applied input u_T (n_u,) for the state s_T (n_x,); references as in :meth:`CondensedMPC.solve`."""
         s_T = np.asarray(s_T, dtype=float)
         if self._fused is not None:
+            self.u_prev = np.ascontiguousarray(self.u_prev, dtype=float)  # may have been set by the caller
             self._step_fused(s_T, Y_ref, U_ref)
             self.u_prev = self.last_plan[0].copy()
             return self.u_prev.copy()
