@@ -74,9 +74,36 @@ class InputBounds:
         return worst
 
 
-def _sparse_qp(
+def _sparse_qp_matrices(
+    A: FloatArray, B: FloatArray, C: FloatArray, weights: MPCWeights, H: int
+) -> tuple[sp.csc_matrix, sp.csc_matrix]:
+    """(upper triangle of P, A_c) of OSQP's ½vᵀPv + qᵀv s.t. l ≤ A_c v ≤ u for v = (vec U, vec X)
+    (H (n_u + n_x),): they depend on the model and the weights only (:func:`_sparse_qp_vectors` has the rest)."""
+    n_x, n_u = B.shape
+    eye_H = sp.identity(H, format="csc")
+    rate = _rate_operator(H, n_u)
+    W3_bar = sp.kron(eye_H, weights.W3, format="csc")
+    P_U = 2.0 * (sp.kron(eye_H, weights.W2) + rate.T @ W3_bar @ rate)
+    output_weights = [weights.W1] * (H - 1) + [weights.W4]
+    P_X = 2.0 * sp.block_diag([C.T @ W @ C for W in output_weights], format="csc")
+    P = sp.block_diag([P_U, P_X], format="csc")
+    dynamics = sp.hstack([
+        -sp.kron(eye_H, B),
+        sp.identity(H * n_x) - sp.kron(sp.eye(H, k=-1), A),
+    ])
+    input_rows = sp.hstack([sp.identity(H * n_u), sp.csc_matrix((H * n_u, H * n_x))])
+    rate_rows = sp.hstack([rate, sp.csc_matrix((H * n_u, H * n_x))])
+    A_c = sp.vstack([dynamics, input_rows, rate_rows], format="csc")
+    return sp.triu(P, format="csc"), A_c
+
+
+def _rate_operator(H: int, n_u: int) -> sp.csc_matrix:
+    """D of THEORY §9.2 (H n_u, H n_u): block lower bidiagonal (I, −I)."""
+    return sp.identity(H * n_u, format="csc") - sp.eye(H * n_u, k=-n_u, format="csc")
+
+
+def _sparse_qp_vectors(
     A: FloatArray,
-    B: FloatArray,
     C: FloatArray,
     weights: MPCWeights,
     s_T: FloatArray,
@@ -85,35 +112,22 @@ def _sparse_qp(
     u_prev: FloatArray,
     affine: FloatArray,
     bounds: InputBounds,
-) -> tuple[sp.csc_matrix, FloatArray, sp.csc_matrix, FloatArray, FloatArray]:
-    """(P, q, A_c, l, u) of OSQP's ½vᵀPv + qᵀv s.t. l ≤ A_c v ≤ u for v = (vec U, vec X) (H (n_u + n_x),)."""
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(q, l, u) of the sparse QP of :func:`_sparse_qp_matrices` for the state, references and bounds."""
     H, n_u = U_ref.shape
     n_x = A.shape[0]
-    eye_H = sp.identity(H, format="csc")
-    rate = sp.identity(H * n_u, format="csc") - sp.eye(H * n_u, k=-n_u, format="csc")  # D of THEORY §9.2
-    W3_bar = sp.kron(eye_H, weights.W3, format="csc")
-    P_U = 2.0 * (sp.kron(eye_H, weights.W2) + rate.T @ W3_bar @ rate)
-    output_weights = [weights.W1] * (H - 1) + [weights.W4]
-    P_X = 2.0 * sp.block_diag([C.T @ W @ C for W in output_weights], format="csc")
-    P = sp.block_diag([P_U, P_X], format="csc")
-    first = np.zeros(H * n_u)
+    first = np.zeros(H * n_u)  # Dᵀ E1 W3 u_{T-1}: block 0 of Dᵀ is (I, −I, 0, …), so only block 0 is non-zero
     first[:n_u] = weights.W3 @ u_prev
-    q_U = -2.0 * ((U_ref @ weights.W2.T).ravel() + rate.T @ first)
+    q_U = -2.0 * ((U_ref @ weights.W2.T).ravel() + first)
+    output_weights = [weights.W1] * (H - 1) + [weights.W4]
     q_X = -2.0 * np.concatenate([C.T @ W @ y for W, y in zip(output_weights, Y_ref, strict=True)])
-    dynamics = sp.hstack([
-        -sp.kron(eye_H, B),
-        sp.identity(H * n_x) - sp.kron(sp.eye(H, k=-1), A),
-    ])
     rhs = np.tile(affine, H)
     rhs[:n_x] += A @ s_T
-    input_rows = sp.hstack([sp.identity(H * n_u), sp.csc_matrix((H * n_u, H * n_x))])
-    rate_rows = sp.hstack([rate, sp.csc_matrix((H * n_u, H * n_x))])
     shift = np.zeros(H * n_u)
     shift[:n_u] = u_prev  # D U − E1 u_{T-1} stacks the increments
-    A_c = sp.vstack([dynamics, input_rows, rate_rows], format="csc")
     lower = np.concatenate([rhs, np.tile(bounds.lower, H), np.tile(bounds.rate_lower, H) + shift])
     upper = np.concatenate([rhs, np.tile(bounds.upper, H), np.tile(bounds.rate_upper, H) + shift])
-    return sp.triu(P, format="csc"), np.concatenate([q_U, q_X]), A_c, lower, upper
+    return np.concatenate([q_U, q_X]), lower, upper
 
 
 def constrained_plan(
@@ -124,8 +138,14 @@ def constrained_plan(
     U_ref: ArrayLike | None = None,
     u_prev: ArrayLike | None = None,
     affine: ArrayLike | None = None,
+    workspace: dict | None = None,
 ) -> tuple[FloatArray, FloatArray, bool]:
     """(U* (H, n_u), X (H, n_x), bounds_active) of eq. (21) with the box constraints ``bounds``.
+
+    ``workspace`` (a dict owned by the caller, e.g. the linear MPC) keeps the sparse matrices and the set-up
+    OSQP solver of the last ``factor``: called again with the same factor object, only q, l, u are updated
+    (``OSQP.update``, no new set-up and KKT factorisation), warm-started from the unconstrained plan as a fresh
+    solve; if that does not solve at the first tolerance, the fresh set-ups of :data:`OSQP_TOLERANCES` follow.
 
     ``factor`` is the Riccati (or condensed fast-path) factorisation of the internal model (A, B, C, weights, H); the other arguments
     as in :meth:`RiccatiFactor.solve`. ``bounds_active`` is False when the unconstrained optimum is feasible
@@ -150,21 +170,33 @@ def constrained_plan(
 
     Y_ref = np.array(_horizon_sequence(Y_ref, H, C.shape[0], "Y_ref"))
     U_ref = np.array(_horizon_sequence(U_ref, H, n_u, "U_ref"))
-    P, q, A_c, lower, upper = _sparse_qp(A, B, C, weights, s_T, Y_ref, U_ref, previous, c, bounds)
+    q, lower, upper = _sparse_qp_vectors(A, C, weights, s_T, Y_ref, U_ref, previous, c, bounds)
     start = np.concatenate([U.ravel(), X.ravel()])
     solved = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
-    for eps, max_iter in OSQP_TOLERANCES:
-        solver = osqp.OSQP()
-        solver.setup(P, q, A_c, lower, upper, eps_abs=eps, eps_rel=eps, max_iter=max_iter, polishing=True,
-                     verbose=False)
-        solver.warm_start(x=start)
+    result = None
+    if workspace is not None and workspace.get("factor") is factor:  # same QP matrices: update the vectors only
+        solver = workspace["solver"]
+        solver.update(q=q, l=lower, u=upper)
+        solver.warm_start(x=start, y=np.zeros(lower.size))
         result = solver.solve(raise_error=False)
-        if result.info.status_val in solved:
-            break
-        if np.all(np.isfinite(result.x)):
-            start = result.x
-    else:
-        raise np.linalg.LinAlgError(f"OSQP: {result.info.status}")
+        if result.info.status_val not in solved:
+            result = None
+    if result is None:
+        P, A_c = _sparse_qp_matrices(A, B, C, weights, H)
+        for attempt, (eps, max_iter) in enumerate(OSQP_TOLERANCES):
+            solver = osqp.OSQP()
+            solver.setup(P, q, A_c, lower, upper, eps_abs=eps, eps_rel=eps, max_iter=max_iter, polishing=True,
+                         verbose=False)
+            solver.warm_start(x=start)
+            result = solver.solve(raise_error=False)
+            if result.info.status_val in solved:
+                if workspace is not None and attempt == 0:
+                    workspace.update(factor=factor, solver=solver)
+                break
+            if np.all(np.isfinite(result.x)):
+                start = result.x
+        else:
+            raise np.linalg.LinAlgError(f"OSQP: {result.info.status}")
     U = result.x[: H * n_u].reshape(H, n_u).copy()
     states, state, applied = np.empty((H, n_x)), s_T, previous
     for i in range(H):  # sequential projection on the interval admissible after ν_{i-1} (never empty)

@@ -752,6 +752,7 @@ class RelinearisingMPC:
         self.u_prev = np.zeros(weights.n_inputs)
         self.affine: FloatArray | None = None
         self._qp_parts: tuple | None = None  # a fused step's factor, built into a CondensedFactor on access
+        self._osqp_workspace: dict = {}  # the set-up OSQP solver of the last factor (reused by the linear MPC)
         self._qp: CondensedMPC | RiccatiFactor | CondensedFactor | None = (
             None if update else self._build(np.zeros(self.n_states))
         )
@@ -828,7 +829,8 @@ class RelinearisingMPC:
             from vfapipe.control.constraints import constrained_plan
 
             self.last_plan, self.last_prediction, self.bounds_active = constrained_plan(
-                self.qp, self.bounds, s_T, Y_ref, U_ref, self.u_prev, self.affine  # type: ignore[arg-type]
+                self.qp, self.bounds, s_T, Y_ref, U_ref, self.u_prev, self.affine,  # type: ignore[arg-type]
+                workspace=self._osqp_workspace,
             )
         elif isinstance(self.qp, (RiccatiFactor, CondensedFactor)):
             self.last_plan, self.last_prediction = self.qp.solve(s_T, Y_ref, U_ref, self.u_prev, self.affine)

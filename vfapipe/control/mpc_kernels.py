@@ -103,7 +103,7 @@ def condensed_factor_kernel(A, B, C, W1, terminal_extra, terminal_ratio, diagona
     for i in range(n_x):
         for j in range(n_x):
             powers[0, i, j] = 1.0 if i == j else 0.0
-    impulse_columns = np.empty((n_x, N))  # [A^0 B … A^{H-1} B]
+    impulse_columns = np.zeros((n_x, N))  # [A^0 B … A^{H-1} B]
     for i in range(n_x):
         for c in range(n_u):
             impulse_columns[i, c] = B[i, c]
@@ -114,8 +114,11 @@ def condensed_factor_kernel(A, B, C, W1, terminal_extra, terminal_ratio, diagona
                powers[known : known + count].reshape(count * n_x, n_x))
         columns = min(count, H - known)  # A^known [A^0 B … ] for the impulse responses j < H
         if columns > 0:
-            matmul(square, impulse_columns[:, : columns * n_u],
-                   impulse_columns[:, known * n_u : (known + columns) * n_u])
+            shifted = np.empty((n_x, N))  # contiguous operands: one compiled variant of matmul
+            matmul(square, impulse_columns, shifted)
+            for i in range(n_x):
+                for j in range(columns * n_u):
+                    impulse_columns[i, known * n_u + j] = shifted[i, j]
         known += count
         if known < H + 1:
             squared = np.empty((n_x, n_x))
