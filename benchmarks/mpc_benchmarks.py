@@ -10,7 +10,8 @@ shared: CPU time excludes descheduled time, and the ratios within one run are re
   nonlinear step     RelinearisingMPC.step, update=True (relinearise + solve): default "auto", Riccati, the former
                      default (Riccati with the expm model), condensed
   linear step        RelinearisingMPC.step, update=False (solve only)
-  constrained step   linear MPC step with input bounds active (OSQP on the sparse QP)
+  constrained step   linear MPC step with input bounds active (OSQP on the sparse QP, its set-up reused)
+  *_consecutive_us   the nonlinear step alone in a tight loop (warm caches), compiled and numpy
 With numba installed the default pieces run the compiled kernels (vfapipe.jit); the ``*_numpy_us`` entries are
 the numpy reference implementations of the same pieces (``compiled=False``), measured in the same rounds.
 
@@ -75,6 +76,19 @@ def interleaved_medians_us(functions: dict, calls: int) -> dict:
     return {name: 1e6 * statistics.median(values) for name, values in times.items()}
 
 
+def consecutive_median_us(function, calls: int) -> float:
+    """Median CPU time [µs] of ``calls`` consecutive calls after warm-up: the step with its data and code in the
+    caches, as in a loop that does nothing else (the interleaved medians have every other piece in between)."""
+    for _ in range(10):
+        function()
+    times = []
+    for _ in range(calls):
+        started = time.thread_time()
+        function()
+        times.append(time.thread_time() - started)
+    return 1e6 * statistics.median(times)
+
+
 def measure(rom, calls: int = 300) -> dict:
     """Medians [µs] of the MPC pieces on the 15-state ROM ``rom`` (keys as printed by :func:`main`)."""
     weights = MPCWeights.paper()
@@ -117,6 +131,8 @@ def measure(rom, calls: int = 300) -> dict:
         "linear_step_condensed_us": lambda: linear["condensed"].step(s),
     }
     results = interleaved_medians_us(pieces, calls)
+    for name in ("nonlinear_step", "nonlinear_step_numpy"):  # the same step in a tight loop (warm caches)
+        results[f"{name}_consecutive_us"] = consecutive_median_us(pieces[f"{name}_us"], calls)
     results["constrained_linear_step_us"] = median_us(lambda: (constrained.reset(), constrained.step(s)), calls=20)
     constrained.reset()
     constrained.step(s)

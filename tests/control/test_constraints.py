@@ -113,3 +113,27 @@ def test_bounded_mpc_closed_loop_never_exceeds_the_bounds(problem):
     assert np.linalg.norm(state) < 1e-3 * np.linalg.norm(state0)
     with pytest.raises(ValueError, match="lower <= 0 <= upper"):
         InputBounds(np.ones(N_INPUTS), 2 * np.ones(N_INPUTS), -np.ones(N_INPUTS), np.ones(N_INPUTS))
+
+
+def test_reused_osqp_set_up_gives_the_fresh_solution(problem):
+    """The workspace of constrained_plan (the linear MPC's unchanged model: OSQP set up once, then only q, l, u
+    updated) gives the fresh set-up's plan at other states and previous inputs, matches the bounded
+    least-squares reference as the fresh one does, and is replaced when the factor changes."""
+    A, B, C, weights, s_T, u_prev, factor, U_free = problem
+    half = 0.5 * np.abs(U_free).max(axis=0)
+    bounds = InputBounds(-half, half, np.full(N_INPUTS, -np.inf), np.full(N_INPUTS, np.inf))
+    workspace: dict = {}
+    rng = np.random.default_rng(3)
+    for k in range(3):
+        state, previous = s_T + 0.3 * k * rng.standard_normal(6), u_prev * (1 - 0.5 * k)
+        U_fresh, _, active = constrained_plan(factor, bounds, state, None, None, previous)
+        U_reused, _, _ = constrained_plan(factor, bounds, state, None, None, previous, workspace=workspace)
+        assert active and workspace["factor"] is factor
+        assert np.abs(U_reused - U_fresh).max() <= 1e-8 * np.abs(U_fresh).max()
+        M, b, _, _ = _least_squares_form(A, B, C, weights, state, previous)
+        reference = lsq_linear(M, b, bounds=(np.tile(-half, H), np.tile(half, H)), method="bvls", tol=1e-14,
+                               max_iter=100_000).x
+        assert np.abs(U_reused.ravel() - reference).max() <= 1e-6 * np.abs(reference).max()
+    other = riccati_factor(A, B, C, weights, H)
+    constrained_plan(other, bounds, s_T, None, None, u_prev, workspace=workspace)
+    assert workspace["factor"] is other
