@@ -80,12 +80,14 @@ def main() -> None:
     parser.add_argument("--case", type=Path, default=REPO / "results" / "flying_wing")
     parser.add_argument("--q11", type=float, default=1.0)
     parser.add_argument("--controller", default="nonlinear")
+    parser.add_argument("--numpy-first", action="store_true", help="run the numpy reference first")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
     threadpool_limits(1)
     case = closed_loop_case(str(REPO / "configs" / "flying_wing.yaml"), (), str(args.case), "")
     point = ClosedLoopPoint(args.controller, q11=args.q11)
-    runs = [timed_run(case, point, compiled) for compiled in (True, False)]
+    order = (False, True) if args.numpy_first else (True, False)
+    runs = sorted((timed_run(case, point, compiled) for compiled in order), key=lambda run: not run["compiled"])
     difference = float(np.abs(runs[0]["inputs"] - runs[1]["inputs"]).max() / np.abs(runs[1]["inputs"]).max())
     for run in runs:
         run.pop("inputs")

@@ -135,3 +135,14 @@ def test_fused_relinearising_step_equals_the_numpy_mpc_along_a_trajectory() -> N
         assert _relative(fast.last_plan, slow.last_plan) <= 1e-9
         assert _relative(fast.last_prediction, slow.last_prediction) <= 1e-9
     assert kinds == {CondensedFactor, RiccatiFactor}
+
+
+def test_non_finite_state_gives_a_failed_qp_not_a_hang() -> None:
+    """A non-finite state (a diverged plant) makes the fused step raise LinAlgError (the campaigns' "mpc_failed"),
+    as the Riccati recursion does for a non-finite model."""
+    rom = random_rom(4, quadratic=0.3)
+    weights = MPCWeights(np.eye(3), 0.1 * np.eye(ROM_INPUTS), np.eye(ROM_INPUTS), 10.0 * np.eye(3))
+    mpc = RelinearisingMPC(DiscreteModelBuilder(rom, 0.2), rom.C_r, weights, H, update=True)
+    for value in (np.inf, np.nan):
+        with pytest.raises(np.linalg.LinAlgError):
+            mpc.step(np.full(ROM_STATES, value))

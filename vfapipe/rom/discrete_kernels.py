@@ -25,6 +25,8 @@ def exp_and_phi1_kernel(X, chunks, theta):  # pragma: no cover - compiled
         for i in range(n):
             column += abs(X[i, j])
         norm = max(norm, column)
+    if not np.isfinite(norm):  # a non-finite Jacobian: non-finite results (the MPC then reports a failed QP)
+        return np.full((n, n), np.nan), np.full((n, n), np.nan)
     s = 0 if norm <= theta else int(np.ceil(np.log2(norm / theta)))
     scale = 2.0**-s
     powers = np.empty((p + 1, n, n))  # Y^0..Y^p
