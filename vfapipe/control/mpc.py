@@ -760,8 +760,17 @@ class RelinearisingMPC:
         self.last_prediction: FloatArray | None = None
         # one compiled call per step (model + condensed factor + solve) when model_at offers its kernel
         model_kernel = getattr(model_at, "kernel_arguments", None)
-        self._fused = (model_kernel() if callable(model_kernel) and update and bounds is None
-                       and self.fast is not None and self.fast.compiled else None)
+        model_arguments = (model_kernel() if callable(model_kernel) and update and bounds is None
+                           and self.fast is not None and self.fast.compiled else None)
+        self._fused: tuple | None = None  # (kernel, its constant arguments after s_T, before the references)
+        if model_arguments is not None:
+            from vfapipe.control.mpc_kernels import relinearised_step_kernel
+
+            fast = self.fast
+            self._fused = (relinearised_step_kernel, (
+                *model_arguments, fast.C, fast.W1, fast.terminal_extra, fast.terminal_ratio, fast.diagonal_blocks,
+                fast.off_diagonal_block, GROWTH_MAX, RCOND_MIN, fast.input_weight_floor, fast.output_weights,
+                fast.W2, fast.previous_input_to_gradient))
 
     @property
     def qp(self) -> CondensedMPC | RiccatiFactor | CondensedFactor | None:
@@ -778,19 +787,16 @@ class RelinearisingMPC:
         """:meth:`step` by :func:`~vfapipe.control.mpc_kernels.relinearised_step_kernel` (the model of
         ``model_at``, the condensed fast path and its solve in one call); the Riccati recursion where the
         condensed problem is unsound, as in :meth:`_build`."""
-        from vfapipe.control.mpc_kernels import STATUS_OK, relinearised_step_kernel
-
-        fast, H, n_u = self.fast, self.horizon, self.weights.n_inputs
+        fast, H = self.fast, self.horizon
         Y = fast.zero_outputs if Y_ref is None else np.ascontiguousarray(
             _horizon_sequence(Y_ref, H, self.C.shape[0], "Y_ref"))
-        U = fast.zero_inputs if U_ref is None else np.ascontiguousarray(_horizon_sequence(U_ref, H, n_u, "U_ref"))
-        status, A, B, cholesky, markov_t, powers, impulse, plan, prediction = relinearised_step_kernel(
-            s_T if s_T.flags.c_contiguous else np.ascontiguousarray(s_T), *self._fused, fast.C, fast.W1, fast.terminal_extra,
-            fast.terminal_ratio, fast.diagonal_blocks, fast.off_diagonal_block, GROWTH_MAX, RCOND_MIN, fast.input_weight_floor,
-            fast.output_weights, fast.W2, fast.previous_input_to_gradient, Y, U,
-            self.u_prev, fast.zero_state)
+        U = fast.zero_inputs if U_ref is None else np.ascontiguousarray(
+            _horizon_sequence(U_ref, H, self.weights.n_inputs, "U_ref"))
+        kernel, constants = self._fused  # type: ignore[misc]
+        status, A, B, cholesky, markov_t, powers, impulse, plan, prediction = kernel(
+            np.ascontiguousarray(s_T), *constants, Y, U, self.u_prev, fast.zero_state)
         self.affine = None
-        if status == STATUS_OK:
+        if status == 0:  # mpc_kernels.STATUS_OK
             self._qp_parts = (A, B, self.C, self.weights, H, cholesky, markov_t, powers, impulse, fast)
             self.last_plan, self.last_prediction = plan, prediction
         else:
