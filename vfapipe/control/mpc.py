@@ -568,7 +568,7 @@ class CondensedSolver:
     :func:`riccati_factor`; where it is accepted the optimum is the Riccati one to a few 1e-9 (relative).
 
     ``compiled`` (default :data:`vfapipe.jit.ENABLED`) factorises and solves with the compiled kernels of
-    :mod:`vfapipe.control.mpc_kernels` (same checks and optimum; ~10× faster); False keeps the numpy reference.
+    :mod:`vfapipe.control.mpc_kernels` (same checks and optimum; 3–4× faster); False keeps the numpy reference.
     """
 
     def __init__(self, C: ArrayLike, weights: MPCWeights, H: int, compiled: bool | None = None) -> None:
