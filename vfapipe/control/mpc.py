@@ -793,8 +793,10 @@ class RelinearisingMPC:
         U = fast.zero_inputs if U_ref is None else np.ascontiguousarray(
             _horizon_sequence(U_ref, H, self.weights.n_inputs, "U_ref"))
         kernel, constants = self._fused  # type: ignore[misc]
+        # contiguous float64 vectors (u_prev may have been set by the caller): one compiled variant of the kernel
+        u_prev = self.u_prev = np.ascontiguousarray(self.u_prev, dtype=float)
         status, A, B, cholesky, markov_t, powers, impulse, plan, prediction = kernel(
-            np.ascontiguousarray(s_T), *constants, Y, U, self.u_prev, fast.zero_state)
+            np.ascontiguousarray(s_T), *constants, Y, U, u_prev, fast.zero_state)
         self.affine = None
         if status == 0:  # mpc_kernels.STATUS_OK
             self._qp_parts = (A, B, self.C, self.weights, H, cholesky, markov_t, powers, impulse, fast)
@@ -825,7 +827,6 @@ class RelinearisingMPC:
         """Applied input u_T (n_u,) for the state s_T (n_x,); references as in :meth:`CondensedMPC.solve`."""
         s_T = np.asarray(s_T, dtype=float)
         if self._fused is not None:
-            self.u_prev = np.ascontiguousarray(self.u_prev, dtype=float)  # may have been set by the caller
             self._step_fused(s_T, Y_ref, U_ref)
             self.u_prev = self.last_plan[0].copy()
             return self.u_prev.copy()
