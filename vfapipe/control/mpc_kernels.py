@@ -2,17 +2,21 @@
 
 :func:`condensed_factor_kernel` and :func:`condensed_solve_kernel` compute what the numpy reference
 :meth:`vfapipe.control.mpc.CondensedSolver.factor` and :meth:`vfapipe.control.mpc.CondensedFactor.solve` compute
-(the tests compare them), with the same soundness checks, in two calls instead of ~100 array operations:
+(the tests compare them), with the same soundness checks, in two calls instead of ~100 array operations;
+:func:`relinearised_step_kernel` adds the model of eqs. (19)-(20) in front (one call per MPC step):
 
-- powers A^k and impulse responses A^j B by repeated products (BLAS), Markov parameters Θ_j = C A^j B;
-- 𝓗 = Γᵀ W̄ Γ + I⊗W2 + Dᵀ(I⊗W3)D from one product of the reversed stacked Markov parameters R = [Θ_{H-1} … Θ_0]:
-  Xr = Rᵀ W1 R, and the suffix sums along its block diagonals, S[i, j] = Xr[i, j] + S[i + n_u, j + n_u]
-  (block (k, l) of Γᵀ(I⊗W1)Γ is Σ_{t ≥ 0} Xr[k + t, l + t]); the terminal weight adds Rᵀ (W4 − W1) R;
-- Cholesky 𝓗 = L Lᵀ by a left-looking column loop (its inner products vectorise; as fast as LAPACK's at
-  n = 90 and without a call per column);
+- powers A^k and impulse responses [B, AB, …, A^{H-1}B] by doublings (one BLAS product per level), the Markov
+  parameters Θ_j = C A^j B in one product;
+- 𝓗 = Γᵀ W̄ Γ + I⊗W2 + Dᵀ(I⊗W3)D (lower triangle only) from the reversed stacked Markov parameters
+  R = [Θ_{H-1} … Θ_0]: Xr = Rᵀ W1 R and the suffix sums along its block diagonals, S[i, j] = Xr[i, j] +
+  S[i + n_u, j + n_u] (block (k, l) of Γᵀ(I⊗W1)Γ is Σ_{t ≥ 0} Xr[k + t, l + t]); the terminal weight adds
+  Rᵀ (W4 − W1) R, which is (α − 1) Xr when W4 = α W1 (the seed's weights), so one Gram product suffices;
+  the constant part is added per block (block tridiagonal);
+- Cholesky 𝓗 = L Lᵀ in place by a left-looking column loop four rows at a time (its inner products vectorise;
+  faster than LAPACK's ``dpotrf`` at n = 90, and without a call per column);
 - the gradient g = −Dᵀ W̄3 E1 u_{T-1} + Γᵀ W̄ (C ξ_free − Y_ref) − vec(U_ref W2) with the free (affine) response
-  ξ_free by forward simulation and Γᵀ W̄ e as the correlation Σ_{m ≥ l} Θ_{m-l}ᵀ W_m e_m, the two triangular
-  solves, and the predicted states ξ_{T+1..T+H} by forward simulation of (21b).
+  ξ_free by forward simulation and Γᵀ W̄ e as the correlation Σ_{m ≥ l} Θ_{m-l}ᵀ W_m e_m (one product and a
+  sum), the two triangular solves, and the predicted states ξ_{T+1..T+H} by forward simulation of (21b).
 """
 
 from __future__ import annotations
