@@ -515,6 +515,8 @@ class CondensedFactor:
     ) -> tuple[FloatArray, FloatArray]:
         """(U* (H, n_u), predicted states ξ_{T+1..T+H} (H, n_x)) of eq. (21); arguments as in
         :meth:`RiccatiFactor.solve` (``affine`` (n_x,) time-invariant here)."""
+        if self.solver.compiled and (affine is None or np.ndim(affine) == 1):
+            return self.solver.solve_compiled(self, s_T, Y_ref, U_ref, u_prev, affine)
         H, n_u, n_x = self.horizon, self.B.shape[1], self.A.shape[0]
         s_T = np.asarray(s_T, dtype=float)
         Y_ref = _horizon_sequence(Y_ref, H, self.C.shape[0], "Y_ref")
@@ -542,6 +544,16 @@ class CondensedFactor:
         return first_rows[:, :n_x], first_rows[:, n_x:]
 
 
+def _weight_ratio(W4: FloatArray, W1: FloatArray) -> float:
+    """α ≥ 0 with W4 = α W1 exactly (entrywise, in floating point), else −1."""
+    scale = float(np.abs(W1).max())
+    if scale == 0.0:
+        return -1.0
+    index = np.unravel_index(np.argmax(np.abs(W1)), W1.shape)
+    alpha = float(W4[index] / W1[index])
+    return alpha if alpha >= 0.0 and np.array_equal(W4, alpha * W1) else -1.0
+
+
 class CondensedSolver:
     """Condensed fast path of eq. (21) for fixed C (n_y, n_x), weights and horizon H (THEORY §9.2).
 
@@ -554,10 +566,16 @@ class CondensedSolver:
     condensed problem is numerically unsound (Cholesky fails, the condition bound λ_min(W2)/‖𝓗‖₁ <
     :data:`RCOND_MIN`, or max |A^k| > :data:`GROWTH_MAX`), so that the caller falls back to
     :func:`riccati_factor`; where it is accepted the optimum is the Riccati one to a few 1e-9 (relative).
+
+    ``compiled`` (default :data:`vfapipe.jit.ENABLED`) factorises and solves with the compiled kernels of
+    :mod:`vfapipe.control.mpc_kernels` (same checks and optimum; 3–4× faster); False keeps the numpy reference.
     """
 
-    def __init__(self, C: ArrayLike, weights: MPCWeights, H: int) -> None:
-        self.C = np.asarray(C, dtype=float)
+    def __init__(self, C: ArrayLike, weights: MPCWeights, H: int, compiled: bool | None = None) -> None:
+        from vfapipe import jit
+
+        self.compiled = jit.ENABLED if compiled is None else bool(compiled) and jit.ENABLED
+        self.C = np.ascontiguousarray(C, dtype=float)
         self.weights, self.horizon = weights, H
         n_y, n_u = self.C.shape[0], weights.n_inputs
         if n_y != weights.n_outputs:
@@ -588,9 +606,20 @@ class CondensedSolver:
         self.constant_hessian = np.kron(np.eye(H), weights.W2) + rate.T @ rate_weight @ rate
         self.previous_input_to_gradient = -(rate.T @ rate_weight)[:, :n_u]  # −Dᵀ W̄3 E1
         self.n_doublings = int(np.ceil(np.log2(H + 1)))
+        self.W1, self.W2 = np.ascontiguousarray(weights.W1), np.ascontiguousarray(weights.W2)
+        self.previous_input_to_gradient = np.ascontiguousarray(self.previous_input_to_gradient)
+        self.zero_outputs, self.zero_inputs = np.zeros((H, n_y)), np.zeros((H, n_u))
+        self.zero_state = np.zeros(self.C.shape[1])
+        blocks = self.constant_hessian.reshape(H, n_u, H, n_u)  # block tridiagonal: its diagonal and sub-diagonal
+        self.diagonal_blocks = np.ascontiguousarray(blocks[np.arange(H), :, np.arange(H)])  # (H, n_u, n_u)
+        self.off_diagonal_block = np.ascontiguousarray(blocks[1, :, 0] if H > 1 else np.zeros((n_u, n_u)))
+        self.terminal_extra = np.ascontiguousarray(self.terminal_extra)
+        self.terminal_ratio = _weight_ratio(weights.W4, weights.W1)
 
     def factor(self, A: ArrayLike, B: ArrayLike) -> CondensedFactor | None:
         """Factorised condensed QP for A (n_x, n_x), B (n_x, n_u), or None if numerically unsound (see class)."""
+        if self.compiled:
+            return self._factor_compiled(A, B)
         A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
         C, w, H = self.C, self.weights, self.horizon
         if A.ndim != 2 or B.ndim != 2 or not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
@@ -628,6 +657,43 @@ class CondensedSolver:
             return None
         return CondensedFactor(A, B, C, w, H, cholesky, np.ascontiguousarray(stacked.T), powers, impulse, self)
 
+    def _factor_compiled(self, A: ArrayLike, B: ArrayLike) -> CondensedFactor | None:
+        """:meth:`factor` by :func:`~vfapipe.control.mpc_kernels.condensed_factor_kernel` (same checks)."""
+        from vfapipe.control.mpc_kernels import STATUS_OK, condensed_factor_kernel
+
+        A, B = np.ascontiguousarray(A, dtype=float), np.ascontiguousarray(B, dtype=float)
+        if A.ndim != 2 or B.ndim != 2:
+            return None  # a time-varying model (H, n, n) is the Riccati recursion's
+        status, cholesky, markov_t, powers, impulse = condensed_factor_kernel(
+            A, B, self.C, self.W1, self.terminal_extra, self.terminal_ratio, self.diagonal_blocks,
+            self.off_diagonal_block, GROWTH_MAX, RCOND_MIN, self.input_weight_floor)
+        if status != STATUS_OK:
+            return None
+        return CondensedFactor(A, B, self.C, self.weights, self.horizon, cholesky, markov_t, powers, impulse, self)
+
+    def solve_compiled(
+        self,
+        factor: CondensedFactor,
+        s_T: ArrayLike,
+        Y_ref: ArrayLike | None,
+        U_ref: ArrayLike | None,
+        u_prev: ArrayLike | None,
+        affine: ArrayLike | None,
+    ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`CondensedFactor.solve` by :func:`~vfapipe.control.mpc_kernels.condensed_solve_kernel`;
+        ``affine`` None or (n_x,)."""
+        from vfapipe.control.mpc_kernels import condensed_solve_kernel
+
+        H, n_u = self.horizon, self.weights.n_inputs
+        Y = self.zero_outputs if Y_ref is None else np.ascontiguousarray(
+            _horizon_sequence(Y_ref, H, self.C.shape[0], "Y_ref"))
+        U = self.zero_inputs if U_ref is None else np.ascontiguousarray(_horizon_sequence(U_ref, H, n_u, "U_ref"))
+        previous = self.zero_inputs[0] if u_prev is None else np.ascontiguousarray(u_prev, dtype=float)
+        c = self.zero_state if affine is None else np.ascontiguousarray(affine, dtype=float)
+        return condensed_solve_kernel(factor.cholesky, factor.markov_t, factor.A, factor.B, self.C,
+                                      self.output_weights, self.W2, self.previous_input_to_gradient,
+                                      np.ascontiguousarray(s_T, dtype=float), Y, U, previous, c)
+
 
 Solver = Literal["auto", "riccati", "condensed"]
 InternalModel = tuple[FloatArray, FloatArray] | tuple[FloatArray, FloatArray, FloatArray]
@@ -652,6 +718,10 @@ class RelinearisingMPC:
     ``bounds`` (:class:`~vfapipe.control.constraints.InputBounds`, "auto" or "riccati") adds input saturation and
     rate limits (:func:`~vfapipe.control.constraints.constrained_plan`); ``bounds_active`` then tells whether
     the last step's plan was changed by them.
+
+    ``compiled`` (default :data:`vfapipe.jit.ENABLED`) runs the condensed fast path with the compiled kernels
+    (:class:`CondensedSolver`); False keeps the numpy reference. The model ``model_at`` has its own switch
+    (:class:`~vfapipe.rom.discrete.DiscreteModelBuilder`).
     """
 
     def __init__(
@@ -663,6 +733,7 @@ class RelinearisingMPC:
         update: bool,
         solver: Solver = "auto",
         bounds: InputBounds | None = None,
+        compiled: bool | None = None,
     ) -> None:
         if solver not in ("auto", "riccati", "condensed"):
             raise ValueError(f"solver must be 'auto', 'riccati' or 'condensed', got {solver!r}")
@@ -677,14 +748,62 @@ class RelinearisingMPC:
         self.update = update
         self.solver = solver
         self.n_states = self.C.shape[1]
-        self.fast = CondensedSolver(self.C, weights, H) if solver == "auto" else None
+        self.fast = CondensedSolver(self.C, weights, H, compiled) if solver == "auto" else None
         self.u_prev = np.zeros(weights.n_inputs)
         self.affine: FloatArray | None = None
-        self.qp: CondensedMPC | RiccatiFactor | CondensedFactor | None = (
+        self._qp_parts: tuple | None = None  # a fused step's factor, built into a CondensedFactor on access
+        self._osqp_workspace: dict = {}  # the set-up OSQP solver of the last factor (reused by the linear MPC)
+        self._qp: CondensedMPC | RiccatiFactor | CondensedFactor | None = (
             None if update else self._build(np.zeros(self.n_states))
         )
         self.last_plan: FloatArray | None = None
         self.last_prediction: FloatArray | None = None
+        # one compiled call per step (model + condensed factor + solve) when model_at offers its kernel
+        model_kernel = getattr(model_at, "kernel_arguments", None)
+        model_arguments = (model_kernel() if callable(model_kernel) and update and bounds is None
+                           and self.fast is not None and self.fast.compiled else None)
+        self._fused: tuple | None = None  # (kernel, its constant arguments after s_T, before the references)
+        if model_arguments is not None:
+            from vfapipe.control.mpc_kernels import relinearised_step_kernel
+
+            fast = self.fast
+            self._fused = (relinearised_step_kernel, (
+                *model_arguments, fast.C, fast.W1, fast.terminal_extra, fast.terminal_ratio, fast.diagonal_blocks,
+                fast.off_diagonal_block, GROWTH_MAX, RCOND_MIN, fast.input_weight_floor, fast.output_weights,
+                fast.W2, fast.previous_input_to_gradient))
+
+    @property
+    def qp(self) -> CondensedMPC | RiccatiFactor | CondensedFactor | None:
+        """The factorised QP of the last step (of the trim model for a linear MPC before its first step)."""
+        if self._qp_parts is not None:
+            self._qp, self._qp_parts = CondensedFactor(*self._qp_parts), None
+        return self._qp
+
+    @qp.setter
+    def qp(self, value: CondensedMPC | RiccatiFactor | CondensedFactor | None) -> None:
+        self._qp, self._qp_parts = value, None
+
+    def _step_fused(self, s_T: FloatArray, Y_ref: ArrayLike | None, U_ref: ArrayLike | None) -> None:
+        """:meth:`step` by :func:`~vfapipe.control.mpc_kernels.relinearised_step_kernel` (the model of
+        ``model_at``, the condensed fast path and its solve in one call); the Riccati recursion where the
+        condensed problem is unsound, as in :meth:`_build`."""
+        fast, H = self.fast, self.horizon
+        Y = fast.zero_outputs if Y_ref is None else np.ascontiguousarray(
+            _horizon_sequence(Y_ref, H, self.C.shape[0], "Y_ref"))
+        U = fast.zero_inputs if U_ref is None else np.ascontiguousarray(
+            _horizon_sequence(U_ref, H, self.weights.n_inputs, "U_ref"))
+        kernel, constants = self._fused  # type: ignore[misc]
+        # contiguous float64 vectors (u_prev may have been set by the caller): one compiled variant of the kernel
+        u_prev = self.u_prev = np.ascontiguousarray(self.u_prev, dtype=float)
+        status, A, B, cholesky, markov_t, powers, impulse, plan, prediction = kernel(
+            np.ascontiguousarray(s_T), *constants, Y, U, u_prev, fast.zero_state)
+        self.affine = None
+        if status == 0:  # mpc_kernels.STATUS_OK
+            self._qp_parts = (A, B, self.C, self.weights, H, cholesky, markov_t, powers, impulse, fast)
+            self.last_plan, self.last_prediction = plan, prediction
+        else:
+            self.qp = riccati_factor(A, B, self.C, self.weights, H)
+            self.last_plan, self.last_prediction = self.qp.solve(s_T, Y_ref, U_ref, self.u_prev)
 
     def _build(self, s: FloatArray) -> CondensedMPC | RiccatiFactor | CondensedFactor:
         model = self.model_at(s)
@@ -707,13 +826,18 @@ class RelinearisingMPC:
     ) -> FloatArray:
         """Applied input u_T (n_u,) for the state s_T (n_x,); references as in :meth:`CondensedMPC.solve`."""
         s_T = np.asarray(s_T, dtype=float)
+        if self._fused is not None:
+            self._step_fused(s_T, Y_ref, U_ref)
+            self.u_prev = self.last_plan[0].copy()
+            return self.u_prev.copy()
         if self.update or self.qp is None:
             self.qp = self._build(s_T)
         if self.bounds is not None:
             from vfapipe.control.constraints import constrained_plan
 
             self.last_plan, self.last_prediction, self.bounds_active = constrained_plan(
-                self.qp, self.bounds, s_T, Y_ref, U_ref, self.u_prev, self.affine  # type: ignore[arg-type]
+                self.qp, self.bounds, s_T, Y_ref, U_ref, self.u_prev, self.affine,  # type: ignore[arg-type]
+                workspace=self._osqp_workspace,
             )
         elif isinstance(self.qp, (RiccatiFactor, CondensedFactor)):
             self.last_plan, self.last_prediction = self.qp.solve(s_T, Y_ref, U_ref, self.u_prev, self.affine)
