@@ -26,6 +26,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vfapipe.aero.fused import FusedRhs
 from vfapipe.aero.strips import (
     AeroLoads,
     StripSet,
@@ -208,11 +209,20 @@ class AeroelasticSystem:
     noncirculatory: bool = True
     q1_mass_inverse: FloatArray | None = None
     phi1_strip: FloatArray = field(init=False, repr=False)
+    fused: FusedRhs | None = field(init=False, repr=False, compare=False)
+    """The fused right-hand side (:mod:`vfapipe.aero.fused`) of a free aircraft without static point loads, built
+    on the first call of :meth:`rhs` in still air (None until then, and for clamped wings)."""
 
     def __post_init__(self) -> None:
         basis = self.structure.basis
         phi = basis.velocity_mid.reshape(basis.n_modes, -1, 6)[:, self.strips.element]
         object.__setattr__(self, "phi1_strip", np.ascontiguousarray(phi))
+        object.__setattr__(self, "fused", None)
+
+    @property
+    def fusable(self) -> bool:
+        """Whether :meth:`rhs` in still air takes the fused path: a free aircraft without static point loads."""
+        return self.structure.free and self.structure.loads.node.size == 0
 
     # ------------------------------------------------------------------ layout
     @property
@@ -302,6 +312,24 @@ class AeroelasticSystem:
         ``flaps`` (N_flap,) [rad], ``thrust`` (Nk,) [N], ``gust`` inertial air velocity (Ns, 3) or (3,) [m/s];
         ``load_factor`` scales gravity and the static point loads (not aero or thrust).
         """
+        y = np.asarray(y, dtype=float)
+        if gust is None and self.fusable:
+            if self.fused is None:
+                object.__setattr__(self, "fused", FusedRhs.from_system(self))
+            assert self.fused is not None
+            return self.fused(y, flaps, np.asarray(thrust, dtype=float).reshape(-1), load_factor)
+        return self.rhs_terms(y, flaps, thrust, gust, load_factor)
+
+    def rhs_terms(
+        self,
+        y: ArrayLike,
+        flaps: ArrayLike,
+        thrust: ArrayLike,
+        gust: ArrayLike | None = None,
+        load_factor: float = 1.0,
+    ) -> FloatArray:
+        """:meth:`rhs` term by term (structure, strain integration, strips; the reference of the fused path and
+        the path of clamped wings, gusts and point loads)."""
         y = np.asarray(y, dtype=float)
         lam = y[self.lag].reshape(-1, self.strips.n_lag)
         thrust_modal = self.thrust_forces @ np.asarray(thrust, dtype=float).reshape(-1)

@@ -1,0 +1,84 @@
+"""The fused plant right-hand side (vfapipe/aero/fused.py, issue 11 performance) against the term-by-term RHS
+(structure couplings, strain integration, strip aerodynamics evaluated separately), and its Rodrigues rotations
+against exp_so3."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.helpers import shipped
+from vfapipe.aero.fused import quat_matrix, rotation_rows
+from vfapipe.aero.model import build_aeroelastic_system
+from vfapipe.structure.model import build_structural_model
+from vfapipe.structure.rotations import exp_so3, quat_normalise, quat_to_matrix
+
+RNG_SEED = 1115
+
+
+@pytest.fixture(scope="module")
+def wing():
+    cfg = shipped("flying_wing", "modes.n_modes=40")
+    model = build_structural_model(cfg)
+    return cfg, model, build_aeroelastic_system(cfg, model)
+
+
+def _states(system, rng, count):
+    """Random states of flight-like size: forward speed ~12 m/s in q1, large deformations, lag states and a
+    tilted, not normalised quaternion."""
+    lay = system.structure.layout
+    velocity_forward = system.structure.basis.velocity[:, 1]
+    for _ in range(count):
+        y = system.initial_state()
+        y[lay.q1] = 12.0 * velocity_forward / (velocity_forward @ velocity_forward) + 2.0 * rng.normal(size=lay.n_modes)
+        y[lay.q2] = 20.0 * rng.normal(size=lay.n_elastic)
+        y[system.lag] = 0.1 * rng.normal(size=system.lag.stop - system.lag.start)
+        y[lay.quat] = 1.3 * quat_normalise(rng.normal(size=4))
+        y[lay.r0] = rng.normal(size=3)
+        yield y
+
+
+@pytest.mark.parametrize("variant", ["default", "no_noncirculatory", "apparent_mass"])
+def test_fused_rhs_equals_the_term_by_term_rhs(wing, variant) -> None:
+    cfg, model, system = wing
+    if variant != "default":
+        system = build_aeroelastic_system(cfg, model, noncirculatory=variant != "no_noncirculatory",
+                                          added_mass=variant == "apparent_mass")
+    assert system.fusable
+    rng = np.random.default_rng(RNG_SEED)
+    n_flaps, n_engines = len(system.flap_names), system.engines.n_engines
+    for y in _states(system, rng, 4):
+        flaps, thrust = 0.2 * rng.normal(size=n_flaps), 30.0 * rng.normal(size=n_engines)
+        for load_factor in (1.0, 0.3):
+            fused = system.rhs(y, flaps, thrust, load_factor=load_factor)
+            reference = system.rhs_terms(y, flaps, thrust, load_factor=load_factor)
+            for block in (system.structure.layout.q1, system.structure.layout.q2, system.structure.layout.quat,
+                          system.structure.layout.r0, system.lag):
+                scale = np.abs(reference[block]).max()
+                assert scale > 0.0
+                np.testing.assert_allclose(fused[block], reference[block], rtol=0, atol=1e-12 * scale)
+    assert system.fused is not None
+
+
+def test_gust_and_point_loads_take_the_term_by_term_path(wing) -> None:
+    cfg, model, system = wing
+    y = next(_states(system, np.random.default_rng(RNG_SEED), 1))
+    flaps, thrust = np.zeros(len(system.flap_names)), np.zeros(system.engines.n_engines)
+    gust = np.array([0.0, 0.0, 1.5])
+    np.testing.assert_array_equal(system.rhs(y, flaps, thrust, gust=gust), system.rhs_terms(y, flaps, thrust, gust))
+    assert not np.allclose(system.rhs(y, flaps, thrust, gust=gust), system.rhs(y, flaps, thrust), atol=1e-3)
+    with pytest.raises(ValueError, match="flap"):
+        system.rhs(y, flaps[:1], thrust)
+
+
+def test_rotation_rows_equal_exp_so3_from_zero_to_pi() -> None:
+    rng = np.random.default_rng(RNG_SEED)
+    axes = quat_normalise(rng.normal(size=(9, 3)))
+    angles = np.array([0.0, 1e-200, 1e-9, 1e-6, 1e-3, 0.1, 1.0, 2.5, np.pi])
+    theta = axes * angles[:, None]
+    np.testing.assert_allclose(rotation_rows(theta), exp_so3(theta), rtol=0, atol=2e-15)  # a few ulps
+
+
+def test_quat_matrix_normalises_like_quat_to_matrix() -> None:
+    quat = np.array([0.3, -1.2, 0.4, 2.0])
+    np.testing.assert_allclose(quat_matrix(quat), quat_to_matrix(quat_normalise(quat)), rtol=0, atol=1e-15)
