@@ -208,6 +208,8 @@ class AeroelasticSystem:
     flight_speed: float
     noncirculatory: bool = True
     q1_mass_inverse: FloatArray | None = None
+    fuse: bool = True
+    """Whether :meth:`rhs` may take the fused path (False: always term by term, :meth:`rhs_terms`)."""
     phi1_strip: FloatArray = field(init=False, repr=False)
     fused: FusedRhs | None = field(init=False, repr=False, compare=False)
     """The fused right-hand side (:mod:`vfapipe.aero.fused`) of a free aircraft without static point loads, built
@@ -221,8 +223,9 @@ class AeroelasticSystem:
 
     @property
     def fusable(self) -> bool:
-        """Whether :meth:`rhs` in still air takes the fused path: a free aircraft without static point loads."""
-        return self.structure.free and self.structure.loads.node.size == 0
+        """Whether :meth:`rhs` in still air takes the fused path: a free aircraft without static point loads (and
+        ``fuse``)."""
+        return self.fuse and self.structure.free and self.structure.loads.node.size == 0
 
     # ------------------------------------------------------------------ layout
     @property

@@ -54,6 +54,16 @@ def phi_taylor(B: FloatArray, order: int = 3, terms: int = 14) -> list[FloatArra
     return [sum(P / factorial(j + k) for j, P in enumerate(powers)) for k in range(order + 1)]
 
 
+def taylor_terms(norm: float, tolerance: float = 2.0**-56, most: int = 14) -> int:
+    """Terms of :func:`phi_taylor` for ‖B‖₁ = ``norm``: the fewest m with norm^m / m! ≤ ``tolerance`` (the first
+    omitted term of φ0, the largest of the four), at most ``most`` (13 at ‖B‖₁ = 1/4, 8 at 1/64)."""
+    term, m = 1.0, 0
+    while term > tolerance and m < most:
+        m += 1
+        term *= norm / m
+    return max(m, 2)
+
+
 def phi_double(phis: list[FloatArray]) -> list[FloatArray]:
     """φ_k(2B) from φ_0..φ_3(B) (k = 0..3): φ_k(2B) = 2^-k [φ0(B) φ_k(B) + Σ_{j=1..k} φ_j(B) / (k − j)!]
     (Skaflestad & Wright 2009, eq. (2.6))."""
@@ -83,7 +93,7 @@ def step_ladder(J: FloatArray, h: float, levels: int) -> dict[int, StepMatrices]
     then s doublings; every level is a by-product of the doublings of the coarsest one."""
     norm = float(np.abs(h * J).sum(axis=0).max())
     s = max(levels + 1, int(np.ceil(np.log2(max(norm, 1e-300) / 0.25))) + 1)
-    phis = phi_taylor(h * J / 2.0**s)
+    phis = phi_taylor(h * J / 2.0**s, terms=taylor_terms(norm / 2.0**s))
     by_scale: dict[int, list[FloatArray]] = {}
     for level in range(s, -1, -1):  # phis = φ(hJ / 2^level)
         if level <= levels:
@@ -98,6 +108,13 @@ def step_ladder(J: FloatArray, h: float, levels: int) -> dict[int, StepMatrices]
             half=(step / 2) * by_scale[k + 1][1], full=step * p1, b2=step * (2 * p2 - 4 * p3), b4=step * (-p2 + 4 * p3)
         )
     return ladder
+
+
+NARROW_BELOW, NARROW_LEVELS = 2, 4
+"""Batch of step-matrix levels computed for a level k ≥ ``Linearisation.levels``: k − 2 … k + 1. Such levels occur
+after refreshes far from the anchor, where every segment gets a new J: a narrow batch needs fewer doublings
+(the Taylor scale is set by the coarsest level and by the batch size), 30 instead of ~48 products of 367 × 367
+matrices on the flying wing at k = 8."""
 
 
 @dataclass
@@ -133,8 +150,10 @@ class Linearisation:
         key = (round(length, 12), level)
         if key not in self.ladder:
             assert self.J is not None
-            top = max(0, level - self.levels + 1)  # coarsest level of the batch that contains ``level``
-            batch = step_ladder(self.J, length / 2.0**top, self.levels)
+            top, count = max(0, level - self.levels + 1), self.levels  # the batch of levels containing ``level``
+            if level >= self.levels:  # far from the anchor (J refreshed there): levels − 2 … + 1 only
+                top, count = level - NARROW_BELOW, NARROW_LEVELS
+            batch = step_ladder(self.J, length / 2.0**top, count)
             self.ladder.update({(key[0], top + k): m for k, m in batch.items()})
         return self.ladder[key]
 

@@ -1,0 +1,110 @@
+"""Plant cost of the closed loop (issue 11, "Performance"; docs/closed_loop_performance.md §4): the fused full-order
+right-hand side (vfapipe/aero/fused.py) against the term-by-term one, and one 25-s far-from-trim closed-loop run
+of the Fig. 11 grid with each, in the same process (ratios are what this shared machine measures reliably).
+
+    python benchmarks/plant_benchmarks.py [--quick] [--out results/plant_benchmarks.json]
+
+``run_benchmarks.py`` reports the same dictionary under the key ``plant``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from vfapipe.config.loader import load_config  # noqa: E402
+
+FLYING_WING = REPO / "configs" / "flying_wing.yaml"
+POINT = {"controller": "linear", "v2_m_s": 5.0, "M2_kNm": 40.0}
+"""A stable far-from-trim point of the default Fig. 11 grid (256 ETDRK4 steps per 0.2-s interval at the start)."""
+
+
+def _per_call(func, calls: int) -> float:
+    func()
+    started = time.perf_counter()
+    for _ in range(calls):
+        func()
+    return (time.perf_counter() - started) / calls
+
+
+def rhs_times(system, states: dict[str, np.ndarray], flaps, thrust, rounds: int = 5, calls: int = 200) -> dict:
+    """Median per-call time [µs] of the fused and the term-by-term RHS at each state, interleaved round by round,
+    and the largest relative difference between the two."""
+    out = {}
+    for name, y in states.items():
+        fused, terms = [], []
+        for _ in range(rounds):
+            fused.append(_per_call(lambda y=y: system.rhs(y, flaps, thrust), calls))
+            terms.append(_per_call(lambda y=y: system.rhs_terms(y, flaps, thrust), calls))
+        reference = system.rhs_terms(y, flaps, thrust)
+        out[name] = {"fused_us": 1e6 * float(np.median(fused)), "terms_us": 1e6 * float(np.median(terms)),
+                     "ratio": float(np.median(terms) / np.median(fused)),
+                     "max_rel_difference": float(np.abs(system.rhs(y, flaps, thrust) - reference).max()
+                                                 / np.abs(reference).max())}
+    return out
+
+
+def plant_report(quick: bool = False) -> dict:
+    from vfapipe.campaigns.mpc_campaigns import ClosedLoopPoint, case_from_artefact
+    from vfapipe.pipeline import rom_from_artefact, stage_reduce
+
+    cfg = load_config(FLYING_WING, [])
+    with tempfile.TemporaryDirectory() as tmp:
+        _, _, perturbation, result = stage_reduce(cfg, Path(tmp), log=lambda m: None)
+        rom = rom_from_artefact(result.artefact, cfg.control.rom_size)
+        case = case_from_artefact(perturbation, rom, result.artefact, cfg.control, cfg.integrator)
+    point = ClosedLoopPoint(POINT["controller"], v2_m_s=POINT["v2_m_s"], M2_kNm=POINT["M2_kNm"])
+    q0 = point.initial_state(perturbation, case.S_A, cfg.control.v2_per_q11_m_s)
+    system = perturbation.system
+    flaps, thrust = perturbation.inputs_to_full(None)
+    report = {"rhs": rhs_times(system, {"trim": perturbation.to_full(np.zeros(perturbation.size)),
+                                        "far_from_trim": perturbation.to_full(q0)}, flaps, thrust),
+              "point": POINT}
+    if quick:
+        case = replace(case, control=replace(case.control, duration_s=2.0))
+    runs = {}
+    for name, plant in (("fused", perturbation), ("terms", replace(perturbation, system=replace(system, fuse=False)))):
+        started = time.perf_counter()
+        run = replace(case, perturbation=plant).run(point)
+        runs[name] = (time.perf_counter() - started, run)
+    (fused_s, fused), (terms_s, terms) = runs["fused"], runs["terms"]
+    report["closed_loop"] = {
+        "duration_s": case.control.duration_s, "fused_s": fused_s, "terms_s": terms_s, "ratio": terms_s / fused_s,
+        "n_rhs": {"fused": int(fused.n_rhs), "terms": int(terms.n_rhs)},
+        "status": {"fused": fused.status, "terms": terms.status},
+        "max_output_difference_over_peak": float(np.max(np.abs(fused.outputs - terms.outputs).max(axis=0)
+                                                        / np.maximum(np.abs(terms.outputs).max(axis=0), 1e-300)))
+        if fused.outputs.shape == terms.outputs.shape else None,
+    }
+    return report
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--out", type=Path)
+    args = parser.parse_args(argv)
+    with threadpool_limits(1):
+        report = plant_report(args.quick)
+    text = json.dumps(report, indent=2)
+    print(text)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
