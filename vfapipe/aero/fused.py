@@ -56,6 +56,21 @@ _SUM_SECOND_THIRD = np.zeros((9, 6))  # (c1 | c2 | c3) (K, 9) -> (c1 ; c2 + c3) 
 _SUM_SECOND_THIRD[[0, 1, 2, 3, 4, 5, 6, 7, 8], [0, 1, 2, 3, 4, 5, 3, 4, 5]] = 1.0
 _NEG_FIRST_TWO = np.zeros((9, 6))  # (c1 | c2 | c3) -> (−c1 − c2 ; −c3): L1ᵀ(x̄1) ε
 _NEG_FIRST_TWO[[0, 1, 2, 3, 4, 5, 6, 7, 8], [0, 1, 2, 0, 1, 2, 3, 4, 5]] = -1.0
+# all three at once on the point rows W = [x1 | p | x̄1 | x2 | ε] (P, 30) (nodes and elements side by side):
+# W[:, A] W[:, B] − W[:, C] W[:, D] (P, 27) @ _COMBINE (27, 18) = [L1(x1) p | L2(x2) ε | L1ᵀ(x̄1) ε]
+_X1, _P, _X1_MID, _X2, _EPS = 0, 6, 12, 18, 24
+_A = np.r_[_L1_A + _X1, _L2_A + _X2, _L1T_A + _X1_MID]
+_B = np.r_[_L1_B + _P, _L2_B + _EPS, _L1T_B + _EPS]
+_C = np.r_[_L1_C + _X1, _L2_C + _X2, _L1T_C + _X1_MID]
+_D = np.r_[_L1_D + _P, _L2_D + _EPS, _L1T_D + _EPS]
+_COMBINE = np.zeros((27, 18))
+_COMBINE[:9, :6], _COMBINE[9:18, 6:12], _COMBINE[18:, 12:] = _SUM_SECOND_THIRD, _SUM_SECOND_THIRD, _NEG_FIRST_TWO
+# strip loads as quadratic forms of X = (v_t, v_n, ω_a, ℓ, δ v_t, δ v_n) (6, Ns), ℓ = (V∞/b) Σ A_k β_k λ_k:
+# the ten products X_i X_j below (strips.strip_loads expanded; δ enters through δ v_t, δ v_n)
+_VT, _VN, _OM, _ELL, _DVT, _DVN = range(6)
+_PAIRS = ((_VT, _VT), (_VT, _VN), (_VN, _VN), (_VT, _OM), (_VN, _OM), (_VT, _ELL), (_VN, _ELL), (_DVT, _VT),
+          (_DVT, _VN), (_DVN, _VN))
+_PAIR_I, _PAIR_J = (np.array(side) for side in zip(*_PAIRS, strict=True))
 # Rodrigues: R (K, 9) row-major = c I + a skew(θ) + b θθᵀ, skew(θ) = θ @ _SKEW_ROWS
 _SKEW_ROWS = np.zeros((3, 9))
 _SKEW_ROWS[[2, 1, 2, 0, 1, 0], [1, 2, 3, 5, 6, 7]] = [-1.0, 1.0, 1.0, -1.0, -1.0, 1.0]
@@ -86,15 +101,55 @@ def quat_matrix(quat: FloatArray) -> FloatArray:
     ])
 
 
+def strip_load_coefficients(system: AeroelasticSystem) -> FloatArray:
+    """C (4, 10, Ns): the strip loads (f·t, f·n, m·a, m·(t × n)) per unit span as Σ_p C_p X_i X_j over the products
+    (i, j) of _PAIRS of X = (v_t, v_n, ω_a, ℓ, δ v_t, δ v_n), ℓ = (V∞/b) Σ_k A_k β_k λ_k (Ns,).
+
+    :func:`~vfapipe.aero.strips.strip_loads` expanded: with L = ½ρc c_lα w_eff + ½ρc (c_l0 + c_lδ δ) v_t, w_eff =
+    (1 − Σ A_k)(d_3/4 ω_a − v_n) + ℓ, D = ½ρc c_d0 v_t: f·t = −L v_n − D v_t, f·n = L v_t − D v_n + πρb² v_t ω_a,
+    m·a = ½ρc² (c_m0 + c_mδ δ)(v_t² + v_n²) − ½πρb³ v_t ω_a, m·(t × n) = (x_ea − x_ac) c (L v_t − D v_n)
+    + (x_ea − ½) c πρb² v_t ω_a (the non-circulatory terms only with ``system.noncirculatory``).
+    """
+    strips, rho = system.strips, system.rho
+    half_rho_c = 0.5 * rho * strips.chord
+    lift_w = half_rho_c * strips.cl_alpha  # L = lift_w w_eff + (lift_0 + lift_delta δ) v_t
+    direct = 1.0 - strips.lag_amplitude.sum()
+    lift_0, lift_delta, drag = half_rho_c * strips.cl0, half_rho_c * strips.cl_delta, half_rho_c * strips.cd0
+    couple_0, couple_delta = half_rho_c * strips.chord * strips.cm0, half_rho_c * strips.chord * strips.cm_delta
+    nc = 1.0 if system.noncirculatory else 0.0
+    lift_nc = nc * np.pi * rho * strips.semichord**2
+    couple_nc = -0.5 * nc * np.pi * rho * strips.semichord**3
+    ac_arm = (strips.elastic_axis - strips.aero_centre) * strips.chord
+    midchord_arm = (strips.elastic_axis - 0.5) * strips.chord
+    arm = strips.three_quarter_arm
+    C = np.zeros((4, len(_PAIRS), strips.n_strips))
+    index = {pair: p for p, pair in enumerate(_PAIRS)}
+    tangential = {(_VT, _VT): -drag, (_VT, _VN): -lift_0, (_VN, _VN): lift_w * direct,
+                  (_VN, _OM): -lift_w * direct * arm, (_VN, _ELL): -lift_w, (_DVT, _VN): -lift_delta}
+    normal_circ = {(_VT, _VT): lift_0, (_VT, _VN): -lift_w * direct - drag, (_VT, _OM): lift_w * direct * arm,
+                   (_VT, _ELL): lift_w, (_DVT, _VT): lift_delta}
+    pitch = {(_VT, _VT): couple_0, (_VN, _VN): couple_0, (_VT, _OM): couple_nc, (_DVT, _VT): couple_delta,
+             (_DVN, _VN): couple_delta}
+    for k, terms in enumerate((tangential, normal_circ, pitch)):  # setup only
+        for pair, value in terms.items():
+            C[k, index[pair]] += value
+    C[3] = ac_arm * C[1]
+    C[1, index[(_VT, _OM)]] += lift_nc
+    C[3, index[(_VT, _OM)]] += midchord_arm * lift_nc
+    return C
+
+
 @dataclass(frozen=True, eq=False)
 class FusedRhs:
     """Precomputed matrices of the fused RHS of a free aircraft in still air (module docstring).
 
-    ``q1_in`` (N, 12 Nn + 6 Ne + 3 Ns) = [φ1 | ψ1 at the nodes | φ̄1 at the elements | φ̄1·t, φ̄1·n, φ̄1·a at the
-    strips];
-    ``q2_in`` (N_el, 12 Ne) = [φ2 | ψ2]; ``q1_out`` (N, K_out) the projections of the load vector (module
-    docstring); ``q2_out`` (N_el, 6 Ne) = Δs φ2. Strip coefficients are (Ns,) arrays; the pointer-jumping
-    ancestors of the strain integration ``jumps`` (one (Nn,) index array per step).
+    ``q1_in`` (N, 18 P + 3 Ns) = [φ1 | ψ1 at the nodes | φ̄1 at the elements, per point | φ̄1·t, φ̄1·n, φ̄1·a at
+    the strips];
+    ``q2_in`` (N_el, 12 P) = [φ2 | ψ2] per element; ``q1_out`` (N, K_out) the projections of the load vector (module
+    docstring); ``q2_out`` (N_el, 6 P) = Δs φ2. The nodal and element blocks are interleaved point by point
+    (P = Nn points, element rows padded with one zero row) so that the three quadratic terms come from one
+    gather on (P, 30) rows. Strip loads: :attr:`strip_coefficients` of the products of _PAIRS; the
+    pointer-jumping ancestors of the strain integration ``jumps`` (one (Nn,) index array per step).
     """
 
     n_nodes: int
@@ -106,7 +161,6 @@ class FusedRhs:
     q2_in: FloatArray
     q1_out: FloatArray
     q2_out: FloatArray
-    strip_element: IntArray
     elem_child: IntArray
     frame_jump: FloatArray
     elem_length: FloatArray
@@ -117,20 +171,9 @@ class FusedRhs:
     n_lag: int
     lag_weight: FloatArray  # (n_lag,) A_k β_k
     lag_decay: FloatArray  # (n_lag,) β_k
-    direct_upwash: float  # 1 − Σ A_k
-    inverse_semichord: FloatArray
-    three_quarter_arm: FloatArray
-    half_rho_c_cl_alpha: FloatArray
-    half_rho_c_cl0: FloatArray
-    half_rho_c_cl_delta: FloatArray
-    half_rho_c_cd0: FloatArray
-    couple0: FloatArray  # ½ρc² c_m0
-    couple_delta: FloatArray  # ½ρc² c_mδ
-    ac_arm: FloatArray  # (x_ea − x_ac) c
-    noncirculatory: bool
-    lift_nc: FloatArray  # πρb²
-    couple_nc: FloatArray  # −½πρb³
-    midchord_arm: FloatArray  # (x_ea − ½) c
+    inverse_semichord: FloatArray  # (Ns,) 1/b
+    three_quarter_arm: FloatArray  # (Ns,) d_3/4
+    strip_coefficients: FloatArray  # (4, 10, Ns): (f_t, f_n, m_a, m_(t×n)) per product of _PAIRS
     flap: IntArray
     mass_inverse: FloatArray | None
 
@@ -138,46 +181,47 @@ class FusedRhs:
     def from_system(cls, system: AeroelasticSystem) -> FusedRhs:
         structure, strips = system.structure, system.strips
         basis, topology = structure.basis, structure.topology
-        n_strips = strips.n_strips
+        n_modes, n_nodes, n_elements = basis.n_modes, topology.n_nodes, topology.n_elements
         phi = system.phi1_strip  # (N, Ns, 6)
         along = [np.einsum("isk,sk->is", phi[..., :3], strips.tangent),
                  np.einsum("isk,sk->is", phi[..., :3], strips.normal),
                  np.einsum("isk,sk->is", phi[..., 3:], strips.pitch_axis)]
         across = np.einsum("isk,sk->is", phi[..., 3:], np.cross(strips.tangent, strips.normal))
-        ds6 = np.repeat(basis.element_length, 6)
+        ds = basis.element_length[:, None]
+
+        def per_point(*blocks: FloatArray) -> FloatArray:
+            """(rows, points ≤ Nn, 6) blocks -> (rows, Nn · 6 · len(blocks)), point-major, zero-padded to Nn."""
+            stacked = np.zeros((blocks[0].shape[0], n_nodes, 6 * len(blocks)))
+            for k, block in enumerate(blocks):  # setup only
+                stacked[:, : block.shape[1], 6 * k: 6 * k + 6] = block
+            return stacked.reshape(blocks[0].shape[0], -1)
+
+        velocity = basis.velocity.reshape(n_modes, n_nodes, 6)
+        velocity_mid = basis.velocity_mid.reshape(n_modes, n_elements, 6)
+        force = basis.force.reshape(basis.n_elastic, n_elements, 6)
+        strain = basis.strain.reshape(basis.n_elastic, n_elements, 6)
         q1_out = np.concatenate(
-            [-basis.velocity_mid * ds6, -basis.velocity, structure.momentum_translational,
+            [per_point(-velocity, -velocity_mid * ds), structure.momentum_translational,
              *(block * strips.span for block in (*along, across)), system.thrust_forces], axis=1)
-        ancestor = np.zeros(topology.n_nodes, dtype=np.intp)
+        ancestor = np.zeros(n_nodes, dtype=np.intp)
         ancestor[topology.elem_child] = topology.elem_parent
         jumps = []
         for _ in range(int(np.ceil(np.log2(max(int(topology.node_depth.max(initial=0)), 1))))):
             jumps.append(ancestor)
             ancestor = ancestor[ancestor]
         amplitude, beta = strips.lag_amplitude, strips.lag_decay
-        half_rho_c = 0.5 * system.rho * strips.chord
-        b = strips.semichord
         return cls(
-            n_nodes=topology.n_nodes, n_elements=topology.n_elements, n_strips=n_strips, n_rigid=basis.n_rigid,
+            n_nodes=n_nodes, n_elements=n_elements, n_strips=strips.n_strips, n_rigid=basis.n_rigid,
             omega_elastic=basis.omega[basis.n_rigid:].copy(),
-            q1_in=np.ascontiguousarray(np.concatenate([basis.velocity, basis.momentum, basis.velocity_mid,
-                                                        *along], axis=1)),
-            q2_in=np.ascontiguousarray(np.concatenate([basis.force, basis.strain], axis=1)),
-            q1_out=np.ascontiguousarray(q1_out),
-            q2_out=np.ascontiguousarray(basis.force * ds6),
-            strip_element=strips.element.astype(np.intp), elem_child=topology.elem_child,
-            frame_jump=topology.frame_jump, elem_length=topology.elem_length, jumps=tuple(jumps),
-            gravity=structure.gravity_vector.copy(), size=system.size, lag_start=system.lag.start,
-            n_lag=strips.n_lag, lag_weight=amplitude * beta, lag_decay=beta.copy(),
-            direct_upwash=float(1.0 - amplitude.sum()), inverse_semichord=1.0 / b,
-            three_quarter_arm=strips.three_quarter_arm, half_rho_c_cl_alpha=half_rho_c * strips.cl_alpha,
-            half_rho_c_cl0=half_rho_c * strips.cl0, half_rho_c_cl_delta=half_rho_c * strips.cl_delta,
-            half_rho_c_cd0=half_rho_c * strips.cd0, couple0=half_rho_c * strips.chord * strips.cm0,
-            couple_delta=half_rho_c * strips.chord * strips.cm_delta,
-            ac_arm=(strips.elastic_axis - strips.aero_centre) * strips.chord,
-            noncirculatory=bool(system.noncirculatory), lift_nc=np.pi * system.rho * b**2,
-            couple_nc=-0.5 * np.pi * system.rho * b**3, midchord_arm=(strips.elastic_axis - 0.5) * strips.chord,
-            flap=strips.flap.astype(np.intp), mass_inverse=system.q1_mass_inverse,
+            q1_in=np.ascontiguousarray(np.concatenate(
+                [per_point(velocity, basis.momentum.reshape(n_modes, n_nodes, 6), velocity_mid), *along], axis=1)),
+            q2_in=per_point(force, strain), q1_out=np.ascontiguousarray(q1_out), q2_out=per_point(force * ds),
+            elem_child=topology.elem_child, frame_jump=topology.frame_jump, elem_length=topology.elem_length,
+            jumps=tuple(jumps), gravity=structure.gravity_vector.copy(), size=system.size,
+            lag_start=system.lag.start, n_lag=strips.n_lag, lag_weight=amplitude * beta, lag_decay=beta.copy(),
+            inverse_semichord=1.0 / strips.semichord, three_quarter_arm=strips.three_quarter_arm,
+            strip_coefficients=strip_load_coefficients(system), flap=strips.flap.astype(np.intp),
+            mass_inverse=system.q1_mass_inverse,
         )
 
     def gravity_local(self, kappa: FloatArray, T0: FloatArray) -> FloatArray:
@@ -196,49 +240,31 @@ class FusedRhs:
         n_modes, n_el = self.q1_in.shape[0], self.q2_in.shape[0]
         q1, q2 = y[:n_modes], y[n_modes:n_modes + n_el]
         quat_start = n_modes + n_el
-        nn6, ne6, ns = 6 * self.n_nodes, 6 * self.n_elements, self.n_strips
+        n_points, ns = self.n_nodes, self.n_strips
         x = q1 @ self.q1_in
-        x1 = x[:nn6].reshape(-1, 6)
-        momentum = x[nn6:2 * nn6].reshape(-1, 6)
-        x1_mid = x[2 * nn6:2 * nn6 + ne6].reshape(-1, 6)
-        v_t, v_n, omega_a = x[2 * nn6 + ne6:].reshape(3, ns)
-        z = q2 @ self.q2_in
-        x2 = z[:ne6].reshape(-1, 6)
-        strain = z[ne6:].reshape(-1, 6)
+        rows = np.concatenate([x[:18 * n_points].reshape(n_points, 18), (q2 @ self.q2_in).reshape(n_points, 12)],
+                              axis=1)  # W = [x1 | p | x̄1 | x2 | ε] per point
 
-        # structural quadratic terms (seed eq. (2)): L2(x2) ε on the elements, L1(x1) p at the nodes
-        l2 = (x2[:, _L2_A] * strain[:, _L2_B] - x2[:, _L2_C] * strain[:, _L2_D]) @ _SUM_SECOND_THIRD
-        l1 = (x1[:, _L1_A] * momentum[:, _L1_B] - x1[:, _L1_C] * momentum[:, _L1_D]) @ _SUM_SECOND_THIRD
-        l1t = (x1_mid[:, _L1T_A] * strain[:, _L1T_B] - x1_mid[:, _L1T_C] * strain[:, _L1T_D]) @ _NEG_FIRST_TWO
+        # structural quadratic terms (seed eq. (2)): [L1(x1) p | L2(x2) ε | L1ᵀ(x̄1) ε] per point
+        quadratic = (rows[:, _A] * rows[:, _B] - rows[:, _C] * rows[:, _D]) @ _COMBINE
 
         # gravity (eq. (5)) in the deformed node frames
         T0 = quat_matrix(y[quat_start:quat_start + 4])
-        gravity = load_factor * self.gravity_local(strain[:, 3:], T0)
+        gravity = load_factor * self.gravity_local(rows[: self.n_elements, _EPS + 3:_EPS + 6], T0)
 
-        # strip aerodynamics (THEORY §4.2–4.4) in the (t, n, a) components of each strip
-        speed = float(x1[0, FORWARD_COMPONENT])
-        lam = y[self.lag_start:self.lag_start + self.n_lag * ns].reshape(ns, self.n_lag)
-        w = self.three_quarter_arm * omega_a - v_n
-        reduced = speed * self.inverse_semichord
-        w_eff = self.direct_upwash * w + reduced * (lam @ self.lag_weight)
+        # strip aerodynamics (THEORY §4.2–4.4): quadratic forms of X = (v_t, v_n, ω_a, ℓ, δ v_t, δ v_n)
         flaps = np.asarray(flaps, dtype=float).reshape(-1)
         if self.flap.size and self.flap.max() >= flaps.size:
             raise ValueError(f"strip flap index {self.flap.max()} but only {flaps.size} flap deflections")
-        delta = np.append(flaps, 0.0)[self.flap]
-        lift = self.half_rho_c_cl_alpha * w_eff + (self.half_rho_c_cl0 + self.half_rho_c_cl_delta * delta) * v_t
-        drag = self.half_rho_c_cd0 * v_t
-        force_t = -lift * v_n - drag * v_t
-        force_n = lift * v_t - drag * v_n
-        moment_a = (self.couple0 + self.couple_delta * delta) * (v_t * v_t + v_n * v_n)
-        moment_c = self.ac_arm * force_n
-        if self.noncirculatory:
-            rate = v_t * omega_a
-            lift_nc = self.lift_nc * rate
-            force_n = force_n + lift_nc
-            moment_a = moment_a + self.couple_nc * rate
-            moment_c = moment_c + self.midchord_arm * lift_nc
-        loads = np.concatenate([l2.reshape(-1), l1.reshape(-1), gravity.reshape(-1), force_t, force_n, moment_a,
-                                moment_c, thrust])
+        reduced = rows[0, _X1 + FORWARD_COMPONENT] * self.inverse_semichord  # V∞ / b (Ns,)
+        lam = y[self.lag_start:self.lag_start + self.n_lag * ns].reshape(ns, self.n_lag)
+        X = np.empty((6, ns))
+        X[:3] = x[18 * n_points:].reshape(3, ns)
+        X[_ELL] = reduced * (lam @ self.lag_weight)
+        X[_DVT:] = np.append(flaps, 0.0)[self.flap] * X[:2]
+        strip = np.einsum("kps,ps->ks", self.strip_coefficients, X[_PAIR_I] * X[_PAIR_J])
+
+        loads = np.concatenate([quadratic[:, :12].reshape(-1), gravity.reshape(-1), strip.reshape(-1), thrust])
         dq1 = self.q1_out @ loads
         dq1[self.n_rigid:] += self.omega_elastic * q2
         if self.mass_inverse is not None:
@@ -246,13 +272,14 @@ class FusedRhs:
 
         out = np.empty(self.size)
         out[:n_modes] = dq1
-        out[n_modes:quat_start] = self.q2_out @ l1t.reshape(-1) - self.omega_elastic * q1[self.n_rigid:]
+        out[n_modes:quat_start] = self.q2_out @ quadratic[:, 12:].reshape(-1) - self.omega_elastic * q1[self.n_rigid:]
         z0, z1, z2, z3 = y[quat_start:quat_start + 4].tolist()
-        w1, w2, w3 = x1[0, 3:].tolist()
+        w1, w2, w3 = rows[0, _X1 + 3:_X1 + 6].tolist()
         out[quat_start:quat_start + 4] = (-0.5 * (w1 * z1 + w2 * z2 + w3 * z3),
                                           0.5 * (z0 * w1 + z2 * w3 - z3 * w2),
                                           0.5 * (z0 * w2 + z3 * w1 - z1 * w3),
                                           0.5 * (z0 * w3 + z1 * w2 - z2 * w1))
-        out[quat_start + 4:quat_start + 7] = T0 @ x1[0, :3]
-        out[self.lag_start:] = (w[:, None] - (reduced[:, None] * self.lag_decay) * lam).reshape(-1)
+        out[quat_start + 4:quat_start + 7] = T0 @ rows[0, _X1:_X1 + 3]
+        upwash = self.three_quarter_arm * X[_OM] - X[_VN]  # w (Ns,), eq. (9b)
+        out[self.lag_start:] = (upwash[:, None] - (reduced[:, None] * self.lag_decay) * lam).reshape(-1)
         return out
