@@ -9,12 +9,19 @@ which y' = y reaches a level.
 
 from __future__ import annotations
 
+from math import factorial
+
 import numpy as np
 import pytest
 import scipy.linalg as sla
 
 from vfapipe.config.schema import IntegratorConfig
-from vfapipe.structure.exponential import Linearisation, finite_difference_rhs_jacobian, step_ladder
+from vfapipe.structure.exponential import (
+    Linearisation,
+    finite_difference_rhs_jacobian,
+    step_ladder,
+    taylor_terms,
+)
 from vfapipe.structure.solvers import integrate, integrate_with
 
 
@@ -50,6 +57,38 @@ def test_step_matrices_are_the_phi_functions_of_hJ():
         assert np.abs(m.half - step / 2 * half1).max() < 1e-12 * scale
         assert np.abs(m.b2 - step * (2 * p2 - 4 * p3)).max() < 1e-12 * scale
         assert np.abs(m.b4 - step * (-p2 + 4 * p3)).max() < 1e-12 * scale
+
+
+@pytest.mark.parametrize("level", [2, 7, 9])
+def test_cached_matrices_of_any_level_are_the_phi_functions_of_hJ(level):
+    """Linearisation.matrices: the batch of levels 0-6 near the anchor, the narrow batch (level − 2 … + 1) far
+    from it, with the Taylor terms chosen by the norm (taylor_terms): each against expm of the block matrix."""
+    rng = np.random.default_rng(2)
+    modal = sla.block_diag(*[np.array([[-0.01 * w, w], [-w, -0.01 * w]]) for w in (0.5, 40.0, 250.0, 590.0)])
+    mixing = np.eye(8) + 0.3 * rng.normal(size=(8, 8))  # lightly damped modes to 590 rad/s in modal amplitudes
+    J = mixing @ modal @ np.linalg.inv(mixing)  # spectrum like the flying wing plant Jacobian
+    lin = Linearisation(lambda y: J)
+    lin.refresh(np.zeros(8))
+    for k in (level, level + 1, max(level - 2, 0)):
+        m = lin.matrices(0.2, k)
+        step = 0.2 / 2**k
+        p1, p2, p3 = _phi_blocks(step * J)
+        half1, _, _ = _phi_blocks(step * J / 2)
+        scale = np.abs(step * p1).max()
+        assert np.abs(m.full - step * p1).max() < 1e-12 * scale
+        assert np.abs(m.half - step / 2 * half1).max() < 1e-12 * scale
+        assert np.abs(m.b2 - step * (2 * p2 - 4 * p3)).max() < 1e-12 * scale
+        assert np.abs(m.b4 - step * (-p2 + 4 * p3)).max() < 1e-12 * scale
+    assert {key[1] for key in lin.ladder} >= {level, level + 1}
+    if level >= lin.levels:
+        assert {key[1] for key in lin.ladder} == set(range(level - 2, level + 2))
+
+
+def test_taylor_terms_bound_the_first_omitted_term():
+    for norm in (1e-6, 1 / 64, 0.1, 0.25):
+        m = taylor_terms(norm)
+        assert norm**m / factorial(m) <= 2.0**-56 < norm ** (m - 1) / factorial(m - 1) or m == 2
+    assert taylor_terms(0.25) == 13
 
 
 def test_linear_stiff_oscillators_with_constant_forcing_are_exact_in_one_step_per_segment():
