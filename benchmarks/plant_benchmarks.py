@@ -56,6 +56,18 @@ def rhs_times(system, states: dict[str, np.ndarray], flaps, thrust, rounds: int 
     return out
 
 
+def output_difference(outputs: np.ndarray, reference: np.ndarray) -> dict | None:
+    """max_t |Δy| / max_t |y_ref| per symmetric Table 3 output (M2, v2, v3, ω1, ψ1) of two runs (T, 10), and the
+    largest |Δy| of the antisymmetric ones (round-off in these symmetric runs) over the largest symmetric peak."""
+    if outputs.shape != reference.shape:
+        return None
+    from vfapipe.trim.perturbation import OUTPUT_NAMES
+
+    difference, peak = np.abs(outputs - reference).max(axis=0), np.abs(reference).max(axis=0)
+    symmetric = {name: float(difference[k] / peak[k]) for k, name in enumerate(OUTPUT_NAMES[:5])}
+    return {**symmetric, "antisymmetric_over_symmetric_peak": float(difference[5:].max() / peak[:5].max())}
+
+
 def plant_report(quick: bool = False) -> dict:
     from vfapipe.campaigns.mpc_campaigns import ClosedLoopPoint, case_from_artefact
     from vfapipe.pipeline import rom_from_artefact, stage_reduce
@@ -84,9 +96,7 @@ def plant_report(quick: bool = False) -> dict:
         "duration_s": case.control.duration_s, "fused_s": fused_s, "terms_s": terms_s, "ratio": terms_s / fused_s,
         "n_rhs": {"fused": int(fused.n_rhs), "terms": int(terms.n_rhs)},
         "status": {"fused": fused.status, "terms": terms.status},
-        "max_output_difference_over_peak": float(np.max(np.abs(fused.outputs - terms.outputs).max(axis=0)
-                                                        / np.maximum(np.abs(terms.outputs).max(axis=0), 1e-300)))
-        if fused.outputs.shape == terms.outputs.shape else None,
+        "max_output_difference_over_peak": output_difference(fused.outputs, terms.outputs),
     }
     return report
 

@@ -11,6 +11,8 @@
    a 500-s open-loop flight from level trim (inputs at trim) with the exponential integrator (``flight_500s_wall_s``).
 4. Tracking (issue 12, ``benchmarks/tracking_benchmark.py``, key ``tracking``): turn-library build, MPC step with
    references (median µs), and (not ``--quick``) one full 300-m lap and the 1500-m square under the nonlinear MPC.
+5. Plant cost (issue 11, ``benchmarks/plant_benchmarks.py``, key ``plant``): fused against term-by-term plant RHS
+   (µs, ratio) and one 25-s far-from-trim Fig. 11 run with each, in the same run.
 
 Timing: ``time.perf_counter``; each figure is the median over >= 5 repeats of an inner loop sized to
 take >= 0.2 s, after warm-up calls.  BLAS is capped to one thread (recorded in the JSON).
@@ -42,6 +44,7 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from benchmarks.jacobian_benchmarks import jacobian_report, print_jacobian_report  # noqa: E402
+from benchmarks.plant_benchmarks import plant_report  # noqa: E402
 from benchmarks.tracking_benchmark import tracking_report  # noqa: E402
 from vfapipe.config.loader import load_config  # noqa: E402
 from vfapipe.config.schema import ModelConfig  # noqa: E402
@@ -292,6 +295,11 @@ def print_report(report: dict) -> None:
           f"{c['dop853']:.1f} s ({c['n_rhs']['dop853']} RHS), exponential {c['exponential']:.1f} s "
           f"({c['n_rhs']['exponential']} RHS), speed-up {c['speedup']:.1f}x; {f['duration_s']:g}-s open-loop "
           f"flight: {f['exponential']:.1f} s ({f['status']} at {f['reached_s']:.1f} s, {f['n_rhs']} RHS)")
+    if "plant" in report:
+        rhs, run_ = report["plant"]["rhs"], report["plant"]["closed_loop"]
+        print(f"\nplant RHS (fused / term by term): trim {rhs['trim']['fused_us']:.0f} / {rhs['trim']['terms_us']:.0f} µs "
+              f"({rhs['trim']['ratio']:.1f}x), far from trim {rhs['far_from_trim']['ratio']:.1f}x; "
+              f"{run_['duration_s']:g}-s Fig. 11 run: {run_['fused_s']:.1f} / {run_['terms_s']:.1f} s ({run_['ratio']:.1f}x)")
     print(f"\ntotal benchmark wall time {report['total_wall_s']:.1f} s")
 
 
@@ -467,8 +475,10 @@ def run(quick: bool) -> dict:
     jacobians = jacobian_report(quick)
     plant = plant_integrator_case(quick)
     tracking = tracking_report(quick)
+    plant_cost = plant_report(quick)
     return {
         "tracking": tracking,
+        "plant": plant_cost,
         **jacobians,
         **plant,
         **rom.pop("mpc", {}),
