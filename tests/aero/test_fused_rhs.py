@@ -82,3 +82,15 @@ def test_rotation_rows_equal_exp_so3_from_zero_to_pi() -> None:
 def test_quat_matrix_normalises_like_quat_to_matrix() -> None:
     quat = np.array([0.3, -1.2, 0.4, 2.0])
     np.testing.assert_allclose(quat_matrix(quat), quat_to_matrix(quat_normalise(quat)), rtol=0, atol=1e-15)
+
+
+def test_fused_rhs_of_the_rigid_aircraft_equals_the_term_by_term_rhs() -> None:
+    """Six rigid modes only (no q2, no strains): the fused path with empty elastic blocks."""
+    cfg = shipped("flying_wing", "modes.n_modes=6")
+    system = build_aeroelastic_system(cfg, build_structural_model(cfg))
+    rng = np.random.default_rng(RNG_SEED)
+    for y in _states(system, rng, 2):
+        flaps, thrust = 0.2 * rng.normal(size=len(system.flap_names)), 30.0 * rng.normal(size=system.engines.n_engines)
+        reference = system.rhs_terms(y, flaps, thrust)
+        np.testing.assert_allclose(system.rhs(y, flaps, thrust), reference, rtol=0,
+                                   atol=1e-12 * np.abs(reference).max())

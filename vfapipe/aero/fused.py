@@ -194,7 +194,7 @@ class FusedRhs:
             stacked = np.zeros((blocks[0].shape[0], n_nodes, 6 * len(blocks)))
             for k, block in enumerate(blocks):  # setup only
                 stacked[:, : block.shape[1], 6 * k: 6 * k + 6] = block
-            return stacked.reshape(blocks[0].shape[0], -1)
+            return stacked.reshape(blocks[0].shape[0], n_nodes * 6 * len(blocks))
 
         velocity = basis.velocity.reshape(n_modes, n_nodes, 6)
         velocity_mid = basis.velocity_mid.reshape(n_modes, n_elements, 6)
