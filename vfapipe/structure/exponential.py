@@ -113,8 +113,8 @@ def step_ladder(J: FloatArray, h: float, levels: int) -> dict[int, StepMatrices]
 NARROW_BELOW, NARROW_LEVELS = 2, 4
 """Batch of step-matrix levels computed for a level k ≥ ``Linearisation.levels``: k − 2 … k + 1. Such levels occur
 after refreshes far from the anchor, where every segment gets a new J: a narrow batch needs fewer doublings
-(the Taylor scale is set by the coarsest level and by the batch size), 30 instead of ~48 products of 367 × 367
-matrices on the flying wing at k = 8."""
+(the doublings run from the Taylor scale to the coarsest level of the batch), 29 instead of 49 products of
+367 × 367 matrices on the flying wing at k = 8 (same Taylor scale there, so the same matrices)."""
 
 
 @dataclass
