@@ -1,6 +1,7 @@
 """Plant cost of the closed loop (issue 11, "Performance"; docs/closed_loop_performance.md §4): the fused full-order
 right-hand side (vfapipe/aero/fused.py) against the term-by-term one, and one 25-s far-from-trim closed-loop run
-of the Fig. 11 grid with each, in the same process (ratios are what this shared machine measures reliably).
+of the Fig. 11 grid with the code path before issue 11 (term-by-term RHS, 7-level step-matrix batches) and now,
+in the same process (ratios are what this shared machine measures reliably).
 
     python benchmarks/plant_benchmarks.py [--quick] [--out results/plant_benchmarks.json]
 
@@ -14,6 +15,7 @@ import json
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 
@@ -56,6 +58,23 @@ def rhs_times(system, states: dict[str, np.ndarray], flaps, thrust, rounds: int 
     return out
 
 
+@contextmanager
+def previous_step_matrices(active: bool):
+    """The step-matrix batches before issue 11 while ``active``: levels k − 6 … k for every k ≥ 7 and 14 Taylor
+    terms (vfapipe.structure.exponential.NARROW_BELOW / NARROW_LEVELS / taylor_terms), to time the previous code
+    path in the same process."""
+    from vfapipe.structure import exponential
+
+    saved = exponential.NARROW_BELOW, exponential.NARROW_LEVELS, exponential.taylor_terms
+    if active:
+        exponential.NARROW_BELOW, exponential.NARROW_LEVELS = 6, 7
+        exponential.taylor_terms = lambda norm, tolerance=0.0, most=14: most
+    try:
+        yield
+    finally:
+        exponential.NARROW_BELOW, exponential.NARROW_LEVELS, exponential.taylor_terms = saved
+
+
 def output_difference(outputs: np.ndarray, reference: np.ndarray) -> dict | None:
     """max_t |Δy| / max_t |y_ref| per symmetric Table 3 output (M2, v2, v3, ω1, ψ1) of two runs (T, 10), and the
     largest |Δy| of the antisymmetric ones (round-off in these symmetric runs) over the largest symmetric peak."""
@@ -87,16 +106,18 @@ def plant_report(quick: bool = False) -> dict:
     if quick:
         case = replace(case, control=replace(case.control, duration_s=2.0))
     runs = {}
-    for name, plant in (("fused", perturbation), ("terms", replace(perturbation, system=replace(system, fuse=False)))):
-        started = time.perf_counter()
-        run = replace(case, perturbation=plant).run(point)
-        runs[name] = (time.perf_counter() - started, run)
-    (fused_s, fused), (terms_s, terms) = runs["fused"], runs["terms"]
+    for name in ("before", "now"):
+        plant = perturbation if name == "now" else replace(perturbation, system=replace(system, fuse=False))
+        with previous_step_matrices(name == "before"):
+            started = time.perf_counter()
+            run = replace(case, perturbation=plant).run(point)
+            runs[name] = (time.perf_counter() - started, run)
+    (now_s, now), (before_s, before) = runs["now"], runs["before"]
     report["closed_loop"] = {
-        "duration_s": case.control.duration_s, "fused_s": fused_s, "terms_s": terms_s, "ratio": terms_s / fused_s,
-        "n_rhs": {"fused": int(fused.n_rhs), "terms": int(terms.n_rhs)},
-        "status": {"fused": fused.status, "terms": terms.status},
-        "max_output_difference_over_peak": output_difference(fused.outputs, terms.outputs),
+        "duration_s": case.control.duration_s, "now_s": now_s, "before_s": before_s, "ratio": before_s / now_s,
+        "n_rhs": {"now": int(now.n_rhs), "before": int(before.n_rhs)},
+        "status": {"now": now.status, "before": before.status},
+        "max_output_difference_over_peak": output_difference(now.outputs, before.outputs),
     }
     return report
 

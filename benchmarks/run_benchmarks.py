@@ -12,7 +12,7 @@
 4. Tracking (issue 12, ``benchmarks/tracking_benchmark.py``, key ``tracking``): turn-library build, MPC step with
    references (median µs), and (not ``--quick``) one full 300-m lap and the 1500-m square under the nonlinear MPC.
 5. Plant cost (issue 11, ``benchmarks/plant_benchmarks.py``, key ``plant``): fused against term-by-term plant RHS
-   (µs, ratio) and one 25-s far-from-trim Fig. 11 run with each, in the same run.
+   (µs, ratio) and one 25-s far-from-trim Fig. 11 run with the code path before issue 11 and now, in the same run.
 
 Timing: ``time.perf_counter``; each figure is the median over >= 5 repeats of an inner loop sized to
 take >= 0.2 s, after warm-up calls.  BLAS is capped to one thread (recorded in the JSON).
@@ -299,7 +299,8 @@ def print_report(report: dict) -> None:
         rhs, run_ = report["plant"]["rhs"], report["plant"]["closed_loop"]
         print(f"\nplant RHS (fused / term by term): trim {rhs['trim']['fused_us']:.0f} / {rhs['trim']['terms_us']:.0f} µs "
               f"({rhs['trim']['ratio']:.1f}x), far from trim {rhs['far_from_trim']['ratio']:.1f}x; "
-              f"{run_['duration_s']:g}-s Fig. 11 run: {run_['fused_s']:.1f} / {run_['terms_s']:.1f} s ({run_['ratio']:.1f}x)")
+              f"{run_['duration_s']:g}-s Fig. 11 run now / before: {run_['now_s']:.1f} / {run_['before_s']:.1f} s "
+              f"({run_['ratio']:.1f}x)")
     print(f"\ntotal benchmark wall time {report['total_wall_s']:.1f} s")
 
 
