@@ -5,6 +5,8 @@ in the same process (ratios are what this shared machine measures reliably).
 
     python benchmarks/plant_benchmarks.py [--quick] [--out results/plant_benchmarks.json]
 
+``--quick``: the RHS timings of the 50-mode flying wing only (seconds; no closed-loop run).
+
 ``run_benchmarks.py`` reports the same dictionary under the key ``plant``.
 """
 
@@ -87,10 +89,28 @@ def output_difference(outputs: np.ndarray, reference: np.ndarray) -> dict | None
     return {**symmetric, "antisymmetric_over_symmetric_peak": float(difference[5:].max() / peak[:5].max())}
 
 
+def quick_report() -> dict:
+    """``--quick``: the two RHS at trim and at a perturbed state of the 50-mode flying wing (no closed loop)."""
+    from vfapipe.aero.model import build_aeroelastic_system
+    from vfapipe.structure.model import build_structural_model
+    from vfapipe.trim.solver import solve_trim
+
+    cfg = load_config(FLYING_WING, ["modes.n_modes=50"])
+    model = build_structural_model(cfg)
+    system = build_aeroelastic_system(cfg, model)
+    trim = solve_trim(cfg, system, model.mass_properties.mass).trim
+    perturbed = trim.state.copy()
+    perturbed[system.structure.layout.q1] += 2.0 * np.random.default_rng(0).normal(size=model.modes.n_modes)
+    return {"rhs": rhs_times(system, {"trim": trim.state, "far_from_trim": perturbed}, trim.flaps, trim.thrust,
+                             rounds=3, calls=50), "point": None, "closed_loop": None}
+
+
 def plant_report(quick: bool = False) -> dict:
     from vfapipe.campaigns.mpc_campaigns import ClosedLoopPoint, case_from_artefact
     from vfapipe.pipeline import rom_from_artefact, stage_reduce
 
+    if quick:
+        return quick_report()
     cfg = load_config(FLYING_WING, [])
     with tempfile.TemporaryDirectory() as tmp:
         _, _, perturbation, result = stage_reduce(cfg, Path(tmp), log=lambda m: None)
@@ -103,8 +123,6 @@ def plant_report(quick: bool = False) -> dict:
     report = {"rhs": rhs_times(system, {"trim": perturbation.to_full(np.zeros(perturbation.size)),
                                         "far_from_trim": perturbation.to_full(q0)}, flaps, thrust),
               "point": POINT}
-    if quick:
-        case = replace(case, control=replace(case.control, duration_s=2.0))
     runs = {}
     for name in ("before", "now"):
         plant = perturbation if name == "now" else replace(perturbation, system=replace(system, fuse=False))

@@ -295,7 +295,7 @@ def print_report(report: dict) -> None:
           f"{c['dop853']:.1f} s ({c['n_rhs']['dop853']} RHS), exponential {c['exponential']:.1f} s "
           f"({c['n_rhs']['exponential']} RHS), speed-up {c['speedup']:.1f}x; {f['duration_s']:g}-s open-loop "
           f"flight: {f['exponential']:.1f} s ({f['status']} at {f['reached_s']:.1f} s, {f['n_rhs']} RHS)")
-    if "plant" in report:
+    if report.get("plant", {}).get("closed_loop"):
         rhs, run_ = report["plant"]["rhs"], report["plant"]["closed_loop"]
         print(f"\nplant RHS (fused / term by term): trim {rhs['trim']['fused_us']:.0f} / {rhs['trim']['terms_us']:.0f} µs "
               f"({rhs['trim']['ratio']:.1f}x), far from trim {rhs['far_from_trim']['ratio']:.1f}x; "
