@@ -26,7 +26,7 @@ from vfapipe.config.schema import IntegratorConfig
 from vfapipe.control.constraints import InputBounds
 from vfapipe.control.internal_models import MPCInternalModel
 from vfapipe.control.mpc import MPCWeights, RelinearisingMPC
-from vfapipe.control.rti import RealTimeIterationMPC
+from vfapipe.control.rti import ProjectedRTIMPC, RealTimeIterationMPC, rti_controller
 from vfapipe.rom.discrete import DiscreteModelBuilder
 from vfapipe.rom.quadratic import QuadraticROM
 from vfapipe.structure.solvers import integrate_with
@@ -178,6 +178,7 @@ def closed_loop(
     integrator: IntegratorConfig | None = None,
     bounds: InputBounds | None = None,
     internal_model: MPCInternalModel | None = None,
+    rti_model: str | None = None,
 ) -> ClosedLoopResult:
     """Full nonlinear plant from the perturbation state q0 (N_q,) under ``controller`` (seed Section IV.C.2).
 
@@ -192,21 +193,27 @@ def closed_loop(
     command is non-finite) ends it with status "mpc_failed". Both are results: :func:`is_stable` is False.
     With ``bounds`` the MPC enforces input saturation and rate limits (``bounds_active`` records when). With
     ``internal_model`` (:class:`~vfapipe.control.internal_models.MPCInternalModel`, error-budget oracles) the
-    MPC uses that model and its feedback map instead of the ROM's eq. (19) and s = R q.
+    MPC uses that model and its feedback map instead of the ROM's eq. (19) and s = R q. ``rti_model``
+    (:data:`~vfapipe.control.rti.RTI_MODELS`, ``control.rti_model``) chooses the "rti" controller's internal
+    model (:func:`~vfapipe.control.rti.rti_controller`: "projected" on the basis of ``rom``, "full", "rom");
+    None runs the RTI on ``rom`` itself (a ROM or a :class:`~vfapipe.control.internal_models.FullOrderModel`).
     """
     if controller not in ("nonlinear", "linear", "open", "rti"):
         raise ValueError(f"controller must be 'nonlinear', 'linear', 'rti' or 'open', got {controller!r}")
     settings = integrator or PLANT_INTEGRATOR
     weights = weights or MPCWeights.paper()
     feedback, C_internal = rom.R, rom.C_r
-    mpc: RelinearisingMPC | RealTimeIterationMPC | None
+    mpc: RelinearisingMPC | RealTimeIterationMPC | ProjectedRTIMPC | None
     if controller == "open":
         mpc = None
     elif controller == "rti":  # ROM linearised along the predicted trajectory (vfapipe.control.rti)
         if bounds is not None:
             raise ValueError("the 'rti' controller has no input bounds")
-        mpc = RealTimeIterationMPC(rom.rhs, lambda x, u: (rom.jacobian(x, u), rom.input_matrix(x)), rom.C_r,
-                                   weights, H, dt)
+        if rti_model is None:
+            mpc = RealTimeIterationMPC(rom.rhs, lambda x, u: (rom.jacobian(x, u), rom.input_matrix(x)), rom.C_r,
+                                       weights, H, dt)
+        else:
+            mpc, feedback, C_internal = rti_controller(rti_model, perturbation, rom, weights, H, dt)
     elif internal_model is None:
         mpc = mpc_controller(rom, dt, H, weights, update=controller == "nonlinear", bounds=bounds)
     else:

@@ -15,10 +15,13 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
-from vfapipe.control.internal_models import affine_zoh
+from vfapipe.control.internal_models import FullOrderModel, affine_zoh, perturbation_jacobian
 from vfapipe.control.mpc import MPCWeights, riccati_factor
+from vfapipe.rom.quadratic import QuadraticROM
+from vfapipe.trim.perturbation import PerturbationModel
 
 FloatArray = NDArray[np.float64]
 
@@ -79,3 +82,184 @@ class RealTimeIterationMPC:
         self.last_plan, self.last_prediction = factor.solve(s_T, Y_ref, U_ref, self.u_prev, c)
         self.u_prev = self.last_plan[0].copy()
         return self.u_prev.copy()
+
+
+def zoh_with_integral(J: FloatArray, G: FloatArray, dt: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(A = e^{J dt} (n, n), B = Φ1 G (n, m), Φ1 = ∫₀^dt e^{Jτ} dτ (n, n)) from one ``expm`` of the (2n + m)
+    augmented matrix [[J, G, I], [0, 0, 0]]: the exact ZOH step of ẋ = J x + G u + r is
+    (A, B, Φ1 r) for any constant r, so one matrix exponential serves every affine term at this Jacobian."""
+    n, m = G.shape
+    augmented = np.zeros((2 * n + m, 2 * n + m))
+    augmented[:n, :n], augmented[:n, n : n + m], augmented[:n, n + m :] = J, G, np.eye(n)
+    transition = sla.expm(dt * augmented)
+    return transition[:n, :n], transition[:n, n : n + m], transition[:n, n + m :]
+
+
+class ProjectedRTIMPC:
+    """RTI of eq. (21) with the full-order model along the predicted trajectory and its Jacobians projected on the
+    MPC's reduced (balanced) basis: the fast real-time iteration of issue 11 (beyond the seed).
+
+    *Nominal* (full order): from the plant state x̄_0 = q_T (N,) under the nominal inputs ū_i (the previous plan
+    shifted), one exponential-Euler step per control interval on the fixed linear part L (the trim Jacobian,
+    as the plant integrator): x̄_{i+1} = x̄_i + Φ1(L) f(x̄_i, ū_i), Φ1(L) = ∫₀^Δt e^{Lτ} dτ (N, N) computed
+    once (``substeps`` > 1: that many steps of Δt / substeps). Exact for a linear plant; H right-hand sides.
+
+    *Sensitivities* (reduced): with the basis R (Ns, N), R⁺ (N, Ns) (R R⁺ = I) the deviation δx = R⁺ δs from
+    the nominal follows the full-order Jacobian at x̄_i projected as the balanced ROM's linear part is at trim
+    (Petrov–Galerkin, S_rA = R S_A R⁺): J_r = R ∂f/∂x R⁺ (Ns, Ns), G_r = R ∂f/∂u (Ns, n_u), exact ZOH
+    (A_i, B_i) (:func:`zoh_with_integral`). The affine term c_i = s̄_{i+1} − A_i s̄_i − B_i ū_i (s̄_i = R x̄_i)
+    makes the time-varying model reproduce the projected nominal exactly, and the outputs of the lifted state
+    x̄_i + R⁺ (s_i − s̄_i) are y_i = C_r s_i + d_i, d_i = C x̄_i − C_r s̄_i (C_r = C R⁺): the part of the
+    nominal outside the basis enters the cost as a shift of the output reference. The QP (Ns states) is the
+    time-varying Riccati recursion (:func:`~vfapipe.control.mpc.riccati_factor`).
+
+    *Jacobian schedule* (the cost): ``jacobians="shifted"`` evaluates two full-order Jacobians per control
+    step, at the current state (stage 0) and at the end of the new nominal (stage H − 1); stage i of 1..H − 2
+    reuses the projected Jacobian of stage i + 1 of the previous step, evaluated on the previous nominal one
+    interval later, i.e. near the new nominal's x̄_i (the first step evaluates every stage). ``"every"``
+    evaluates one at every stage (the exact RTI's linearisation points, H Jacobians).
+
+    With R = I and ``"every"`` this is :class:`RealTimeIterationMPC` on the exact model except for the nominal's
+    exponential-Euler step (fixed L instead of the local Jacobian); on a linear plant (f = L x + G u) whose
+    input–output map the basis reproduces it is the linear MPC of the reduced model.
+
+    ``rhs(x, u) -> (N,)``, ``jacobian(x, u) -> (J (N, N), G (N, n_u))`` of the full-order model, ``C``
+    (n_y, N), ``linear_part`` L (N, N) (default ``jacobian(0, 0)``). Interface of :class:`RealTimeIterationMPC`
+    with the full state as the feedback (``step(q_T)``); ``last_prediction`` (H, N) the lifted predicted states.
+    """
+
+    def __init__(
+        self,
+        rhs: Callable[[FloatArray, FloatArray], FloatArray],
+        jacobian: Callable[[FloatArray, FloatArray], tuple[FloatArray, FloatArray]],
+        R: ArrayLike,
+        R_pinv: ArrayLike,
+        C: ArrayLike,
+        weights: MPCWeights,
+        H: int,
+        dt: float,
+        jacobians: str = "shifted",
+        linear_part: ArrayLike | None = None,
+        substeps: int = 4,
+        first_iterations: int = 3,
+    ) -> None:
+        if jacobians not in JACOBIAN_SCHEDULES:
+            raise ValueError(f"jacobians must be one of {JACOBIAN_SCHEDULES}, got {jacobians!r}")
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        self.rhs, self.jacobian = rhs, jacobian
+        self.R, self.R_pinv = np.asarray(R, dtype=float), np.asarray(R_pinv, dtype=float)
+        self.C = np.asarray(C, dtype=float)
+        self.C_r = self.C @ self.R_pinv
+        self.weights, self.horizon, self.dt = weights, H, dt
+        if first_iterations < 1:
+            raise ValueError(f"first_iterations must be >= 1, got {first_iterations}")
+        self.jacobians, self.substeps, self.first_iterations = jacobians, substeps, first_iterations
+        n_full, n_u = self.R.shape[1], weights.n_inputs
+        L = jacobian(np.zeros(n_full), np.zeros(n_u))[0] if linear_part is None else np.asarray(linear_part, float)
+        self.nominal_integral = zoh_with_integral(L, np.zeros((n_full, 0)), dt / substeps)[2]  # Φ1(L) (N, N)
+        self.bounds_active = False
+        self.n_jacobians = 0  # full-order Jacobians evaluated so far (cost accounting)
+        self.reset()
+
+    def reset(self) -> None:
+        self.u_prev = np.zeros(self.weights.n_inputs)
+        self.last_plan: FloatArray | None = None
+        self.last_prediction: FloatArray | None = None
+        self._stages: list[tuple[FloatArray, FloatArray]] | None = None  # (A_i, B_i) of the last step
+
+    def nominal(self, q_T: FloatArray, nominal_inputs: FloatArray) -> FloatArray:
+        """Full-order nominal states x̄_0..x̄_H (H + 1, N) from q_T under ``nominal_inputs`` (H, n_u)."""
+        states = np.empty((self.horizon + 1, q_T.size))
+        x = states[0] = q_T
+        for i, u in enumerate(nominal_inputs):
+            for _ in range(self.substeps):
+                x = x + self.nominal_integral @ self.rhs(x, u)
+            states[i + 1] = x
+        return states
+
+    def stage(self, x: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(A (Ns, Ns), B (Ns, n_u)): exact ZOH of the full-order Jacobian at (x, u) projected on the basis."""
+        J, G = self.jacobian(x, u)
+        self.n_jacobians += 1
+        A, B, _ = zoh_with_integral(self.R @ J @ self.R_pinv, self.R @ G, self.dt)
+        return A, B
+
+    def linearise_along(self, q_T: FloatArray, nominal_inputs: FloatArray, fresh: bool = False) -> tuple[FloatArray, ...]:
+        """(A (H, Ns, Ns), B (H, Ns, n_u), c (H, Ns), nominal x̄_0..x̄_H (H + 1, N)) (class docstring); ``fresh``
+        evaluates every stage's Jacobian whatever the schedule."""
+        H = self.horizon
+        states = self.nominal(q_T, nominal_inputs)
+        previous = self._stages
+        if self.jacobians == "every" or previous is None or fresh:
+            stages = [self.stage(x, u) for x, u in zip(states[:H], nominal_inputs, strict=True)]
+        else:
+            stages = [self.stage(states[0], nominal_inputs[0]), *previous[2:H], self.stage(states[H - 1],
+                                                                                           nominal_inputs[H - 1])]
+        self._stages = stages
+        A, B = np.stack([a for a, _ in stages]), np.stack([b for _, b in stages])
+        reduced = states @ self.R.T  # (H + 1, Ns) s̄_i
+        c = reduced[1:] - np.einsum("hij,hj->hi", A, reduced[:-1]) - np.einsum("hij,hj->hi", B, nominal_inputs)
+        return A, B, c, states
+
+    def step(self, q_T: ArrayLike, Y_ref: ArrayLike | None = None, U_ref: ArrayLike | None = None) -> FloatArray:
+        """Applied input u_T (n_u,) for the full state q_T (N,); references as in
+        :meth:`~vfapipe.control.mpc.CondensedMPC.solve`."""
+        q_T = np.asarray(q_T, dtype=float)
+        H, n_u = self.horizon, self.weights.n_inputs
+        first = self.last_plan is None
+        plan = np.zeros((H, n_u)) if first else np.vstack([self.last_plan[1:], self.last_plan[-1:]])
+        for _ in range(self.first_iterations if first else 1):
+            plan, self.last_prediction = self.iterate(q_T, plan, Y_ref, U_ref, fresh=first)
+        self.last_plan = plan
+        self.u_prev = plan[0].copy()
+        return self.u_prev.copy()
+
+    def iterate(self, q_T: FloatArray, nominal: FloatArray, Y_ref: ArrayLike | None, U_ref: ArrayLike | None,
+                fresh: bool = False) -> tuple[FloatArray, FloatArray]:
+        """One SQP iteration from the nominal inputs (H, n_u): (plan (H, n_u), lifted predicted states (H, N))."""
+        A, B, c, states = self.linearise_along(q_T, nominal, fresh)
+        if not (np.all(np.isfinite(states)) and np.all(np.isfinite(A))):
+            raise np.linalg.LinAlgError("the nominal trajectory of the internal model is not finite")
+        reduced = states[1:] @ self.R.T
+        offsets = states[1:] @ self.C.T - reduced @ self.C_r.T  # (H, n_y) d_i: nominal outside the basis
+        reference = (0.0 if Y_ref is None else np.asarray(Y_ref, dtype=float)) - offsets
+        factor = riccati_factor(A, B, self.C_r, self.weights, self.horizon)
+        plan, predicted = factor.solve(self.R @ q_T, reference, U_ref, self.u_prev, c)
+        return plan, states[1:] + (predicted - reduced) @ self.R_pinv.T
+
+
+JACOBIAN_SCHEDULES = ("shifted", "every")
+"""Jacobian schedules of :class:`ProjectedRTIMPC`: two per control step (stages 0 and H − 1, the others shifted
+from the previous step) or one per horizon stage."""
+
+
+RTI_MODELS = ("projected", "full", "rom")
+"""Internal models of the "rti" controller (``control.rti_model``): the full-order model along the predicted
+trajectory with its Jacobians projected on the ROM's basis (:class:`ProjectedRTIMPC`, fast); the exact
+full-order model (:class:`RealTimeIterationMPC` on
+:class:`~vfapipe.control.internal_models.FullOrderModel`, ~1 s per step); the quadratic ROM (known to fail far
+from trim: its Jacobian there is 20–30 % off; kept for the record)."""
+
+
+def rti_controller(
+    kind: str, perturbation: PerturbationModel, rom: QuadraticROM, weights: MPCWeights, H: int, dt: float,
+    jacobians: str = "shifted",
+) -> tuple[RealTimeIterationMPC | ProjectedRTIMPC, FloatArray, FloatArray]:
+    """(MPC, feedback map (n_x, N_q), output matrix of its predicted states (10, n_x)) of the "rti" controller
+    on the internal model ``kind`` (:data:`RTI_MODELS`); ``rom`` gives the basis ("projected") or the model
+    ("rom"); ``jacobians`` the schedule of the projected RTI (:data:`JACOBIAN_SCHEDULES`)."""
+    S_C = perturbation.outputs_matrix()
+    full_state = np.eye(perturbation.size)
+    if kind == "projected":
+        mpc = ProjectedRTIMPC(perturbation.rhs, lambda q, u: perturbation_jacobian(perturbation, q, u), rom.R,
+                              rom.R_pinv, S_C, weights, H, dt, jacobians=jacobians)
+        return mpc, full_state, S_C
+    if kind == "full":
+        full = FullOrderModel.of(perturbation)
+        return RealTimeIterationMPC(full.rhs, lambda q, u: perturbation_jacobian(perturbation, q, u), S_C, weights,
+                                    H, dt), full_state, S_C
+    if kind == "rom":
+        return RealTimeIterationMPC(rom.rhs, lambda s, u: (rom.jacobian(s, u), rom.input_matrix(s)), rom.C_r,
+                                    weights, H, dt), rom.R, rom.C_r
+    raise ValueError(f"rti_model must be one of {RTI_MODELS}, got {kind!r}")
