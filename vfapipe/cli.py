@@ -677,6 +677,7 @@ def sweep_stability_cmd(
         "peak_thrust_N": art.attrs["peak_thrust_N"],
         "stable_area_fraction": art.attrs["stable_area_fraction"],
         "area_ratio_nonlinear_to_linear": art.attrs["area_ratio_nonlinear_to_linear"],
+        "area_ratio_rti_to_linear": art.attrs.get("area_ratio_rti_to_linear"),
         "unbracketed": art.attrs["unbracketed"],
         "bounds_reached": art.attrs["bounds_reached"],
         "artefact": str(art.path),

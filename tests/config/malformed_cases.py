@@ -144,6 +144,7 @@ MALFORMED_CASES: list[tuple[str, Mutation, str]] = [
     ("jones_with_more_lag_states", ("aerodynamics.lag_states=4",), "aerodynamics.lag_states"),
     ("unknown_lag_model", ("aerodynamics.model=peters",), "aerodynamics.model"),
     ("too_many_lag_states", ("aerodynamics.model=rational", "aerodynamics.lag_states=12"), "aerodynamics.lag_states"),
+    ("unknown_rti_model", ("control.rti_model=exact",), "control.rti_model"),
 ]
 
 

@@ -193,6 +193,7 @@ class ClosedLoopCase:
             self.perturbation, self.rom, q0, point.controller,  # type: ignore[arg-type]
             duration=c.duration_s, dt=c.dt_s, H=c.horizon_steps, weights=mpc_weights(c), integrator=self.integrator,
             bounds=input_bounds(c, self.perturbation.input_names),
+            rti_model=c.rti_model if point.controller == "rti" else None,
         )
 
     def run_linear_system(self, point: ClosedLoopPoint) -> ClosedLoopResult:
@@ -438,6 +439,14 @@ def grid_cell_areas(v2_grid: Sequence[float], m2_grid: Sequence[float]) -> Float
     return np.outer(widths(m2_grid), widths(v2_grid))
 
 
+def area_ratio(fractions: dict[str, float], name: str, reference: str) -> float | None:
+    """Stable-area fraction of controller ``name`` over that of ``reference`` (None when either was not run or the
+    reference has no stable area)."""
+    if name not in fractions or reference not in fractions or fractions[reference] <= 0:
+        return None
+    return fractions[name] / fractions[reference]
+
+
 def boundary_bracketed(stable: NDArray[np.bool_]) -> bool:
     """Whether a (n_M2, n_v2) stable map brackets its stability boundary: it has stable points, and its largest
     v2 column and largest M2 row (grids ascending) are not entirely stable."""
@@ -496,6 +505,7 @@ def stability_artefact(
         "area_ratio_nonlinear_to_linear": (
             fractions["nonlinear"] / fractions["linear"] if has_both and fractions["linear"] > 0 else None
         ),
+        "area_ratio_rti_to_linear": area_ratio(fractions, "rti", "linear"),
         "unbracketed": unbracketed,
         "stable": stable_maps,
         "status": status_maps,
