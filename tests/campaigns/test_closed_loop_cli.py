@@ -154,6 +154,7 @@ def test_stability_sweep_json_contract(stability):
     ratio = stability["area_ratio_nonlinear_to_linear"]
     assert ratio == (pytest.approx(fractions["nonlinear"] / fractions["linear"]) if fractions["linear"] else None)
     assert set(stability["unbracketed"]) <= {"linear", "nonlinear"}
+    assert stability["area_ratio_rti_to_linear"] is None  # rti not run
 
 
 def test_stability_sweep_starts_from_the_requested_v2_and_M2(stability):
@@ -247,3 +248,51 @@ def test_unsolvable_mpc_is_a_result_not_an_exception(out_dir, disturbance):
     indefinite = MPCWeights(W1=zero_outputs, W2=-np.eye(6), W3=zero_inputs, W4=zero_outputs)
     run = closed_loop(perturbation, rom, q0, "nonlinear", duration=0.6, weights=indefinite)
     assert run.status == "mpc_failed" and run.t.size == 0 and not is_stable(run)
+
+
+def test_disturbance_with_the_rti_controller(out_dir, disturbance):
+    """`--controllers rti` (default `control.rti_model: projected`) joins the JSON contract; at q11(0) = 0.2
+    (nonlinear effects small) its inputs follow the linear MPC's: measured within 8.8 % (δs), 11 % (δd),
+    6.3 % (Fs), 15 % (Fd) of their peaks over the first second — the model difference: the RTI predicts with
+    the full-order model along its nominal, the linear MPC with the 15-state ROM at trim (the two linear
+    MPCs, full-order and ROM, differ by ~7 % in δs at q11(0) = 1, docs/mpc_error_budget.md §3)."""
+    result = _json(_invoke("disturbance", "--config", CONFIG, "--out", str(out_dir), *SHORT, "--controllers",
+                           "rti,linear", "--json"))
+    assert result["controllers"] == ["rti", "linear", "linear_system"] and result["runs_computed"] == 1
+    (run,) = result["runs"]["rti"]
+    assert run["status"] == "completed" and result["max_stable_q11"]["rti"] == (0.2 if run["stable"] else None)
+    assert result["input_ranges_at_q11_1"]["rti"] is None
+    art = read_artefact(result["artefact"])
+    names = list(art.attrs["input_names"])
+    longitudinal = [names.index(n) for n in ("delta_s", "delta_d", "F_s", "F_d")]
+    rti, linear = (art[f"{name}/inputs"][0][:, longitudinal] for name in ("rti", "linear"))
+    assert np.max(np.abs(rti - linear) / np.abs(linear).max(axis=0)) < 0.2
+
+
+def test_projected_rti_predicts_as_the_exact_rti(out_dir, disturbance):
+    """The fast RTI (`rti_model: projected`, 15-state basis) against the exact full-order RTI and the plant at
+    the default disturbance q11(0) = 2, t = 0: both linearised along the same nominal (the fast RTI's converged
+    first plan) predict that plan's outputs; relative to the plant's horizon peaks, measured: fast vs exact
+    0.032 (M2), 0.022 (v2), 0.041 (v3), 0.073 (ψ1); fast vs plant 0.039, 0.010, 0.017, 0.026; exact vs plant
+    0.026, 0.031, 0.037, 0.062 (its nominal is one exponential-Euler step per interval)."""
+    from vfapipe.campaigns.mpc_error_budget import plant_outputs_under_plan
+    from vfapipe.control.rti import rti_controller
+
+    cfg = load_config(CONFIG, [])
+    _, _, perturbation, result = stage_reduce(cfg, out_dir, log=lambda message: None)
+    rom = rom_from_artefact(result.artefact, cfg.control.rom_size)
+    q0 = phugoid_initial_condition(perturbation, result.artefact["S_A"], 2.0)
+    weights, H, dt = MPCWeights.paper(), cfg.control.horizon_steps, cfg.control.dt_s
+    fast = rti_controller("projected", perturbation, rom, weights, H, dt)[0]
+    exact = rti_controller("full", perturbation, rom, weights, H, dt)[0]
+    fast.step(q0)
+    plan = fast.last_plan
+    S_C = perturbation.outputs_matrix()
+    columns = [OUTPUT_NAMES.index(name) for name in ("M2", "v2", "v3", "psi1")]
+    plant = plant_outputs_under_plan(perturbation, perturbation.to_full(q0), plan, dt, cfg.integrator)[:, columns]
+    predicted_fast = (fast.predict(q0, plan, plan) @ S_C.T)[:, columns]
+    predicted_exact = (exact.predict(q0, plan, plan) @ S_C.T)[:, columns]
+    peaks = np.abs(plant).max(axis=0)
+    assert np.all(np.abs(predicted_fast - predicted_exact).max(axis=0) / peaks < 0.11)
+    assert np.all(np.abs(predicted_fast - plant).max(axis=0) / peaks < 0.06)
+    assert np.all(np.abs(predicted_exact - plant).max(axis=0) / peaks < 0.09)

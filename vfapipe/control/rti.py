@@ -66,6 +66,15 @@ class RealTimeIterationMPC:
             x = states[i] = A[i] @ x + B[i] @ u + c[i]
         return A, B, c, states
 
+    def predict(self, s_T: FloatArray, nominal_inputs: FloatArray, plan: FloatArray) -> FloatArray:
+        """Predicted states ξ_{T+1..T+H} (H, n_x) of the model linearised along ``nominal_inputs`` (H, n_u) from
+        s_T under the input sequence ``plan`` (H, n_u) (the QP's prediction when ``plan`` is its optimum)."""
+        A, B, c, _ = self.linearise_along(np.asarray(s_T, dtype=float), nominal_inputs)
+        states, x = np.empty((self.horizon, A.shape[1])), np.asarray(s_T, dtype=float)
+        for i, u in enumerate(plan):
+            x = states[i] = A[i] @ x + B[i] @ u + c[i]
+        return states
+
     def step(self, s_T: ArrayLike, Y_ref: ArrayLike | None = None, U_ref: ArrayLike | None = None) -> FloatArray:
         """Applied input u_T (n_u,) for the state s_T (n_x,); references as in
         :meth:`~vfapipe.control.mpc.CondensedMPC.solve`."""
@@ -201,6 +210,18 @@ class ProjectedRTIMPC:
         reduced = states @ self.R.T  # (H + 1, Ns) s̄_i
         c = reduced[1:] - np.einsum("hij,hj->hi", A, reduced[:-1]) - np.einsum("hij,hj->hi", B, nominal_inputs)
         return A, B, c, states
+
+    def predict(self, q_T: FloatArray, nominal_inputs: FloatArray, plan: FloatArray) -> FloatArray:
+        """Lifted predicted states x̄_i + R⁺ (s_i − s̄_i), i = 1..H (H, N), of the model linearised along
+        ``nominal_inputs`` (H, n_u) from q_T under the input sequence ``plan`` (H, n_u); evaluates every stage."""
+        q_T = np.asarray(q_T, dtype=float)
+        A, B, c, states = self.linearise_along(q_T, nominal_inputs, fresh=True)
+        reduced, s = states @ self.R.T, self.R @ q_T
+        deviations = np.empty((self.horizon, s.size))
+        for i, u in enumerate(plan):
+            s = A[i] @ s + B[i] @ u + c[i]
+            deviations[i] = s - reduced[i + 1]
+        return states[1:] + deviations @ self.R_pinv.T
 
     def step(self, q_T: ArrayLike, Y_ref: ArrayLike | None = None, U_ref: ArrayLike | None = None) -> FloatArray:
         """Applied input u_T (n_u,) for the full state q_T (N,); references as in
