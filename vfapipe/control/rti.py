@@ -110,8 +110,10 @@ class ProjectedRTIMPC:
 
     *Nominal* (full order): from the plant state x̄_0 = q_T (N,) under the nominal inputs ū_i (the previous plan
     shifted), one exponential-Euler step per control interval on the fixed linear part L (the trim Jacobian,
-    as the plant integrator): x̄_{i+1} = x̄_i + Φ1(L) f(x̄_i, ū_i), Φ1(L) = ∫₀^Δt e^{Lτ} dτ (N, N) computed
-    once (``substeps`` > 1: that many steps of Δt / substeps). Exact for a linear plant; H right-hand sides.
+    as the plant integrator): x̄ ← x̄ + Φ1(L) f(x̄, ū_i), Φ1(L) = ∫₀^{Δt/n} e^{Lτ} dτ (N, N) computed once,
+    n = ``substeps`` (default 4) steps per interval. Exact for a linear plant; n H right-hand sides. Measured on
+    the flying wing at q11(0) = 2 under a converged plan: 4 substeps predict the plant to 1–4 % of the horizon
+    peaks, one step to 7–18 %, one step on the local Jacobian (the exact RTI's nominal) to 2–4 %.
 
     *Sensitivities* (reduced): with the basis R (Ns, N), R⁺ (N, Ns) (R R⁺ = I) the deviation δx = R⁺ δs from
     the nominal follows the full-order Jacobian at x̄_i projected as the balanced ROM's linear part is at trim
@@ -121,6 +123,10 @@ class ProjectedRTIMPC:
     x̄_i + R⁺ (s_i − s̄_i) are y_i = C_r s_i + d_i, d_i = C x̄_i − C_r s̄_i (C_r = C R⁺): the part of the
     nominal outside the basis enters the cost as a shift of the output reference. The QP (Ns states) is the
     time-varying Riccati recursion (:func:`~vfapipe.control.mpc.riccati_factor`).
+
+    The first control step (no previous plan) iterates ``first_iterations`` (default 3) SQP steps from zero
+    inputs, each linearised along the previous iterate: one iteration from the zero nominal predicts its plan
+    badly (the exact RTI's t = 0 horizon error 0.60 at q11(0) = 2, docs/mpc_error_budget.md §3).
 
     *Jacobian schedule* (the cost): ``jacobians="shifted"`` evaluates two full-order Jacobians per control
     step, at the current state (stage 0) and at the end of the new nominal (stage H − 1); stage i of 1..H − 2
