@@ -11,6 +11,8 @@ shared: CPU time excludes descheduled time, and the ratios within one run are re
                      default (Riccati with the expm model), condensed
   linear step        RelinearisingMPC.step, update=False (solve only)
   constrained step   linear MPC step with input bounds active (OSQP on the sparse QP)
+  rti                the "rti" controller's step on the full plant state (fast projected RTI and exact
+                     full-order RTI, ms) and the exact RTI's pieces (:func:`measure_rti`)
 
     python benchmarks/mpc_benchmarks.py [--case results/flying_wing] [--out results/mpc_benchmarks.json]
 """
@@ -116,6 +118,48 @@ def measure(rom, calls: int = 300) -> dict:
     return results
 
 
+def cpu_ms(function, calls: int) -> tuple[float, list[float]]:
+    """(median CPU ms, all CPU ms) of ``calls`` calls of ``function``."""
+    times = []
+    for _ in range(calls):
+        started = time.thread_time()
+        function()
+        times.append(1e3 * (time.thread_time() - started))
+    return statistics.median(times), times
+
+
+def measure_rti(perturbation, rom, S_A, calls: int = 10) -> dict:
+    """The "rti" controller's step (``control.rti_model``: "projected", the fast RTI on ``rom``'s basis, and
+    "full", the exact full-order RTI) on the full plant state of the default disturbance q11(0) = 2, CPU-time
+    medians [ms] (repeated steps from the same state: after the first, the projected RTI's "shifted" schedule
+    evaluates its 2 Jacobians per step), the first step (3 SQP iterations for "projected") and the pieces of
+    the exact RTI's step: full-order Jacobian, right-hand side, augmented expm of size N + 7, the (N + 6)-state
+    time-varying Riccati recursion."""
+    from vfapipe.campaigns.closed_loop import phugoid_initial_condition
+    from vfapipe.control.internal_models import affine_zoh, perturbation_jacobian
+    from vfapipe.control.rti import rti_controller
+
+    weights = MPCWeights.paper()
+    q = phugoid_initial_condition(perturbation, S_A, 2.0)
+    u = np.zeros(perturbation.n_inputs)
+    result: dict = {}
+    for kind, n in (("projected", calls), ("full", max(2, calls // 4))):
+        mpc = rti_controller(kind, perturbation, rom, weights, H, DT)[0]
+        result[f"{kind}_first_step_ms"] = cpu_ms(lambda mpc=mpc: mpc.step(q), 1)[0]
+        result[f"{kind}_step_ms"] = cpu_ms(lambda mpc=mpc: mpc.step(q), n)[0]
+    J, G = perturbation_jacobian(perturbation, q, u)
+    r = perturbation.rhs(q, u) - J @ q
+    A, B, _ = affine_zoh(J, G, r, DT)
+    result["jacobian_ms"] = cpu_ms(lambda: perturbation_jacobian(perturbation, q, u), calls)[0]
+    result["rhs_ms"] = cpu_ms(lambda: perturbation.rhs(q, u), calls)[0]
+    result["full_zoh_ms"] = cpu_ms(lambda: affine_zoh(J, G, r, DT), 3)[0]
+    S_C = perturbation.outputs_matrix()
+    result["full_riccati_ms"] = cpu_ms(lambda: riccati_factor(np.stack([A] * H), np.stack([B] * H), S_C, weights, H), 2)[0]
+    result["n_states_full"], result["n_states_basis"] = int(perturbation.size), int(rom.n_states)
+    result["speedup_projected_vs_full"] = result["full_step_ms"] / result["projected_step_ms"]
+    return result
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--case", type=Path, default=Path("results/flying_wing"))
@@ -123,10 +167,13 @@ def main() -> None:
     args = parser.parse_args()
     threadpool_limits(1)
     cfg = load_config(REPO / "configs" / "flying_wing.yaml")
-    _, _, _, reduced = stage_reduce(cfg, args.case, log=lambda message: None)
-    results = measure(rom_from_artefact(reduced.artefact, 15))
-    for key, value in results.items():
-        print(f"{key:32s} {value:10.1f}" if isinstance(value, float) else f"{key:32s} {value}")
+    _, _, perturbation, reduced = stage_reduce(cfg, args.case, log=lambda message: None)
+    rom = rom_from_artefact(reduced.artefact, 15)
+    results = measure(rom)
+    results["rti"] = measure_rti(perturbation, rom, reduced.artefact["S_A"])
+    for key, value in [*results.items(), *results["rti"].items()]:
+        if key != "rti":
+            print(f"{key:32s} {value:10.1f}" if isinstance(value, float) else f"{key:32s} {value}")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(results, indent=2))

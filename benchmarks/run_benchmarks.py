@@ -365,6 +365,9 @@ def rom_case(quick: bool) -> dict:
                 from benchmarks.mpc_benchmarks import measure
 
                 record["mpc"] = {f"mpc_{key}": value for key, value in measure(rom, calls=100).items()}
+                from benchmarks.mpc_benchmarks import measure_rti  # the "rti" controller's step [ms]
+
+                record["mpc"]["rti"] = measure_rti(perturbation, rom, result.artefact["S_A"], calls=3 if quick else 10)
             record["roms"].append({"size": int(size), "rhs_us": rhs.median_s * 1e6, "relinearise_ms": disc.median_s * 1e3,
                                    "coupling_tensor_s": coupling_s, "rhs_coupled_us": rhs_c.median_s * 1e6,
                                    "relinearise_coupled_ms": disc_c.median_s * 1e3})
