@@ -3,7 +3,7 @@
 Runs the points of `vfa sweep-stability` (same per-point cache keys and directory, so that a later
 `vfa sweep-stability --controllers rti` with the same code reads them back) in the order M2(0) descending,
 v2(0) descending: the rows where the linear MPC's boundary lies come first, so a partial run still brackets the
-boundary. `--table` prints the stable map (S stable, x unstable, . not run yet) and, once complete, the
+boundary (`--rows` chooses rows and their order). `--table` prints the stable map (S stable, x unstable, . not run yet) and, once complete, the
 stable-area fraction (cell-area weights, as the sweep JSON) from the records found.
 
     python studies/rti_stability_grid.py CONFIG OUT_DIR [--set ...] [--table]
@@ -59,6 +59,8 @@ def main() -> None:
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--table", action="store_true")
     parser.add_argument("--controller", default="rti")
+    parser.add_argument("--rows", default=None, help="comma list of M2(0) rows to run, in this order (default all, "
+                        "descending)")
     args = parser.parse_args()
     cfg = load_config(args.config, args.overrides)
     control = cfg.control
@@ -66,6 +68,9 @@ def main() -> None:
     if not args.table:
         stage_reduce(cfg, args.out, log=print)
         points = sorted(stability_points(control, [args.controller]), key=lambda p: (-p.M2_kNm, -p.v2_m_s))
+        if args.rows:
+            order = [float(value) for value in args.rows.split(",")]
+            points = sorted((p for p in points if p.M2_kNm in order), key=lambda p: (order.index(p.M2_kNm), p.v2_m_s))
         run_points(args.config, args.overrides, args.out, points, sweep_dir, closed_loop_case, n_jobs=1)
     print(table(sweep_dir, list(control.v2_amplitudes_m_s), list(control.M2_amplitudes_kNm), args.controller))
 

@@ -172,7 +172,8 @@ class ProjectedRTIMPC:
         self.jacobians, self.substeps, self.first_iterations = jacobians, substeps, first_iterations
         n_full, n_u = self.R.shape[1], weights.n_inputs
         L = jacobian(np.zeros(n_full), np.zeros(n_u))[0] if linear_part is None else np.asarray(linear_part, float)
-        self.nominal_integral = zoh_with_integral(L, np.zeros((n_full, 0)), dt / substeps)[2]  # Φ1(L) (N, N)
+        self._linear_part = L
+        self._integrals = {substeps: zoh_with_integral(L, np.zeros((n_full, 0)), dt / substeps)[2]}  # n: Φ1(L)
         self.bounds_active = False
         self.n_jacobians = 0  # full-order Jacobians evaluated so far (cost accounting)
         self.reset()
@@ -183,13 +184,18 @@ class ProjectedRTIMPC:
         self.last_prediction: FloatArray | None = None
         self._stages: list[tuple[FloatArray, FloatArray]] | None = None  # (A_i, B_i) of the last step
 
-    def nominal(self, q_T: FloatArray, nominal_inputs: FloatArray) -> FloatArray:
-        """Full-order nominal states x̄_0..x̄_H (H + 1, N) from q_T under ``nominal_inputs`` (H, n_u)."""
+    def nominal(self, q_T: FloatArray, nominal_inputs: FloatArray, refinement: int = 1) -> FloatArray:
+        """Full-order nominal states x̄_0..x̄_H (H + 1, N) from q_T under ``nominal_inputs`` (H, n_u), with
+        ``refinement`` times the configured substeps."""
+        n = self.substeps * refinement
+        if n not in self._integrals:
+            self._integrals[n] = zoh_with_integral(self._linear_part, np.zeros((q_T.size, 0)), self.dt / n)[2]
+        integral = self._integrals[n]
         states = np.empty((self.horizon + 1, q_T.size))
         x = states[0] = q_T
         for i, u in enumerate(nominal_inputs):
-            for _ in range(self.substeps):
-                x = x + self.nominal_integral @ self.rhs(x, u)
+            for _ in range(n):
+                x = x + integral @ self.rhs(x, u)
             states[i + 1] = x
         return states
 
@@ -200,11 +206,26 @@ class ProjectedRTIMPC:
         A, B, _ = zoh_with_integral(self.R @ J @ self.R_pinv, self.R @ G, self.dt)
         return A, B
 
-    def linearise_along(self, q_T: FloatArray, nominal_inputs: FloatArray, fresh: bool = False) -> tuple[FloatArray, ...]:
+    def finite_nominal(self, q_T: FloatArray, candidate: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(nominal inputs (H, n_u), nominal states (H + 1, N)): the first finite nominal trajectory of
+        :data:`NOMINAL_FALLBACKS` — ``candidate`` with 1, 4, 16 times the substeps, then α ``candidate``, α = 1/2,
+        1/4, 1/8, 0, with 16 times. A plan that drives the aircraft far (hundreds of degrees of flap at a large
+        bending disturbance) can make the explicit nominal diverge: the step is refined, then the linearisation
+        point moves towards the open loop. Raises ``numpy.linalg.LinAlgError`` if none is finite."""
+        for alpha, refinement in NOMINAL_FALLBACKS:
+            inputs = alpha * candidate
+            with np.errstate(all="ignore"):
+                states = self.nominal(q_T, inputs, refinement)
+            if np.all(np.isfinite(states)):
+                return inputs, states
+        raise np.linalg.LinAlgError("the nominal trajectory of the internal model is not finite")
+
+    def linearise_along(self, q_T: FloatArray, nominal_inputs: FloatArray, fresh: bool = False,
+                        states: FloatArray | None = None) -> tuple[FloatArray, ...]:
         """(A (H, Ns, Ns), B (H, Ns, n_u), c (H, Ns), nominal x̄_0..x̄_H (H + 1, N)) (class docstring); ``fresh``
-        evaluates every stage's Jacobian whatever the schedule."""
+        evaluates every stage's Jacobian whatever the schedule; ``states``: the nominal if already computed."""
         H = self.horizon
-        states = self.nominal(q_T, nominal_inputs)
+        states = self.nominal(q_T, nominal_inputs) if states is None else states
         previous = self._stages
         if self.jacobians == "every" or previous is None or fresh:
             stages = [self.stage(x, u) for x, u in zip(states[:H], nominal_inputs, strict=True)]
@@ -244,10 +265,12 @@ class ProjectedRTIMPC:
 
     def iterate(self, q_T: FloatArray, nominal: FloatArray, Y_ref: ArrayLike | None, U_ref: ArrayLike | None,
                 fresh: bool = False) -> tuple[FloatArray, FloatArray]:
-        """One SQP iteration from the nominal inputs (H, n_u): (plan (H, n_u), lifted predicted states (H, N))."""
-        A, B, c, states = self.linearise_along(q_T, nominal, fresh)
-        if not (np.all(np.isfinite(states)) and np.all(np.isfinite(A))):
-            raise np.linalg.LinAlgError("the nominal trajectory of the internal model is not finite")
+        """One SQP iteration from the nominal inputs (H, n_u), backtracked towards zero where their nominal is not
+        finite (:meth:`finite_nominal`): (plan (H, n_u), lifted predicted states (H, N))."""
+        inputs, states = self.finite_nominal(q_T, nominal)
+        A, B, c, _ = self.linearise_along(q_T, inputs, fresh, states)
+        if not np.all(np.isfinite(A)):
+            raise np.linalg.LinAlgError("the linearisation of the internal model is not finite")
         reduced = states[1:] @ self.R.T
         offsets = states[1:] @ self.C.T - reduced @ self.C_r.T  # (H, n_y) d_i: nominal outside the basis
         reference = (0.0 if Y_ref is None else np.asarray(Y_ref, dtype=float)) - offsets
@@ -255,6 +278,9 @@ class ProjectedRTIMPC:
         plan, predicted = factor.solve(self.R @ q_T, reference, U_ref, self.u_prev, c)
         return plan, states[1:] + (predicted - reduced) @ self.R_pinv.T
 
+
+NOMINAL_FALLBACKS = ((1.0, 1), (1.0, 4), (1.0, 16), (0.5, 16), (0.25, 16), (0.125, 16), (0.0, 16))
+"""(scaling of the nominal inputs, substep refinement) tried in order by :meth:`ProjectedRTIMPC.finite_nominal`."""
 
 JACOBIAN_SCHEDULES = ("shifted", "every")
 """Jacobian schedules of :class:`ProjectedRTIMPC`: two per control step (stages 0 and H − 1, the others shifted
