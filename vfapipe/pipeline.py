@@ -354,7 +354,15 @@ def closed_loop_case(config_path: str, overrides: tuple[str, ...], out_dir: str,
     cfg = load_config(config_path, list(overrides))
     _, _, perturbation, result = stage_reduce(cfg, Path(out_dir), log=lambda message: None)
     rom = rom_from_artefact(result.artefact, cfg.control.rom_size)
-    return case_from_artefact(perturbation, rom, result.artefact, cfg.control, cfg.integrator)
+    return case_from_artefact(perturbation, rom, result.artefact, cfg.control, cfg.integrator,
+                              rti_basis=_rti_basis(result.artefact, cfg))
+
+
+def _rti_basis(artefact, cfg: ModelConfig):
+    """The "rti" controller's ROM (`control.rti_basis_size`), None if that size is not built (then the campaign's
+    :func:`~vfapipe.campaigns.mpc_campaigns.check_rti` refuses an "rti" run)."""
+    size = cfg.control.rti_basis_size
+    return rom_from_artefact(artefact, size) if size in artefact.attrs["rom_sizes"] else None
 
 
 def _closed_loop_campaign(
@@ -375,9 +383,11 @@ def _closed_loop_campaign(
 ) -> tuple[StageResult, int]:
     """A closed-loop campaign (seed Section IV.C.2) over cached sweep points, collected in one artefact under
     ``closed_loop/``; returns (result, number of runs computed now)."""
-    from vfapipe.campaigns.mpc_campaigns import case_from_artefact, check_control, run_points
+    from vfapipe.campaigns.mpc_campaigns import case_from_artefact, check_control, check_rti, run_points
 
     check_control(cfg, amplitudes)
+    if "rti" in controllers:
+        check_rti(cfg)
     _, _, perturbation, rom_result = stage_reduce(cfg, out_dir, force=False, log=log)
     provenance = Provenance.make(
         stage,
@@ -394,7 +404,8 @@ def _closed_loop_campaign(
             force, log,
         )
         rom = rom_from_artefact(rom_result.artefact, cfg.control.rom_size)
-        case = case_from_artefact(perturbation, rom, rom_result.artefact, cfg.control, cfg.integrator)
+        case = case_from_artefact(perturbation, rom, rom_result.artefact, cfg.control, cfg.integrator,
+                                  rti_basis=_rti_basis(rom_result.artefact, cfg))
         return assemble_artefact(case, controllers, records)
 
     artefact, recomputed = run_stage(stage, out_dir / "closed_loop" / filename, provenance, compute, force, log)

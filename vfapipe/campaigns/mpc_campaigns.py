@@ -105,6 +105,17 @@ def check_control(cfg: ModelConfig, amplitudes: str) -> None:
                               f"use channels of `inputs`: {', '.join(cfg.inputs)}")
 
 
+def check_rti(cfg: ModelConfig) -> None:
+    """`control.rti_basis_size` must be a built ROM (the "rti" controller's basis); raises ConfigError."""
+    sizes = sorted(spec.size for spec in cfg.reduction.roms)
+    if cfg.control.rti_basis_size not in sizes:
+        raise ConfigError(
+            "control.rti_basis_size",
+            f"no ROM of size {cfg.control.rti_basis_size} is built (reduction.roms has sizes {sizes})",
+            f"use one of {sizes} or add a RomSpec of that size to reduction.roms",
+        )
+
+
 def parse_controllers(text: str) -> list[str]:
     """'nonlinear,linear' -> ['nonlinear', 'linear'] (validated, order kept, duplicates removed)."""
     names = list(dict.fromkeys(name.strip() for name in text.split(",") if name.strip()))
@@ -184,16 +195,19 @@ class ClosedLoopCase:
     S_C: FloatArray
     control: ControlConfig
     integrator: IntegratorConfig = IntegratorConfig()  # the plant integrator: the config's `integrator` section
+    rti_basis: QuadraticROM | None = None  # the "rti" controller's ROM (`control.rti_basis_size`; None: ``rom``)
 
     def run(self, point: ClosedLoopPoint) -> ClosedLoopResult:
         """Full nonlinear plant under the point's controller (:func:`closed_loop`)."""
         c = self.control
         q0 = point.initial_state(self.perturbation, self.S_A, c.v2_per_q11_m_s)
+        rti = point.controller == "rti"
         return closed_loop(
-            self.perturbation, self.rom, q0, point.controller,  # type: ignore[arg-type]
+            self.perturbation, self.rti_basis if rti and self.rti_basis is not None else self.rom, q0,
+            point.controller,  # type: ignore[arg-type]
             duration=c.duration_s, dt=c.dt_s, H=c.horizon_steps, weights=mpc_weights(c), integrator=self.integrator,
             bounds=input_bounds(c, self.perturbation.input_names),
-            rti_model=c.rti_model if point.controller == "rti" else None,
+            rti_model=c.rti_model if rti else None,
         )
 
     def run_linear_system(self, point: ClosedLoopPoint) -> ClosedLoopResult:
@@ -232,9 +246,11 @@ def case_from_artefact(
     rom_artefact,
     control: ControlConfig,
     integrator: IntegratorConfig | None = None,
+    rti_basis: QuadraticROM | None = None,
 ) -> ClosedLoopCase:
     """ClosedLoopCase from the perturbation model, the MPC's ROM and the ``rom.h5`` artefact (full linear
-    model S_A, S_B, S_C), with the plant ``integrator`` (default: the `integrator` section's defaults)."""
+    model S_A, S_B, S_C), with the plant ``integrator`` (default: the `integrator` section's defaults) and the
+    "rti" controller's ROM ``rti_basis`` (default: the MPC's ROM)."""
     return ClosedLoopCase(
         perturbation=perturbation,
         rom=rom,
@@ -243,6 +259,7 @@ def case_from_artefact(
         S_C=rom_artefact["S_C"],
         control=control,
         integrator=integrator or IntegratorConfig(),
+        rti_basis=rti_basis,
     )
 
 

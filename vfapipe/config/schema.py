@@ -695,10 +695,18 @@ class ControlConfig:
         "Internal model of the 'rti' controller (`--controllers rti`; beyond the seed: an SQP real-time iteration "
         "linearised along its predicted trajectory at every horizon step; docs/mpc_error_budget.md). 'projected' "
         "(default): the full-order model's nominal trajectory and its analytic Jacobians projected on the basis of "
-        "the `rom_size` ROM (2 Jacobians per step, ~0.1 s); 'full': the exact full-order model (~1 s per step); "
+        "the `rti_basis_size` ROM (2 Jacobians per step, ~0.1 s); 'full': the exact full-order model (~1 s per step); "
         "'rom': the quadratic ROM (fails far from trim, where its Jacobian is 20-30 % off; kept for the record). "
         "The seed's scheme is the 'nonlinear' controller.",
         "projected",
+    )
+    rti_basis_size: int = option(
+        "Size of the ROM (one of `reduction.roms`) whose balanced basis the 'projected' RTI projects the full-order "
+        "Jacobians on ('rom': the ROM it runs on). Default 50: at q11(0) = 2 its horizon predictions are within "
+        "~12 % of the plant's peaks after the first steps where the 15-state basis's are within ~45 % (v3), for "
+        "~10 ms more per step.",
+        50,
+        min=1,
     )
 
 
