@@ -251,11 +251,14 @@ def test_unsolvable_mpc_is_a_result_not_an_exception(out_dir, disturbance):
 
 
 def test_disturbance_with_the_rti_controller(out_dir, disturbance):
-    """`--controllers rti` (default `control.rti_model: projected`) joins the JSON contract; at q11(0) = 0.2
-    (nonlinear effects small) its inputs follow the linear MPC's: measured within 8.8 % (δs), 11 % (δd),
-    6.3 % (Fs), 15 % (Fd) of their peaks over the first second — the model difference: the RTI predicts with
-    the full-order model along its nominal, the linear MPC with the 15-state ROM at trim (the two linear
-    MPCs, full-order and ROM, differ by ~7 % in δs at q11(0) = 1, docs/mpc_error_budget.md §3)."""
+    """`--controllers rti` (default `control.rti_model: projected`) joins the JSON contract. At q11(0) = 0.2
+    (nonlinear effects small) its inputs follow those of the linear MPC on the *full-order* trim model (the
+    error budget's reference, run here independently: exact ZOH of S_A, S_B and a 369-state Riccati
+    recursion) to within 8 % of their peaks over the first second (measured 5.0 % δs, 4.8 % δd, 1.0 % Fs, 2.4 %
+    Fd: the small nonlinearity and the 50-state basis of the sensitivities); the linear MPC on the 15-state ROM
+    differs from the RTI by up to 18 % (δd), the ROM's own model error."""
+    from vfapipe.campaigns.mpc_error_budget import error_budget_model
+
     result = _json(_invoke("disturbance", "--config", CONFIG, "--out", str(out_dir), *SHORT, "--controllers",
                            "rti,linear", "--json"))
     assert result["controllers"] == ["rti", "linear", "linear_system"] and result["runs_computed"] == 1
@@ -265,22 +268,30 @@ def test_disturbance_with_the_rti_controller(out_dir, disturbance):
     art = read_artefact(result["artefact"])
     names = list(art.attrs["input_names"])
     longitudinal = [names.index(n) for n in ("delta_s", "delta_d", "F_s", "F_d")]
-    rti, linear = (art[f"{name}/inputs"][0][:, longitudinal] for name in ("rti", "linear"))
-    assert np.max(np.abs(rti - linear) / np.abs(linear).max(axis=0)) < 0.2
+    cfg = load_config(CONFIG, [])
+    _, _, perturbation, reduced = stage_reduce(cfg, out_dir, log=lambda message: None)
+    lin = reduced.artefact
+    full_order = error_budget_model("full_jacobian", perturbation, lin["S_A"], lin["S_B"], lin["S_C"], 0.2)
+    q0 = phugoid_initial_condition(perturbation, lin["S_A"], 0.2, -0.6)
+    reference = closed_loop(perturbation, rom_from_artefact(lin, 15), q0, "linear", duration=1.0,
+                            internal_model=full_order).inputs[:, longitudinal]
+    rti = art["rti/inputs"][0][:, longitudinal]
+    assert np.max(np.abs(rti - reference) / np.abs(reference).max(axis=0)) < 0.08
 
 
 def test_projected_rti_predicts_as_the_exact_rti(out_dir, disturbance):
-    """The fast RTI (`rti_model: projected`, 15-state basis) against the exact full-order RTI and the plant at
-    the default disturbance q11(0) = 2, t = 0: both linearised along the same nominal (the fast RTI's converged
-    first plan) predict that plan's outputs; relative to the plant's horizon peaks, measured: fast vs exact
-    0.032 (M2), 0.022 (v2), 0.041 (v3), 0.073 (ψ1); fast vs plant 0.039, 0.010, 0.017, 0.026; exact vs plant
-    0.026, 0.031, 0.037, 0.062 (its nominal is one exponential-Euler step per interval)."""
+    """The fast RTI (`rti_model: projected`, default 50-state basis `rti_basis_size`) against the exact
+    full-order RTI and the plant at the default disturbance q11(0) = 2, t = 0: both linearised along the same
+    nominal (the fast RTI's converged first plan) predict that plan's outputs; relative to the plant's horizon
+    peaks, measured: fast vs exact 0.025 (M2), 0.005 (v2), 0.012 (v3), 0.013 (ψ1); fast vs plant 0.034, 0.016,
+    0.019, 0.027; exact vs plant 0.021, 0.010, 0.010, 0.018 (its nominal: one exponential-Euler step per
+    interval on the local Jacobian; the fast RTI's: 4 steps on the trim Jacobian)."""
     from vfapipe.campaigns.mpc_error_budget import plant_outputs_under_plan
     from vfapipe.control.rti import rti_controller
 
     cfg = load_config(CONFIG, [])
     _, _, perturbation, result = stage_reduce(cfg, out_dir, log=lambda message: None)
-    rom = rom_from_artefact(result.artefact, cfg.control.rom_size)
+    rom = rom_from_artefact(result.artefact, cfg.control.rti_basis_size)
     q0 = phugoid_initial_condition(perturbation, result.artefact["S_A"], 2.0)
     weights, H, dt = MPCWeights.paper(), cfg.control.horizon_steps, cfg.control.dt_s
     fast = rti_controller("projected", perturbation, rom, weights, H, dt)[0]
@@ -293,6 +304,12 @@ def test_projected_rti_predicts_as_the_exact_rti(out_dir, disturbance):
     predicted_fast = (fast.predict(q0, plan, plan) @ S_C.T)[:, columns]
     predicted_exact = (exact.predict(q0, plan, plan) @ S_C.T)[:, columns]
     peaks = np.abs(plant).max(axis=0)
-    assert np.all(np.abs(predicted_fast - predicted_exact).max(axis=0) / peaks < 0.11)
+    assert np.all(np.abs(predicted_fast - predicted_exact).max(axis=0) / peaks < 0.05)
     assert np.all(np.abs(predicted_fast - plant).max(axis=0) / peaks < 0.06)
-    assert np.all(np.abs(predicted_exact - plant).max(axis=0) / peaks < 0.09)
+    assert np.all(np.abs(predicted_exact - plant).max(axis=0) / peaks < 0.05)
+
+
+def test_rti_basis_must_be_a_built_rom(out_dir):
+    result = runner.invoke(app, ["disturbance", "--config", CONFIG, "--out", str(out_dir), *SHORT, "--controllers",
+                                 "rti", "--set", "control.rti_basis_size=20"])
+    assert result.exit_code == 2 and "control.rti_basis_size" in result.output
