@@ -702,10 +702,12 @@ class ControlConfig:
     )
     rti_basis_size: int = option(
         "Size of the ROM (one of `reduction.roms`) whose balanced basis the 'projected' RTI projects the full-order "
-        "Jacobians on ('rom': the ROM it runs on). Default 50: at q11(0) = 2 its horizon predictions are within "
-        "~12 % of the plant's peaks after the first steps where the 15-state basis's are within ~45 % (v3), for "
-        "~10 ms more per step.",
-        50,
+        "Jacobians on ('rom': the ROM it runs on). Default 15 (the seed's ROM size): stable on the q11(0) ladder to "
+        "6 like the linear MPC. The 50-state basis predicts better near trim (horizon errors ~12 % of the peaks "
+        "against ~45 % in v3 at q11(0) = 2) but its Petrov-Galerkin projection of the Jacobian far from trim has "
+        "spurious unstable eigenvalues (Re 1.7 1/s where the full-order one has 0.03): it fails at q11(0) = 6 "
+        "(docs/mpc_error_budget.md, section 9).",
+        15,
         min=1,
     )
 
