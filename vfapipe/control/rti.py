@@ -119,9 +119,12 @@ class ProjectedRTIMPC:
     the nominal follows the full-order Jacobian at x̄_i projected as the balanced ROM's linear part is at trim
     (Petrov–Galerkin, S_rA = R S_A R⁺): J_r = R ∂f/∂x R⁺ (Ns, Ns), G_r = R ∂f/∂u (Ns, n_u), exact ZOH
     (A_i, B_i) (:func:`zoh_with_integral`). The affine term c_i = s̄_{i+1} − A_i s̄_i − B_i ū_i (s̄_i = R x̄_i)
-    makes the time-varying model reproduce the projected nominal exactly, and the outputs of the lifted state
-    x̄_i + R⁺ (s_i − s̄_i) are y_i = C_r s_i + d_i, d_i = C x̄_i − C_r s̄_i (C_r = C R⁺): the part of the
-    nominal outside the basis enters the cost as a shift of the output reference. The QP (Ns states) is the
+    makes the time-varying model reproduce the projected nominal exactly. The cost is on y_i = C_r s_i
+    (C_r = C R⁺), as the ROM's MPC; the predicted states reported (``last_prediction``) are the lifted
+    x̄_i + R⁺ (s_i − s̄_i), whose outputs add d_i = C x̄_i − C_r s̄_i, the nominal outside the basis.
+    ``truncated_outputs=True`` puts d_i in the cost as a shift of the output reference: measured on the flying
+    wing, the MPC then fights that part, which its reduced inputs cannot reach, with a growing flap (diverges at
+    the Fig. 11 point v2(0) = 1 m/s, M2(0) = 0, where the default settles). The QP (Ns states) is the
     time-varying Riccati recursion (:func:`~vfapipe.control.mpc.riccati_factor`).
 
     The first control step (no previous plan) iterates ``first_iterations`` (default 3) SQP steps from zero
@@ -157,6 +160,7 @@ class ProjectedRTIMPC:
         linear_part: ArrayLike | None = None,
         substeps: int = 4,
         first_iterations: int = 3,
+        truncated_outputs: bool = False,
     ) -> None:
         if jacobians not in JACOBIAN_SCHEDULES:
             raise ValueError(f"jacobians must be one of {JACOBIAN_SCHEDULES}, got {jacobians!r}")
@@ -170,6 +174,7 @@ class ProjectedRTIMPC:
         if first_iterations < 1:
             raise ValueError(f"first_iterations must be >= 1, got {first_iterations}")
         self.jacobians, self.substeps, self.first_iterations = jacobians, substeps, first_iterations
+        self.truncated_outputs = truncated_outputs
         n_full, n_u = self.R.shape[1], weights.n_inputs
         L = jacobian(np.zeros(n_full), np.zeros(n_u))[0] if linear_part is None else np.asarray(linear_part, float)
         self._linear_part = L
@@ -272,8 +277,9 @@ class ProjectedRTIMPC:
         if not np.all(np.isfinite(A)):
             raise np.linalg.LinAlgError("the linearisation of the internal model is not finite")
         reduced = states[1:] @ self.R.T
-        offsets = states[1:] @ self.C.T - reduced @ self.C_r.T  # (H, n_y) d_i: nominal outside the basis
-        reference = (0.0 if Y_ref is None else np.asarray(Y_ref, dtype=float)) - offsets
+        reference = 0.0 if Y_ref is None else np.asarray(Y_ref, dtype=float)
+        if self.truncated_outputs:  # (H, n_y) d_i: the nominal's outputs outside the basis, in the cost
+            reference = reference - (states[1:] @ self.C.T - reduced @ self.C_r.T)
         factor = riccati_factor(A, B, self.C_r, self.weights, self.horizon)
         plan, predicted = factor.solve(self.R @ q_T, reference, U_ref, self.u_prev, c)
         return plan, states[1:] + (predicted - reduced) @ self.R_pinv.T
