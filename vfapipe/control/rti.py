@@ -277,7 +277,7 @@ class ProjectedRTIMPC:
         if not np.all(np.isfinite(A)):
             raise np.linalg.LinAlgError("the linearisation of the internal model is not finite")
         reduced = states[1:] @ self.R.T
-        reference = 0.0 if Y_ref is None else np.asarray(Y_ref, dtype=float)
+        reference = np.broadcast_to(0.0 if Y_ref is None else np.asarray(Y_ref, dtype=float), (self.horizon, self.C.shape[0]))
         if self.truncated_outputs:  # (H, n_y) d_i: the nominal's outputs outside the basis, in the cost
             reference = reference - (states[1:] @ self.C.T - reduced @ self.C_r.T)
         factor = riccati_factor(A, B, self.C_r, self.weights, self.horizon)
