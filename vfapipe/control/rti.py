@@ -109,7 +109,7 @@ class ProjectedRTIMPC:
     MPC's reduced (balanced) basis: the fast real-time iteration of issue 11 (beyond the seed).
 
     *Nominal* (full order): from the plant state x̄_0 = q_T (N,) under the nominal inputs ū_i (the previous plan
-    shifted), one exponential-Euler step per control interval on the fixed linear part L (the trim Jacobian,
+    shifted), n exponential-Euler steps per control interval on the fixed linear part L (the trim Jacobian,
     as the plant integrator): x̄ ← x̄ + Φ1(L) f(x̄, ū_i), Φ1(L) = ∫₀^{Δt/n} e^{Lτ} dτ (N, N) computed once,
     n = ``substeps`` (default 4) steps per interval. Exact for a linear plant; n H right-hand sides. Measured on
     the flying wing at q11(0) = 2 under a converged plan: 4 substeps predict the plant to 1–4 % of the horizon
