@@ -314,3 +314,12 @@ def test_rti_basis_must_be_a_built_rom(out_dir):
     result = runner.invoke(app, ["disturbance", "--config", CONFIG, "--out", str(out_dir), *SHORT, "--controllers",
                                  "rti", "--set", "control.rti_basis_size=20"])
     assert result.exit_code == 2 and "control.rti_basis_size" in result.output
+
+
+def test_area_ratio_of_two_controllers():
+    from vfapipe.campaigns.mpc_campaigns import area_ratio
+
+    fractions = {"rti": 0.6, "linear": 0.75, "nonlinear": 0.0}
+    assert area_ratio(fractions, "rti", "linear") == pytest.approx(0.8)
+    assert area_ratio(fractions, "linear", "nonlinear") is None  # no stable area to compare with
+    assert area_ratio({"linear": 0.75}, "rti", "linear") is None  # rti not run
