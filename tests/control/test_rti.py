@@ -51,9 +51,9 @@ def test_trajectory_linearisation_is_exact_along_the_nominal():
 
 
 # ---------------------------------------------------------------------------------------------- projected RTI
-def _linear_projected(R, R_pinv, S_A, S_B, C, jacobians):
+def _linear_projected(R, R_pinv, S_A, S_B, C, jacobians, stride=1):
     return ProjectedRTIMPC(lambda x, u: S_A @ x + S_B @ u, lambda x, u: (S_A, S_B), R, R_pinv, C,
-                           MPCWeights.paper(), 15, DT, jacobians=jacobians, linear_part=S_A)
+                           MPCWeights.paper(), 15, DT, jacobians=jacobians, linear_part=S_A, stride=stride)
 
 
 def test_projected_rti_on_a_linear_plant_is_the_linear_mpc():
@@ -61,9 +61,9 @@ def test_projected_rti_on_a_linear_plant_is_the_linear_mpc():
     Jacobian the plant's, so both Jacobian schedules give the linear MPC's inputs to 1e-10 over 40 steps."""
     S_A, S_B, C, _ = _random_system()
     A, B, _ = affine_zoh(S_A, S_B, np.zeros(N_X), DT)
-    for jacobians in ("shifted", "every"):
+    for jacobians, stride in (("shifted", 1), ("every", 1), ("every", 3)):
         linear = RelinearisingMPC(lambda s: (A, B), C, MPCWeights.paper(), H=15, update=False)
-        rti = _linear_projected(np.eye(N_X), np.eye(N_X), S_A, S_B, C, jacobians)
+        rti = _linear_projected(np.eye(N_X), np.eye(N_X), S_A, S_B, C, jacobians, stride)
         x = np.ones(N_X)
         for _ in range(40):
             u_lin, u_rti = linear.step(x), rti.step(x)
@@ -135,7 +135,8 @@ def test_projected_rti_with_identity_basis_follows_the_exact_rti_on_a_quadratic_
 def test_projected_rti_first_iterations_and_shifted_jacobians():
     """The first control step iterates the SQP (``first_iterations``) from zero inputs, which removes the zero
     nominal's prediction error at t = 0 (exact flow: 13.8 % of the peak with one iteration); the "shifted"
-    schedule then evaluates two Jacobians per step and reuses stage i + 1 of the previous step as stage i."""
+    schedule then evaluates two Jacobians per step and reuses stage i + 1 of the previous step as stage i; the
+    "every" schedule with stride 3 evaluates 5 and holds each over 3 stages."""
     S_A, S_B, C, Q = _random_system()
     rom = QuadraticROM(A_r=S_A, B_r=S_B, C_r=C, Q_r=Q, R=np.eye(N_X), R_pinv=np.eye(N_X))
     jacobian = lambda s, u: (rom.jacobian(s, u), rom.input_matrix(s))  # noqa: E731
@@ -143,7 +144,7 @@ def test_projected_rti_first_iterations_and_shifted_jacobians():
     errors = []
     for iterations in (1, 3):
         mpc = ProjectedRTIMPC(rom.rhs, jacobian, np.eye(N_X), np.eye(N_X), C, MPCWeights.paper(), 15, DT,
-                              linear_part=S_A, first_iterations=iterations)
+                              jacobians="shifted", linear_part=S_A, first_iterations=iterations)
         mpc.step(x)
         flow = _quadratic_flow(rom, x, mpc.last_plan) @ C.T
         errors.append(np.abs(mpc.last_prediction @ C.T - flow).max() / np.abs(flow).max())
@@ -154,3 +155,9 @@ def test_projected_rti_first_iterations_and_shifted_jacobians():
     assert mpc.n_jacobians == 15 * 3 + 2
     for i in range(1, 14):
         assert mpc._stages[i] is stages[i + 1]
+    strided = ProjectedRTIMPC(rom.rhs, jacobian, np.eye(N_X), np.eye(N_X), C, MPCWeights.paper(), 15, DT,
+                              linear_part=S_A, first_iterations=1, stride=3)
+    strided.step(x)
+    strided.step(x)  # after the first step (every stage): stages 0, 3, …, 12 fresh, each held for 3 stages
+    assert strided.n_jacobians == 15 + 5
+    assert all(strided._stages[i] is strided._stages[3 * (i // 3)] for i in range(15))

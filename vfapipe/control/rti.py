@@ -135,7 +135,11 @@ class ProjectedRTIMPC:
     step, at the current state (stage 0) and at the end of the new nominal (stage H − 1); stage i of 1..H − 2
     reuses the projected Jacobian of stage i + 1 of the previous step, evaluated on the previous nominal one
     interval later, i.e. near the new nominal's x̄_i (the first step evaluates every stage). ``"every"``
-    evaluates one at every stage (the exact RTI's linearisation points, H Jacobians).
+    evaluates one at every ``stride``-th stage of the current nominal and holds it over the next stride − 1
+    stages (stride 1: the exact RTI's linearisation points, H Jacobians; the first step: every stage).
+    Measured on the flying wing at the Fig. 11 point v2(0) = 2 m/s, M2(0) = 0: "every" is stable (δs
+    −15.6 … 22.5°; linear MPC −4.6 … 13.5°), "shifted" commands 35° at the second step and diverges — its
+    reused Jacobians are one plan change stale.
 
     With R = I and ``"every"`` this is :class:`RealTimeIterationMPC` on the exact model except for the nominal's
     exponential-Euler step (fixed L instead of the local Jacobian); on a linear plant (f = L x + G u) whose
@@ -156,11 +160,12 @@ class ProjectedRTIMPC:
         weights: MPCWeights,
         H: int,
         dt: float,
-        jacobians: str = "shifted",
+        jacobians: str = "every",
         linear_part: ArrayLike | None = None,
         substeps: int = 4,
         first_iterations: int = 3,
         truncated_outputs: bool = False,
+        stride: int = 1,
     ) -> None:
         if jacobians not in JACOBIAN_SCHEDULES:
             raise ValueError(f"jacobians must be one of {JACOBIAN_SCHEDULES}, got {jacobians!r}")
@@ -175,6 +180,9 @@ class ProjectedRTIMPC:
             raise ValueError(f"first_iterations must be >= 1, got {first_iterations}")
         self.jacobians, self.substeps, self.first_iterations = jacobians, substeps, first_iterations
         self.truncated_outputs = truncated_outputs
+        if not 1 <= stride <= H:
+            raise ValueError(f"stride must be in 1..{H}, got {stride}")
+        self.stride = stride
         n_full, n_u = self.R.shape[1], weights.n_inputs
         L = jacobian(np.zeros(n_full), np.zeros(n_u))[0] if linear_part is None else np.asarray(linear_part, float)
         self._linear_part = L
@@ -233,7 +241,10 @@ class ProjectedRTIMPC:
         states = self.nominal(q_T, nominal_inputs) if states is None else states
         previous = self._stages
         if self.jacobians == "every" or previous is None or fresh:
-            stages = [self.stage(x, u) for x, u in zip(states[:H], nominal_inputs, strict=True)]
+            stride = 1 if fresh or previous is None else self.stride
+            stages = []
+            for i, (x, u) in enumerate(zip(states[:H], nominal_inputs, strict=True)):
+                stages.append(self.stage(x, u) if i % stride == 0 else stages[-1])
         else:
             stages = [self.stage(states[0], nominal_inputs[0]), *previous[2:H], self.stage(states[H - 1],
                                                                                            nominal_inputs[H - 1])]
@@ -303,16 +314,17 @@ from trim: its Jacobian there is 20–30 % off; kept for the record)."""
 
 def rti_controller(
     kind: str, perturbation: PerturbationModel, rom: QuadraticROM, weights: MPCWeights, H: int, dt: float,
-    jacobians: str = "shifted",
+    jacobians: str = "every", stride: int = 3,
 ) -> tuple[RealTimeIterationMPC | ProjectedRTIMPC, FloatArray, FloatArray]:
     """(MPC, feedback map (n_x, N_q), output matrix of its predicted states (10, n_x)) of the "rti" controller
     on the internal model ``kind`` (:data:`RTI_MODELS`); ``rom`` gives the basis ("projected") or the model
-    ("rom"); ``jacobians`` the schedule of the projected RTI (:data:`JACOBIAN_SCHEDULES`)."""
+    ("rom"); ``jacobians`` and ``stride``: the Jacobian schedule of the projected RTI (:data:`JACOBIAN_SCHEDULES`;
+    default: fresh Jacobians at every third stage of the current nominal, ⌈H / 3⌉ = 5 per step)."""
     S_C = perturbation.outputs_matrix()
     full_state = np.eye(perturbation.size)
     if kind == "projected":
         mpc = ProjectedRTIMPC(perturbation.rhs, lambda q, u: perturbation_jacobian(perturbation, q, u), rom.R,
-                              rom.R_pinv, S_C, weights, H, dt, jacobians=jacobians)
+                              rom.R_pinv, S_C, weights, H, dt, jacobians=jacobians, stride=stride)
         return mpc, full_state, S_C
     if kind == "full":
         full = FullOrderModel.of(perturbation)
