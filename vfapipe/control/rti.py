@@ -137,9 +137,9 @@ class ProjectedRTIMPC:
     interval later, i.e. near the new nominal's x̄_i (the first step evaluates every stage). ``"every"``
     evaluates one at every ``stride``-th stage of the current nominal and holds it over the next stride − 1
     stages (stride 1: the exact RTI's linearisation points, H Jacobians; the first step: every stage).
-    Measured on the flying wing at the Fig. 11 point v2(0) = 2 m/s, M2(0) = 0: "every" is stable (δs
-    −15.6 … 22.5°; linear MPC −4.6 … 13.5°), "shifted" commands 35° at the second step and diverges — its
-    reused Jacobians are one plan change stale.
+    Measured on the flying wing at the Fig. 11 point v2(0) = 2 m/s, M2(0) = 0: "every" with stride 1 is stable
+    (δs −15.6 … 22.5°; linear MPC −4.6 … 13.5°); "shifted" commands 35° at the second step and diverges (its
+    reused Jacobians are one plan change stale), stride 3 fails at 5 s.
 
     With R = I and ``"every"`` this is :class:`RealTimeIterationMPC` on the exact model except for the nominal's
     exponential-Euler step (fixed L instead of the local Jacobian); on a linear plant (f = L x + G u) whose
@@ -314,12 +314,13 @@ from trim: its Jacobian there is 20–30 % off; kept for the record)."""
 
 def rti_controller(
     kind: str, perturbation: PerturbationModel, rom: QuadraticROM, weights: MPCWeights, H: int, dt: float,
-    jacobians: str = "every", stride: int = 3,
+    jacobians: str = "every", stride: int = 1,
 ) -> tuple[RealTimeIterationMPC | ProjectedRTIMPC, FloatArray, FloatArray]:
     """(MPC, feedback map (n_x, N_q), output matrix of its predicted states (10, n_x)) of the "rti" controller
     on the internal model ``kind`` (:data:`RTI_MODELS`); ``rom`` gives the basis ("projected") or the model
     ("rom"); ``jacobians`` and ``stride``: the Jacobian schedule of the projected RTI (:data:`JACOBIAN_SCHEDULES`;
-    default: fresh Jacobians at every third stage of the current nominal, ⌈H / 3⌉ = 5 per step)."""
+    default: a fresh Jacobian at every stage of the current nominal, H per step — the cheaper schedules,
+    "shifted" (2 per step) and stride 3 (5 per step), fail at the Fig. 11 point v2(0) = 2 m/s, M2(0) = 0)."""
     S_C = perturbation.outputs_matrix()
     full_state = np.eye(perturbation.size)
     if kind == "projected":
