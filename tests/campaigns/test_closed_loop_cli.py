@@ -255,7 +255,7 @@ def test_disturbance_with_the_rti_controller(out_dir, disturbance):
     (nonlinear effects small) its inputs lie near those of the two linear MPCs it is built from: the linear MPC on
     the 15-state ROM (its sensitivities' basis) and on the *full-order* trim model (its nominal's model; the error
     budget's reference, run here independently: exact ZOH of S_A, S_B, 369-state Riccati recursion). Measured
-    over the first second (δs, δd, Fs, Fd, relative to the peaks): 11, 19, 1.3, 4.4 % from the ROM one, 9.3,
+    over the first second (δs, δd, Fs, Fd, relative to the peaks): 11, 19, 1.5, 4.8 % from the ROM one, 9.3,
     23, 4.4, 8.1 % from the full-order one; tolerance 30 % (a sign or mixing error gives ~200 %)."""
     from vfapipe.campaigns.mpc_error_budget import error_budget_model
 
