@@ -695,7 +695,7 @@ class ControlConfig:
         "Internal model of the 'rti' controller (`--controllers rti`; beyond the seed: an SQP real-time iteration "
         "linearised along its predicted trajectory at every horizon step; docs/mpc_error_budget.md). 'projected' "
         "(default): the full-order model's nominal trajectory and its analytic Jacobians projected on the basis of "
-        "the `rti_basis_size` ROM (2 Jacobians per step, ~0.1 s); 'full': the exact full-order model (~1 s per step); "
+        "the `rti_basis_size` ROM (one Jacobian per horizon stage, ~0.2 s per step); 'full': the exact full-order model (~1 s per step); "
         "'rom': the quadratic ROM (fails far from trim, where its Jacobian is 20-30 % off; kept for the record). "
         "The seed's scheme is the 'nonlinear' controller.",
         "projected",
