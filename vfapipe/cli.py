@@ -681,6 +681,7 @@ def sweep_stability_cmd(
         "area_ratio_nonlinear_to_linear": art.attrs["area_ratio_nonlinear_to_linear"],
         "stable_area_fraction_within_validity": art.attrs.get("stable_area_fraction_within_validity"),
         "validity": art.attrs.get("validity"),
+        "area_ratio_rti_to_linear": art.attrs.get("area_ratio_rti_to_linear"),
         "unbracketed": art.attrs["unbracketed"],
         "bounds_reached": art.attrs["bounds_reached"],
         "artefact": str(art.path),

@@ -162,6 +162,7 @@ def test_stability_sweep_json_contract(stability):
     for name in stability["controllers"]:  # small initial conditions: inside the model's validity
         assert stability["validity"][name]["outside"] == [[False, False]]
         assert stability["stable_area_fraction_within_validity"][name] == fractions[name]
+    assert stability["area_ratio_rti_to_linear"] is None  # rti not run
 
 
 def test_stability_sweep_starts_from_the_requested_v2_and_M2(stability):
@@ -255,3 +256,78 @@ def test_unsolvable_mpc_is_a_result_not_an_exception(out_dir, disturbance):
     indefinite = MPCWeights(W1=zero_outputs, W2=-np.eye(6), W3=zero_inputs, W4=zero_outputs)
     run = closed_loop(perturbation, rom, q0, "nonlinear", duration=0.6, weights=indefinite)
     assert run.status == "mpc_failed" and run.t.size == 0 and not is_stable(run)
+
+
+def test_disturbance_with_the_rti_controller(out_dir, disturbance):
+    """`--controllers rti` (default `control.rti_model: projected`) joins the JSON contract. At q11(0) = 0.2
+    (nonlinear effects small) its inputs lie near those of the two linear MPCs it is built from: the linear MPC on
+    the 15-state ROM (its sensitivities' basis) and on the *full-order* trim model (its nominal's model; the error
+    budget's reference, run here independently: exact ZOH of S_A, S_B, 369-state Riccati recursion). Measured
+    over the first second (δs, δd, Fs, Fd, relative to the peaks): 11, 19, 1.5, 4.8 % from the ROM one, 9.3,
+    23, 4.4, 8.1 % from the full-order one; tolerance 30 % (a sign or mixing error gives ~200 %)."""
+    from vfapipe.campaigns.mpc_error_budget import error_budget_model
+
+    result = _json(_invoke("disturbance", "--config", CONFIG, "--out", str(out_dir), *SHORT, "--controllers",
+                           "rti,linear", "--json"))
+    assert result["controllers"] == ["rti", "linear", "linear_system"] and result["runs_computed"] == 1
+    (run,) = result["runs"]["rti"]
+    assert run["status"] == "completed" and result["max_stable_q11"]["rti"] == (0.2 if run["stable"] else None)
+    assert result["input_ranges_at_q11_1"]["rti"] is None
+    art = read_artefact(result["artefact"])
+    names = list(art.attrs["input_names"])
+    longitudinal = [names.index(n) for n in ("delta_s", "delta_d", "F_s", "F_d")]
+    cfg = load_config(CONFIG, [])
+    _, _, perturbation, reduced = stage_reduce(cfg, out_dir, log=lambda message: None)
+    lin = reduced.artefact
+    full_order = error_budget_model("full_jacobian", perturbation, lin["S_A"], lin["S_B"], lin["S_C"], 0.2)
+    q0 = phugoid_initial_condition(perturbation, lin["S_A"], 0.2, -0.6)
+    reference = closed_loop(perturbation, rom_from_artefact(lin, 15), q0, "linear", duration=1.0,
+                            internal_model=full_order).inputs[:, longitudinal]
+    rti, rom_linear = art["rti/inputs"][0][:, longitudinal], art["linear/inputs"][0][:, longitudinal]
+    for linear in (rom_linear, reference):
+        assert np.max(np.abs(rti - linear) / np.abs(linear).max(axis=0)) < 0.3
+
+
+def test_projected_rti_predicts_as_the_exact_rti(out_dir, disturbance):
+    """The fast RTI (`rti_model: projected`, default 15-state basis `rti_basis_size`) against the exact
+    full-order RTI and the plant at the default disturbance q11(0) = 2, t = 0: both linearised along the same
+    nominal (the fast RTI's converged first plan) predict that plan's outputs; relative to the plant's horizon
+    peaks, measured: fast vs exact 0.040 (M2), 0.031 (v2), 0.057 (v3), 0.108 (ψ1); fast vs plant 0.039, 0.009,
+    0.017, 0.027; exact vs plant 0.029, 0.040, 0.051, 0.090 (its nominal: one exponential-Euler step per
+    interval on the local Jacobian; the fast RTI's: 4 steps on the trim Jacobian)."""
+    from vfapipe.campaigns.mpc_error_budget import plant_outputs_under_plan
+    from vfapipe.control.rti import rti_controller
+
+    cfg = load_config(CONFIG, [])
+    _, _, perturbation, result = stage_reduce(cfg, out_dir, log=lambda message: None)
+    rom = rom_from_artefact(result.artefact, cfg.control.rti_basis_size)
+    q0 = phugoid_initial_condition(perturbation, result.artefact["S_A"], 2.0)
+    weights, H, dt = MPCWeights.paper(), cfg.control.horizon_steps, cfg.control.dt_s
+    fast = rti_controller("projected", perturbation, rom, weights, H, dt)[0]
+    exact = rti_controller("full", perturbation, rom, weights, H, dt)[0]
+    fast.step(q0)
+    plan = fast.last_plan
+    S_C = perturbation.outputs_matrix()
+    columns = [OUTPUT_NAMES.index(name) for name in ("M2", "v2", "v3", "psi1")]
+    plant = plant_outputs_under_plan(perturbation, perturbation.to_full(q0), plan, dt, cfg.integrator)[:, columns]
+    predicted_fast = (fast.predict(q0, plan, plan) @ S_C.T)[:, columns]
+    predicted_exact = (exact.predict(q0, plan, plan) @ S_C.T)[:, columns]
+    peaks = np.abs(plant).max(axis=0)
+    assert np.all(np.abs(predicted_fast - predicted_exact).max(axis=0) / peaks < 0.15)
+    assert np.all(np.abs(predicted_fast - plant).max(axis=0) / peaks < 0.06)
+    assert np.all(np.abs(predicted_exact - plant).max(axis=0) / peaks < 0.12)
+
+
+def test_rti_basis_must_be_a_built_rom(out_dir):
+    result = runner.invoke(app, ["disturbance", "--config", CONFIG, "--out", str(out_dir), *SHORT, "--controllers",
+                                 "rti", "--set", "control.rti_basis_size=20"])
+    assert result.exit_code == 2 and "control.rti_basis_size" in result.output
+
+
+def test_area_ratio_of_two_controllers():
+    from vfapipe.campaigns.mpc_campaigns import area_ratio
+
+    fractions = {"rti": 0.6, "linear": 0.75, "nonlinear": 0.0}
+    assert area_ratio(fractions, "rti", "linear") == pytest.approx(0.8)
+    assert area_ratio(fractions, "linear", "nonlinear") is None  # no stable area to compare with
+    assert area_ratio({"linear": 0.75}, "rti", "linear") is None  # rti not run
