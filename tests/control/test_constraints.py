@@ -8,12 +8,14 @@ are the variables (U = cumulative sum), so the rate limits are again simple boun
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
-from scipy.linalg import block_diag, cholesky
+from scipy.linalg import block_diag, cholesky, expm
 from scipy.optimize import lsq_linear
 
-from tests.control.test_mpc import N_INPUTS, _unstable_plant
+from tests.control.test_mpc import DT, N_INPUTS, N_OUTPUTS, _unstable_plant
 from vfapipe.control.constraints import InputBounds, constrained_plan
 from vfapipe.control.mpc import MPCWeights, RelinearisingMPC, prediction_matrices, riccati_factor
 
@@ -113,3 +115,74 @@ def test_bounded_mpc_closed_loop_never_exceeds_the_bounds(problem):
     assert np.linalg.norm(state) < 1e-3 * np.linalg.norm(state0)
     with pytest.raises(ValueError, match="lower <= 0 <= upper"):
         InputBounds(np.ones(N_INPUTS), 2 * np.ones(N_INPUTS), -np.ones(N_INPUTS), np.ones(N_INPUTS))
+
+
+def _fast_unstable_plant(seed: int) -> tuple[np.ndarray, ...]:
+    """ZOH 6-state plant with a real pole at +2.6 s⁻¹ (|λ| = 1.68 per 0.2-s step, the largest eigenvalue of the
+    ROM re-linearised at the Fig. 11 point v2(0) = 7 m/s, M2(0) = 60 kNm), the phugoid pair, a stable oscillator
+    and a stable real pole, mixed by a random similarity; random B (6, 6), C (10, 6) and a state s_T (6,) of
+    norm ~250 (203 at that point). Returns (A, B, C, s_T)."""
+    rng = np.random.default_rng(seed)
+    modal = np.zeros((6, 6))
+    modal[0, 0] = 2.6
+    modal[1:3, 1:3] = [[0.06, 0.56], [-0.56, 0.06]]
+    modal[3:5, 3:5] = [[-0.3, 1.2], [-1.2, -0.3]]
+    modal[5, 5] = -0.45
+    similarity = rng.standard_normal((6, 6)) + 3.0 * np.eye(6)
+    augmented = np.zeros((12, 12))
+    augmented[:6, :6] = similarity @ modal @ np.linalg.inv(similarity)
+    augmented[:6, 6:] = rng.standard_normal((6, N_INPUTS))
+    exponential = expm(DT * augmented)
+    return exponential[:6, :6], exponential[:6, 6:], rng.standard_normal((N_OUTPUTS, 6)), 100.0 * rng.standard_normal(6)
+
+
+@pytest.mark.parametrize("seed, scale", [(23, 1.0), (7, 0.1)])
+def test_feasible_qp_of_a_strongly_unstable_model_is_solved_not_declared_infeasible(monkeypatch, seed, scale):
+    """Issue 11, Fig. 11 point v2(0) = 7 m/s, M2(0) = 60 kNm: a box QP (always feasible: ν = 0 satisfies it) of a
+    model with |λ| = 1.68 per step is "primal infeasible" to OSQP's default certificate test (seed 23: after 425
+    iterations) or not solved within its iterations (seed 7); with detection off and the normalised last rung the
+    plan equals the bounded least-squares optimum (bvls). Short OSQP ladder to keep the test fast."""
+    import osqp
+
+    from vfapipe.control import constraints
+    from vfapipe.control.constraints import _sparse_qp
+
+    A, B, C, s_T = _fast_unstable_plant(seed)
+    s_T = scale * s_T
+    weights = MPCWeights.paper()
+    u_prev = np.zeros(N_INPUTS)
+    half = np.array([0.314, 0.157, 25.0, 11.0, 0.052, 1.0])  # the documented flap and thrust boxes [rad, N]
+    bounds = InputBounds(-half, half, np.full(N_INPUTS, -np.inf), np.full(N_INPUTS, np.inf))
+    factor = riccati_factor(A, B, C, weights, H)
+    P, q, A_c, lower, upper = _sparse_qp(A, B, C, weights, s_T, np.zeros((H, N_OUTPUTS)), np.zeros((H, N_INPUTS)),
+                                         u_prev, np.zeros(6), bounds)
+    default = osqp.OSQP()  # constrained_plan's settings before the fix, with its short ladder
+    default.setup(P, q, A_c, lower, upper, eps_abs=1e-10, eps_rel=1e-10, max_iter=4000, polishing=True, verbose=False)
+    U_free, X_free = factor.solve(s_T, None, None, u_prev)
+    default.warm_start(x=np.concatenate([U_free.ravel(), X_free.ravel()]))
+    assert default.solve(raise_error=False).info.status in ("primal infeasible", "maximum iterations reached")
+    monkeypatch.setattr(constraints, "OSQP_TOLERANCES", ((1e-10, 4000), (1e-6, 4000)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", constraints.QPNotConvergedWarning)
+        U, _, active = constrained_plan(factor, bounds, s_T, None, None, u_prev)
+    assert active and np.all(np.abs(U) <= half)
+    M, b, _, _ = _least_squares_form(A, B, C, weights, s_T, u_prev)
+    reference = lsq_linear(M, b, bounds=(np.tile(-half, H), np.tile(half, H)), method="bvls", tol=1e-14,
+                           max_iter=100_000).x
+    assert np.abs(U.ravel() - reference).max() <= 1e-9 * np.abs(reference).max()
+
+
+def test_bounds_unreachable_from_the_previous_input_have_no_solution(problem):
+    """The only infeasible box-and-rate QP: u_{T-1} so far outside the box that one rate-limited step cannot
+    enter it. It raises (the closed loop's "mpc_failed"); one rate step inside the reach it is solved."""
+    _, _, _, _, s_T, _, factor, _ = problem
+    box, rate = np.full(N_INPUTS, 0.1), np.full(N_INPUTS, 0.05)
+    bounds = InputBounds(-box, box, -rate, rate)
+    outside = np.zeros(N_INPUTS)
+    outside[2] = 0.1 + 0.05 * (1 + 1e-6)
+    np.testing.assert_array_equal(bounds.reachable_from(outside), np.arange(N_INPUTS) != 2)
+    with pytest.raises(np.linalg.LinAlgError, match=r"channel\(s\) \[2\] not reachable"):
+        constrained_plan(factor, bounds, s_T, None, None, outside)
+    outside[2] = 0.1 + 0.05 * (1 - 1e-6)
+    U, _, _ = constrained_plan(factor, bounds, s_T, None, None, outside)
+    assert np.all(np.abs(U) <= box) and np.all(np.abs(np.diff(np.vstack([outside, U]), axis=0)) <= rate * (1 + 1e-12))

@@ -17,6 +17,7 @@ Array conventions as in :mod:`vfapipe.control.mpc`: n_x states, n_u inputs, H st
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,8 +35,31 @@ is kept. 1e-10 is the default accuracy; on badly scaled QPs of models re-lineari
 without convergence at 1e-10, solved in 650 at 1e-8 with the objective within 2e-8 of the 1e-10 iterate), and
 "mpc_failed" should only mean a QP without solution. The final projection keeps every bound exactly."""
 
+NORMALISED_RUNG = (1e-6, 20_000)
+"""OSQP (eps, max_iter) of a last attempt, after :data:`OSQP_TOLERANCES`, on the QP with its cost divided by
+|J| of the unconstrained plan (the scale of the multipliers of saturated inputs, up to 1e12 for models re-linearised far
+from trim). Measured on 24 box QPs of a model with |λ| = 1.68 per step (tests/control/test_constraints.py's plant,
+seeds 0-11, |s_T| ~ 25 and 250): the unscaled 1e-10 iterate after 20 000 iterations was 2.0 (relative) off the
+bounded least-squares optimum in 2 cases, the normalised one within 1e-12 in all 24."""
+
+INFEASIBILITY_DETECTION_OFF = 1e-30
+"""OSQP eps_prim_inf = eps_dual_inf once :meth:`InputBounds.reachable_from` has proven the QP feasible: a box with
+rate limits reachable from u_{T-1} always has a solution (the feasible set is non-empty and the cost is bounded
+below, W2 ≻ 0), so an infeasibility certificate can only be spurious. Measured at the Fig. 11 point v2(0) = 7 m/s,
+M2(0) = 60 kNm with the documented bounds: the model re-linearised at the initial state has |λ|max = 1.68 per
+step, the predicted states reach 2e5 and the objective 1.4e12; with OSQP's default eps_prim_inf = 1e-4 the diverging
+ADMM iterates (inputs 2e9) were taken for a certificate after 4825 iterations ("primal infeasible") although
+holding u = u_{T-1} = 0 is feasible. With detection off the 1e-6 rung solves it in 8525 iterations."""
+
 FEASIBILITY_TOLERANCE = 1e-9
 """Relative slack [fraction of the bound width] within which an unconstrained plan counts as feasible."""
+
+
+class QPNotConvergedWarning(RuntimeWarning):
+    """OSQP stopped at its iteration limit on every rung of :data:`OSQP_TOLERANCES` and :data:`NORMALISED_RUNG`
+    for a QP proven feasible:
+    the plan applied is its last iterate projected on the bounds (feasible, optimal only to OSQP's residuals), as
+    a real-time MPC with a fixed iteration budget does."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,6 +84,14 @@ class InputBounds:
     @classmethod
     def unbounded(cls, n_u: int) -> InputBounds:
         return cls(np.full(n_u, -np.inf), np.full(n_u, np.inf), np.full(n_u, -np.inf), np.full(n_u, np.inf))
+
+    def reachable_from(self, u_prev: FloatArray) -> NDArray[np.bool_]:
+        """(n_u,) True where the box can be entered in the first step from u_{T-1} (n_u,) within the rate limits,
+        i.e. lower − rate_upper ≤ u_{T-1} ≤ upper − rate_lower. Where it can, every later step has a non-empty
+        admissible interval too (lower ≤ 0 ≤ upper and rate_lower ≤ 0 ≤ rate_upper), so the box-and-rate QP is
+        feasible if and only if all channels are True."""
+        u_prev = np.asarray(u_prev, dtype=float)
+        return (u_prev >= self.lower - self.rate_upper) & (u_prev <= self.upper - self.rate_lower)
 
     def violation(self, U: FloatArray, u_prev: FloatArray) -> float:
         """Largest bound violation of the plan U (H, n_u) from u_{T-1} (n_u,), relative to the bound width
@@ -133,8 +165,11 @@ def constrained_plan(
     :data:`OSQP_TOLERANCES` if that does not converge) and each ν_i is
     projected on the interval admissible after ν_{i-1} (removing the solver's residual infeasibility of the
     order of its tolerance, so that no input or increment exceeds a bound); the states are re-predicted from
-    the projected inputs. Raises
-    ``numpy.linalg.LinAlgError`` if OSQP does not solve the problem.
+    the projected inputs. Raises ``numpy.linalg.LinAlgError`` if the QP has no solution (a bound not reachable
+    from ``u_prev`` within the rate limits, :meth:`InputBounds.reachable_from`), or if OSQP's iterates are not
+    finite. OSQP's infeasibility detection is off (:data:`INFEASIBILITY_DETECTION_OFF`) since feasibility is
+    decided exactly beforehand; if neither a tolerance of :data:`OSQP_TOLERANCES` nor :data:`NORMALISED_RUNG` is
+    reached, the last iterate is projected and applied with a :class:`QPNotConvergedWarning`.
     """
     A, B, C, weights, H = factor.A, factor.B, factor.C, factor.weights, factor.horizon
     if A.ndim != 2 or B.ndim != 2:
@@ -146,6 +181,12 @@ def constrained_plan(
     U, X = factor.solve(s_T, Y_ref, U_ref, previous, c)
     if bounds.violation(U, previous) <= FEASIBILITY_TOLERANCE:
         return U, X, False
+    reachable = bounds.reachable_from(previous)
+    if not reachable.all():
+        raise np.linalg.LinAlgError(
+            f"input bounds of channel(s) {np.flatnonzero(~reachable).tolist()} not reachable from u_prev within "
+            "the rate limits: the constrained QP has no solution"
+        )
     import osqp  # optional at import time: only needed once a bound is reached
 
     Y_ref = np.array(_horizon_sequence(Y_ref, H, C.shape[0], "Y_ref"))
@@ -153,19 +194,25 @@ def constrained_plan(
     P, q, A_c, lower, upper = _sparse_qp(A, B, C, weights, s_T, Y_ref, U_ref, previous, c, bounds)
     start = np.concatenate([U.ravel(), X.ravel()])
     solved = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
-    for eps, max_iter in OSQP_TOLERANCES:
+    normalise = max(1.0, abs(0.5 * start @ (P @ start + sp.triu(P, k=1).T @ start) + q @ start))  # |J(v_free)|
+    rungs = [(eps, max_iter, 1.0) for eps, max_iter in OSQP_TOLERANCES] + [(*NORMALISED_RUNG, normalise)]
+    for eps, max_iter, cost_scale in rungs:
         solver = osqp.OSQP()
-        solver.setup(P, q, A_c, lower, upper, eps_abs=eps, eps_rel=eps, max_iter=max_iter, polishing=True,
-                     verbose=False)
+        solver.setup(P / cost_scale, q / cost_scale, A_c, lower, upper, eps_abs=eps, eps_rel=eps, max_iter=max_iter,
+                     polishing=True, eps_prim_inf=INFEASIBILITY_DETECTION_OFF,
+                     eps_dual_inf=INFEASIBILITY_DETECTION_OFF, verbose=False)
         solver.warm_start(x=start)
         result = solver.solve(raise_error=False)
         if result.info.status_val in solved:
             break
         if np.all(np.isfinite(result.x)):
             start = result.x
-    else:
-        raise np.linalg.LinAlgError(f"OSQP: {result.info.status}")
-    U = result.x[: H * n_u].reshape(H, n_u).copy()
+    else:  # feasible QP, OSQP short of the loosest tolerance: its last iterate, made feasible below
+        if not np.all(np.isfinite(start[: H * n_u])):
+            raise np.linalg.LinAlgError(f"OSQP did not converge: {result.info.status}")
+        warnings.warn(f"OSQP did not reach eps = {NORMALISED_RUNG[0]:g} ({result.info.status}): the last iterate, "
+                      "projected on the bounds, is applied", QPNotConvergedWarning, stacklevel=2)
+    U = (result.x if result.info.status_val in solved else start)[: H * n_u].reshape(H, n_u).copy()
     states, state, applied = np.empty((H, n_x)), s_T, previous
     for i in range(H):  # sequential projection on the interval admissible after ν_{i-1} (never empty)
         low = np.maximum(bounds.lower, applied + bounds.rate_lower)
