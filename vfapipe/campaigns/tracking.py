@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 from vfapipe.campaigns.closed_loop import V2, mpc_controller
 from vfapipe.campaigns.open_loop import PLANT_METHOD, plant_linearisation
 from vfapipe.config.schema import IntegratorConfig
+from vfapipe.control.constraints import InputBounds
 from vfapipe.control.guidance import CirclePath, PathFollower, PolylinePath, ReferencePath, course_angle
 from vfapipe.control.internal_models import affine_zoh
 from vfapipe.control.mpc import InternalModel, MPCWeights, RelinearisingMPC
@@ -286,9 +287,11 @@ def make_controller(
     six_dof: tuple[PerturbationModel, QuadraticROM] | None = None,
     internal_model: str = "seed",
     library: TurnLibrary | None = None,
+    bounds: InputBounds | None = None,
 ) -> TrackingController:
     """Controller ``name`` of :data:`CONTROLLERS` (module docstring); ``internal_model`` (:data:`INTERNAL_MODELS`)
-    of the nonlinear MPC, "seed" (eq. (19) at s_T) or one of :func:`scheduled_model` (needs the ``library``)."""
+    of the nonlinear MPC, "seed" (eq. (19) at s_T) or one of :func:`scheduled_model` (needs the ``library``);
+    ``bounds``: input saturation and rate limits of the MPC (increments w.r.t. level trim, as u; issue 11)."""
     if internal_model not in INTERNAL_MODELS:
         raise ValueError(f"internal_model must be one of {INTERNAL_MODELS}, got {internal_model!r}")
     if name == "nonlinear" and internal_model != "seed":
@@ -307,17 +310,18 @@ def make_controller(
             if linearisations is not None:
                 reference.J, reference.G = linearisations.at(omega_T, v_T)
 
-        mpc = RelinearisingMPC(scheduled_model(rom, dt, internal_model, reference), rom.C_r, weights, H, update=True)
+        mpc = RelinearisingMPC(scheduled_model(rom, dt, internal_model, reference), rom.C_r, weights, H, update=True,
+                               bounds=bounds)
         return TrackingController(name, mpc, project, update_reference)
     if name in ("nonlinear", "linear"):
-        mpc = mpc_controller(rom, dt, H, weights, update=name == "nonlinear")
+        mpc = mpc_controller(rom, dt, H, weights, update=name == "nonlinear", bounds=bounds)
         return TrackingController(name, mpc, lambda q: rom.R @ _heading_free(perturbation, q))
     if name == "6dof":
         if six_dof is None:
             raise ValueError("the 6dof controller needs the 6-DOF model")
         model, rom6 = six_dof
         feedback = SixDofFeedback(perturbation, model)
-        mpc = mpc_controller(rom6, dt, H, zero_moment_weights(weights), update=True)
+        mpc = mpc_controller(rom6, dt, H, zero_moment_weights(weights), update=True, bounds=bounds)
         return TrackingController(name, mpc, lambda q: rom6.R @ feedback(q))
     raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
 
@@ -350,6 +354,7 @@ class TrackingResult:
     wall_time_s: float
     mpc_time_s: float = 0.0
     extra: dict = field(default_factory=dict)
+    saturated: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (T,) bounds changed u
 
     @property
     def rms_error(self) -> float:
@@ -379,7 +384,8 @@ def fly_tracking(
     y = np.array(perturbation.trim.state, dtype=float)
     y[perturbation.system.structure.layout.r0] = 0.0
     rows: dict[str, list] = {key: [] for key in (
-        "positions", "course", "heading", "omega_cmd", "v_cmd", "yaw_rate", "targets", "errors", "inputs", "outputs"
+        "positions", "course", "heading", "omega_cmd", "v_cmd", "yaw_rate", "targets", "errors", "inputs", "outputs",
+        "saturated",
     )}
     status, n_rhs, mpc_time = "completed", 0, 0.0
     n_steps = int(round(duration / dt))
@@ -410,7 +416,7 @@ def fly_tracking(
             ("positions", state.position), ("course", state.course), ("heading", state.heading),
             ("omega_cmd", command.omega_T), ("v_cmd", command.v_T), ("yaw_rate", state.yaw_rate),
             ("targets", command.target_xyz), ("errors", location.closest_distance), ("inputs", u),
-            ("outputs", outputs),
+            ("outputs", outputs), ("saturated", controller.mpc.bounds_active),
         ):
             rows[key].append(value)
         if k == n_steps:
@@ -439,6 +445,7 @@ def fly_tracking(
         n_rhs=n_rhs,
         wall_time_s=time.perf_counter() - started,
         mpc_time_s=mpc_time,
+        saturated=np.array(rows["saturated"], dtype=bool),
     )
 
 
@@ -457,6 +464,7 @@ def tracking_record(result: TrackingResult) -> dict[str, Any]:
         "n_rhs": int(result.n_rhs),
         "wall_time_s": float(result.wall_time_s),
         "mpc_step_mean_us": float(1e6 * result.mpc_time_s / max(result.errors.size, 1)),
+        "n_steps_bounds_active": int(result.saturated.sum()),
     }
 
 
@@ -535,12 +543,13 @@ class TrackingCase:
         return min(duration, tracking.max_duration_s) if tracking.max_duration_s else duration
 
     def run(self, point: TrackingPoint) -> TrackingResult:
-        from vfapipe.campaigns.mpc_campaigns import mpc_weights
+        from vfapipe.campaigns.mpc_campaigns import input_bounds, mpc_weights
 
         control, tracking = self.cfg.control, self.cfg.tracking
         controller = make_controller(point.controller, self.perturbation, self.rom, control.dt_s,
                                      control.horizon_steps, mpc_weights(control), self.six_dof,
-                                     tracking.internal_model, self.library)
+                                     tracking.internal_model, self.library,
+                                     input_bounds(control, self.perturbation.input_names))
         path = point.path()
         return fly_tracking(self.perturbation, self.library, controller, path, self.duration(path), control.dt_s,
                             tracking.guidance_radius_m, tracking.omega_limit_rad_s, self.cfg.integrator)
