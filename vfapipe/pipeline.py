@@ -515,9 +515,15 @@ def stage_tracking(
     (result, number of flights computed now)."""
     import functools
 
-    from vfapipe.campaigns.tracking import POINT_PREFIX, check_tracking, tracking_artefact, tracking_point
+    from vfapipe.campaigns.tracking import (
+        POINT_PREFIX,
+        check_tracking,
+        flight_key,
+        tracking_artefact,
+        tracking_point,
+    )
     from vfapipe.io.artefacts import read_content_digest
-    from vfapipe.trim.sweep import point_key, run_sweep
+    from vfapipe.trim.sweep import run_sweep
 
     check_tracking(cfg, points)
     _, _, perturbation, rom_result = stage_reduce(cfg, out_dir, log=log)
@@ -537,7 +543,8 @@ def stage_tracking(
     def compute():
         sweep_dir = out_dir / "sweeps" / "tracking"
         point_overrides = [[*overrides, *digests, *point.tokens()] for point in points]
-        cached = [sweep_dir / f"{point_key(str(config_path), p)}.json" for p in point_overrides]
+        keys = [flight_key(cfg, [*digests, *point.tokens()]) for point in points]  # what the flight depends on
+        cached = [sweep_dir / f"{key}.json" for key in keys]
         if force:
             for path in cached:
                 path.unlink(missing_ok=True)
@@ -545,7 +552,7 @@ def stage_tracking(
         computed[0] = len(points) - n_cached
         log(f"track: {len(points)} flights, {n_cached} cached, {computed[0]} to compute on {n_jobs} workers")
         worker = functools.partial(tracking_point, out_dir=str(out_dir), build_case=tracking_case)
-        records = run_sweep(worker, config_path, point_overrides, sweep_dir, n_jobs, backend=backend)
+        records = run_sweep(worker, config_path, point_overrides, sweep_dir, n_jobs, backend=backend, keys=keys)
         return tracking_artefact(points, records, list(perturbation.input_names), cfg.control.dt_s)
 
     artefact, recomputed = run_stage("track", out_dir / "closed_loop" / "tracking.h5", provenance, compute, force,

@@ -35,8 +35,13 @@ DT, HORIZON, R_G = 0.2, 15, 200.0  # seed Section IV.C.3
 
 
 @pytest.fixture(scope="module")
-def case(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fw_tracking")
+def case_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("fw_tracking")
+
+
+@pytest.fixture(scope="module")
+def case(case_dir):
+    out = case_dir
     cfg = shipped("flying_wing", *GRID)
     log = lambda message: None  # noqa: E731
     _, _, perturbation, rom_result = stage_reduce(cfg, out, log=log)
@@ -186,3 +191,45 @@ def test_tracking_figures_plot_the_artefact_runs(tmp_path):
         paths = [tmp_path / f"{plot.__name__}.png", tmp_path / f"{plot.__name__}.pdf"]
         plot(art, paths)
         assert all(p.stat().st_size > 1000 for p in paths)
+
+
+UNRELATED_EDITS = ["paper.tracking_circles_m=[500.0]", "control.M2_amplitudes_kNm=[0.0,30.0]",
+                   "control.duration_s=5.0", "simulation.duration_s=3.0", "description=edited"]
+FLIGHT_EDITS = ["tracking.guidance_radius_m=150.0", "control.horizon_steps=10",
+                "control.rate_bounds={delta_s: 1.0}", "turns.v_T_m_s=[0.0,1.0]", "structure.sections.wing.GJ=2.0e5",
+                "integrator.rtol=1.0e-7"]
+
+
+def test_flight_cache_key_ignores_unrelated_sections_and_follows_the_flight_inputs():
+    """Key of one flight (issue 12): an edit of a paper option, a disturbance-campaign field, the open-loop
+    simulation or the description keeps it; an edit of what the flight uses (guidance, MPC, bounds, turn library,
+    structure, plant integrator) or of its tokens changes it."""
+    from vfapipe.campaigns.tracking import TrackingPoint, flight_key
+
+    tokens = TrackingPoint("nonlinear", "circle", 300.0).tokens()
+    base = flight_key(shipped("flying_wing"), tokens)
+    for edit in UNRELATED_EDITS:
+        assert flight_key(shipped("flying_wing", edit), tokens) == base, edit
+    for edit in FLIGHT_EDITS:
+        assert flight_key(shipped("flying_wing", edit), tokens) != base, edit
+    assert flight_key(shipped("flying_wing"), TrackingPoint("nonlinear", "circle", 250.0).tokens()) != base
+
+
+def test_an_unrelated_config_edit_keeps_the_flight_cached_a_tracking_edit_re_flies(case, case_dir):
+    """stage_tracking on the case's cached stages: a 0.4-s flight is flown once, read back after edits of a paper
+    option and a stability-grid amplitude, and flown again after a tracking edit."""
+    from vfapipe.campaigns.tracking import TrackingPoint
+    from vfapipe.pipeline import stage_tracking
+
+    points = [TrackingPoint("linear", "circle", RADIUS)]
+    base = [*GRID, "tracking.max_duration_s=0.4"]
+
+    def flights_computed(*edits):
+        overrides = [*base, *edits]
+        _, computed = stage_tracking(shipped("flying_wing", *overrides), CONFIGS / "flying_wing.yaml", overrides,
+                                     case_dir, points, n_jobs=1, log=lambda message: None)
+        return computed
+
+    assert flights_computed() == 1
+    assert flights_computed("paper.tracking_circles_m=[500.0]", "control.v2_amplitudes_m_s=[1.0,2.0]") == 0
+    assert flights_computed("tracking.guidance_radius_m=180.0") == 1

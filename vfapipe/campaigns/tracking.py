@@ -511,6 +511,31 @@ def parse_points(text: str) -> tuple[tuple[float, float], ...]:
     return tuple((float(a), float(b)) for a, b in (item.split(",") for item in text.split(";")))
 
 
+FLIGHT_UNRELATED_SECTIONS = ("name", "description", "vibration", "simulation", "paper")
+"""Config sections no tracking flight depends on (free vibration, open-loop simulations, `vfa paper`'s lists of
+flights, which enter through the points themselves)."""
+
+FLIGHT_UNRELATED_CONTROL_FIELDS = ("duration_s", "v2_per_q11_m_s", "q11_amplitudes", "v2_amplitudes_m_s",
+                                   "M2_amplitudes_kNm")
+"""Fields of `control` that only set up the disturbance campaigns (Figs. 9–11), not the MPC of a flight."""
+
+
+def flight_key(cfg: Any, tokens: list[str]) -> str:
+    """Cache key of one flight (16 hex): every config section it can depend on (all but
+    :data:`FLIGHT_UNRELATED_SECTIONS`, and `control` without :data:`FLIGHT_UNRELATED_CONTROL_FIELDS`: structure,
+    trim, reduction, turns library, MPC, guidance, plant integrator), its tokens (the point and the digests of the
+    upstream artefacts) and the code version. An edit elsewhere, e.g. of a paper option or a stability-grid
+    amplitude, keeps the flight cached."""
+    from vfapipe.config.loader import config_section_dict
+    from vfapipe.io.hashing import code_version, stable_hash
+
+    sections = config_section_dict(cfg)
+    for name in FLIGHT_UNRELATED_SECTIONS:
+        sections.pop(name, None)
+    sections["control"] = {k: v for k, v in sections["control"].items() if k not in FLIGHT_UNRELATED_CONTROL_FIELDS}
+    return stable_hash({"sections": sections, "tokens": list(tokens), "code": code_version()})[:16]
+
+
 def split_tracking_tokens(overrides: list[str]) -> tuple[list[str], TrackingPoint]:
     """(config overrides, point) of a sweep point's override list (digest tokens are dropped)."""
     config_overrides, fields = [], {}
