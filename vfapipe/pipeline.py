@@ -22,6 +22,7 @@ import numpy as np
 from vfapipe.config.errors import ConfigError
 from vfapipe.config.loader import config_section_dict
 from vfapipe.config.schema import ModelConfig
+from vfapipe.config.sections import MODES_SECTIONS, REDUCE_SECTIONS, TRIM_SECTIONS, TURNS_SECTIONS
 from vfapipe.io.artefacts import Artefact, Dataset, Provenance, run_stage
 from vfapipe.structure import couplings
 from vfapipe.structure.fe import assemble
@@ -36,9 +37,6 @@ from vfapipe.structure.model import (
 from vfapipe.structure.modes import total_mass_properties
 
 Log = Callable[[str], None]
-
-MODES_SECTIONS = ("structure", "masses", "modes")
-
 
 @dataclass(frozen=True)
 class StageResult:
@@ -158,9 +156,6 @@ def stage_vibration(cfg: ModelConfig, out_dir: Path, force: bool = False, log: L
     return _structural_case("vibrate", "vibration.h5", sections, cfg, out_dir, compute, force, log)
 
 
-TRIM_SECTIONS = ("structure", "masses", "loads", "engines", "flight", "inputs", "trim")
-
-
 def stage_trim(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):
     """Straight level trim (``trim.h5``): trim state, controls, deformed shape, power balance."""
     from vfapipe.aero.model import build_aeroelastic_system
@@ -206,9 +201,6 @@ def trim_state_from_artefact(artefact: Artefact):
         pitch=float(artefact["pitch"]),
         residual=float(artefact.attrs["residual"]),
     )
-
-
-REDUCE_SECTIONS = TRIM_SECTIONS + ("aerodynamics", "reduction")
 
 
 def perturbation_model_at_trim(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):
@@ -448,9 +440,6 @@ def stage_stability_regions(
         "stability_regions", "stability_regions.h5", cfg, config_path, overrides, out_dir, controllers,
         stability_points, assemble, "v2_amplitudes_m_s", n_jobs, backend, force, log,
     )
-
-
-TURNS_SECTIONS = TRIM_SECTIONS + ("turns",)
 
 
 def stage_turns(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):

@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from vfapipe.campaigns.flight_stability import STABILITY_SECTIONS
+from vfapipe.config.sections import MODES_SECTIONS, REDUCE_SECTIONS, TRIM_SECTIONS, TURNS_SECTIONS
 from vfapipe.io.artefacts import StageEvent, recording_stages
 from vfapipe.io.progress import duration_text
-from vfapipe.pipeline import MODES_SECTIONS, REDUCE_SECTIONS, TRIM_SECTIONS, TURNS_SECTIONS
 
 
 @dataclass(frozen=True)

@@ -23,15 +23,9 @@ from numpy.typing import NDArray
 if TYPE_CHECKING:
     from vfapipe.rom.balanced import BalancedROM
 
+from vfapipe.trim.differences import StateFunction, evaluate_columns, linear_part  # noqa: F401 (re-exported)
+
 FloatArray = NDArray[np.float64]
-StateFunction = Callable[[FloatArray], FloatArray]
-
-
-def evaluate_columns(f: StateFunction, states: FloatArray, vectorised: bool) -> FloatArray:
-    """``f`` applied to every column of ``states`` (n, m) -> (p, m), in one call if ``vectorised``."""
-    if vectorised:
-        return np.asarray(f(states), dtype=float).reshape(-1, states.shape[1])
-    return np.stack([np.asarray(f(state), dtype=float) for state in states.T], axis=1)
 
 
 def polarised_bilinear(
@@ -170,30 +164,6 @@ def full_quadratic_rhs(
         return rate
 
     return rhs
-
-
-def linear_part(
-    f: StateFunction,
-    n: int,
-    h: float = 1e-5,
-    scale: FloatArray | None = None,
-    vectorised: bool = False,
-    batch_size: int = 512,
-) -> FloatArray:
-    """Jacobian ``df/dq(0)`` (p, n) by central differences, step ``h * scale[j]`` for column j (THEORY §7.2).
-
-    Quadratic terms cancel exactly, cubic terms leave ``O(h^2)``. For ``S_A`` pass ``q -> f(q, 0)`` with
-    ``n = N_q``; for ``S_B`` pass ``u -> f(0, u)`` with ``n = N_u``.
-    """
-    steps = h * (np.ones(n) if scale is None else np.asarray(scale, dtype=float))
-    columns = []
-    for start in range(0, n, batch_size):
-        indices = np.arange(start, min(start + batch_size, n))
-        perturbations = np.zeros((n, indices.size))
-        perturbations[indices, np.arange(indices.size)] = steps[indices]
-        values = evaluate_columns(f, np.hstack([perturbations, -perturbations]), vectorised)
-        columns.append((values[:, : indices.size] - values[:, indices.size :]) / (2.0 * steps[indices]))
-    return np.hstack(columns)
 
 
 @dataclass(frozen=True, eq=False)

@@ -24,7 +24,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vfapipe.aero.model import AeroelasticSystem
-from vfapipe.rom.quadratic import linear_part
 from vfapipe.structure.rotations import (
     euler_rate_matrix,
     euler_zyx_from_matrix,
@@ -34,6 +33,7 @@ from vfapipe.structure.rotations import (
     quat_to_matrix,
     skew,
 )
+from vfapipe.trim.differences import linear_part
 from vfapipe.trim.state import TrimState
 
 FloatArray = NDArray[np.float64]
