@@ -120,6 +120,28 @@ def test_short_circle_flight_with_the_projected_internal_model(case):
     assert np.all(np.isfinite(flight.inputs)) and np.any(flight.inputs != 0.0)
 
 
+def test_bounded_projected_flight_keeps_every_input_and_rate_within_its_bounds(case):
+    """0.6 s on the 300-m circle, projected internal model, the flap box of docs/saturation_regions.md (δs ±18°,
+    δd ±9°, δa ±3°; no thrust bounds) and 60°/s flap rates: the unbounded MPC commands ~32° of δd here, so the
+    bounds are active at once; no applied input or increment exceeds them and the flight stays on the path."""
+    from vfapipe.control.constraints import InputBounds
+
+    perturbation, rom, library, _ = case
+    flap = np.radians([18.0, 9.0, np.inf, np.inf, 3.0, np.inf])  # Table 2 order: δs, δd, Fs, Fd, δa, Fa
+    rate = np.where(np.isfinite(flap), np.radians(60.0) * DT, np.inf)
+    bounds = InputBounds(-flap, flap, -rate, rate)
+    mpc = make_controller("nonlinear", perturbation, rom, DT, HORIZON, MPCWeights.paper(), internal_model="projected",
+                          library=library, bounds=bounds)
+    flight = fly_tracking(perturbation, library, mpc, make_path("circle", RADIUS), 0.6, DT, R_G, 0.1,
+                          PLANT_INTEGRATOR)
+    assert flight.status == "completed" and flight.t.size == 4
+    assert flight.saturated.all()
+    assert np.all(np.abs(flight.inputs) <= flap * (1 + 1e-12))
+    assert np.all(np.abs(np.diff(np.vstack([np.zeros(6), flight.inputs]), axis=0)) <= rate * (1 + 1e-12))
+    assert np.isclose(np.abs(flight.inputs[:, 1]).max(), flap[1], rtol=1e-9)  # δd reaches its bound
+    assert flight.max_error < 0.5
+
+
 def _track(tmp_path, *args):
     result = CliRunner().invoke(app, ["track", "--config", str(CONFIGS / "flying_wing.yaml"), "--out", str(tmp_path),
                                       *args])
