@@ -38,6 +38,7 @@ from vfapipe.structure.modes import total_mass_properties
 
 Log = Callable[[str], None]
 
+
 @dataclass(frozen=True)
 class StageResult:
     artefact: Artefact
