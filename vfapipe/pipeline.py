@@ -22,6 +22,7 @@ import numpy as np
 from vfapipe.config.errors import ConfigError
 from vfapipe.config.loader import config_section_dict
 from vfapipe.config.schema import ModelConfig
+from vfapipe.config.sections import MODES_SECTIONS, REDUCE_SECTIONS, TRIM_SECTIONS, TURNS_SECTIONS
 from vfapipe.io.artefacts import Artefact, Dataset, Provenance, run_stage
 from vfapipe.structure import couplings
 from vfapipe.structure.fe import assemble
@@ -36,8 +37,6 @@ from vfapipe.structure.model import (
 from vfapipe.structure.modes import total_mass_properties
 
 Log = Callable[[str], None]
-
-MODES_SECTIONS = ("structure", "masses", "modes")
 
 
 @dataclass(frozen=True)
@@ -158,9 +157,6 @@ def stage_vibration(cfg: ModelConfig, out_dir: Path, force: bool = False, log: L
     return _structural_case("vibrate", "vibration.h5", sections, cfg, out_dir, compute, force, log)
 
 
-TRIM_SECTIONS = ("structure", "masses", "loads", "engines", "flight", "inputs", "trim")
-
-
 def stage_trim(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):
     """Straight level trim (``trim.h5``): trim state, controls, deformed shape, power balance."""
     from vfapipe.aero.model import build_aeroelastic_system
@@ -206,9 +202,6 @@ def trim_state_from_artefact(artefact: Artefact):
         pitch=float(artefact["pitch"]),
         residual=float(artefact.attrs["residual"]),
     )
-
-
-REDUCE_SECTIONS = TRIM_SECTIONS + ("aerodynamics", "reduction")
 
 
 def perturbation_model_at_trim(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):
@@ -465,9 +458,6 @@ def stage_stability_regions(
     )
 
 
-TURNS_SECTIONS = TRIM_SECTIONS + ("turns",)
-
-
 def stage_turns(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):
     """Steady climbing-turn trim library over the `turns` grid (``turns.h5``; THEORY §9.5).
 
@@ -530,9 +520,15 @@ def stage_tracking(
     (result, number of flights computed now)."""
     import functools
 
-    from vfapipe.campaigns.tracking import POINT_PREFIX, check_tracking, tracking_artefact, tracking_point
+    from vfapipe.campaigns.tracking import (
+        POINT_PREFIX,
+        check_tracking,
+        flight_key,
+        tracking_artefact,
+        tracking_point,
+    )
     from vfapipe.io.artefacts import read_content_digest
-    from vfapipe.trim.sweep import point_key, run_sweep
+    from vfapipe.trim.sweep import run_sweep
 
     check_tracking(cfg, points)
     _, _, perturbation, rom_result = stage_reduce(cfg, out_dir, log=log)
@@ -552,7 +548,8 @@ def stage_tracking(
     def compute():
         sweep_dir = out_dir / "sweeps" / "tracking"
         point_overrides = [[*overrides, *digests, *point.tokens()] for point in points]
-        cached = [sweep_dir / f"{point_key(str(config_path), p)}.json" for p in point_overrides]
+        keys = [flight_key(cfg, [*digests, *point.tokens()]) for point in points]  # what the flight depends on
+        cached = [sweep_dir / f"{key}.json" for key in keys]
         if force:
             for path in cached:
                 path.unlink(missing_ok=True)
@@ -560,7 +557,7 @@ def stage_tracking(
         computed[0] = len(points) - n_cached
         log(f"track: {len(points)} flights, {n_cached} cached, {computed[0]} to compute on {n_jobs} workers")
         worker = functools.partial(tracking_point, out_dir=str(out_dir), build_case=tracking_case)
-        records = run_sweep(worker, config_path, point_overrides, sweep_dir, n_jobs, backend=backend)
+        records = run_sweep(worker, config_path, point_overrides, sweep_dir, n_jobs, backend=backend, keys=keys)
         return tracking_artefact(points, records, list(perturbation.input_names), cfg.control.dt_s)
 
     artefact, recomputed = run_stage("track", out_dir / "closed_loop" / "tracking.h5", provenance, compute, force,
