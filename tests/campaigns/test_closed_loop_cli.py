@@ -259,7 +259,8 @@ def test_unsolvable_mpc_is_a_result_not_an_exception(out_dir, disturbance):
 
 
 def test_disturbance_with_the_rti_controller(out_dir, disturbance):
-    """`--controllers rti` (default `control.rti_model: projected`) joins the JSON contract. At q11(0) = 0.2
+    """`--controllers rti` with `control.rti_model: projected` (the fast variant; the default `full` is the
+    exact full-order RTI of tests/control/test_rti.py) joins the JSON contract. At q11(0) = 0.2
     (nonlinear effects small) its inputs lie near those of the two linear MPCs it is built from: the linear MPC on
     the 15-state ROM (its sensitivities' basis) and on the *full-order* trim model (its nominal's model; the error
     budget's reference, run here independently: exact ZOH of S_A, S_B, 369-state Riccati recursion). Measured
@@ -268,8 +269,9 @@ def test_disturbance_with_the_rti_controller(out_dir, disturbance):
     from vfapipe.campaigns.mpc_error_budget import error_budget_model
 
     result = _json(_invoke("disturbance", "--config", CONFIG, "--out", str(out_dir), *SHORT, "--controllers",
-                           "rti,linear", "--json"))
-    assert result["controllers"] == ["rti", "linear", "linear_system"] and result["runs_computed"] == 1
+                           "rti,linear", "--set", "control.rti_model=projected", "--json"))
+    assert result["controllers"] == ["rti", "linear", "linear_system"]
+    assert result["runs_computed"] == 2  # the rti run, and the linear one again: the run keys hash the control section
     (run,) = result["runs"]["rti"]
     assert run["status"] == "completed" and result["max_stable_q11"]["rti"] == (0.2 if run["stable"] else None)
     assert result["input_ranges_at_q11_1"]["rti"] is None

@@ -708,17 +708,21 @@ class ControlConfig:
     )
     rti_model: Literal["projected", "full", "rom"] = option(
         "Internal model of the 'rti' controller (`--controllers rti`; beyond the seed: an SQP real-time iteration "
-        "linearised along its predicted trajectory at every horizon step; docs/mpc_error_budget.md). 'projected' "
-        "(default): the full-order model's nominal trajectory and its analytic Jacobians projected on the basis of "
-        "the `rti_basis_size` ROM (one Jacobian per horizon stage, ~0.2 s per step); 'full': the exact full-order model (~1 s per step); "
-        "'rom': the quadratic ROM (fails far from trim, where its Jacobian is 20-30 % off; kept for the record). "
-        "The seed's scheme is the 'nonlinear' controller.",
-        "projected",
+        "linearised along its predicted trajectory at every horizon step; docs/mpc_error_budget.md). 'full' "
+        "(default): the exact full-order model (analytic Jacobian and exact ZOH at every horizon stage, 369-state "
+        "Riccati recursion; ~1.1 s per step, a 25-s run 2-3 min on one core): stable on the speed-loss ladder to "
+        "q11(0) = 10 (linear MPC: >= 12) and at the Fig. 11 points where 'projected' fails. 'projected': the "
+        "full-order nominal trajectory with its Jacobians projected on the basis of the `rti_basis_size` ROM "
+        "(~0.2 s per step): stable on the ladder to 6, but on the Fig. 11 grid no better than the seed's scheme "
+        "(the 15-state projection of the sensitivities far from trim is its weak point). 'rom': the quadratic ROM "
+        "(fails far from trim, where its Jacobian is 20-30 % off; kept for the record). The seed's scheme is the "
+        "'nonlinear' controller.",
+        "full",
     )
     rti_basis_size: int = option(
         "Size of the ROM (one of `reduction.roms`) whose balanced basis the 'projected' RTI projects the full-order "
         "Jacobians on ('rom': the ROM it runs on). Default 15 (the seed's ROM size): stable on the q11(0) ladder to "
-        "6 like the linear MPC. The 50-state basis predicts better near trim (horizon errors ~12 % of the peaks "
+        "6. The 50-state basis predicts better near trim (horizon errors ~12 % of the peaks "
         "against ~45 % in v3 at q11(0) = 2) but its Petrov-Galerkin projection of the Jacobian far from trim has "
         "spurious unstable eigenvalues (Re 1.7 1/s where the full-order one has 0.03): it fails at q11(0) = 6 "
         "(docs/mpc_error_budget.md, section 9).",
