@@ -25,6 +25,7 @@ from vfapipe.io.artefacts import read_artefact
 from vfapipe.reports.seed_figures import REGISTRY
 
 CONFIG = str(CONFIGS / "flying_wing_quick.yaml")
+V2_ROW = 1  # v2 in the Table 3 output order (M2, v2, v3, ...)
 PAPER = ["paper", "--config", CONFIG, "--stability-sweep", "payload=0:225:225", "--json"]
 SEED_FIGURES = ("fig04", "fig05", "fig07", "fig08", "fig09", "fig10", "fig11", "fig13", "fig14", "fig15", "fig16")
 runner = CliRunner()
@@ -122,6 +123,24 @@ def _expected(out_dir) -> dict[str, dict[str, float | str]]:
         stable = dist[f"{name}/stable"][np.argsort(q11)]
         n_ok = len(stable) if stable.all() else int(np.argmin(stable))
         fig09[f"{name} MPC: stability limit q11(0)"] = np.sort(q11)[n_ok - 1] if n_ok else "—"
+    cfg = load_config(CONFIG)
+    trim_flaps = read_artefact(out_dir / "trim.h5")["flaps"]
+    assert np.ptp(trim_flaps) < 1e-9  # symmetric trim: one deflection for every flap, so flap order is immaterial
+    flap_names = sorted({f for channel in cfg.inputs.values() for f in channel.flaps})
+    mixing = np.array([[cfg.inputs[name].flaps.get(f, 0.0) for name in dist.attrs["input_names"]] for f in flap_names])
+
+    def outside(inputs, outputs):  # per run: a flap segment beyond 30 deg or airspeed below half the flight speed
+        segments = np.degrees(np.abs(trim_flaps[0] + np.einsum("fc,rtc->rtf", mixing, inputs)))
+        speed = (cfg.flight.speed + outputs[:, :, V2_ROW]) / cfg.flight.speed
+        return (np.nanmax(segments, axis=(1, 2)) > cfg.control.validity_flap_deg) | (
+            np.nanmin(speed, axis=1) < cfg.control.validity_min_speed_ratio)
+
+    for name in ("nonlinear", "linear"):
+        ok = dist[f"{name}/stable"] & ~outside(dist[f"{name}/inputs"], dist[f"{name}/outputs"])
+        ok = ok[np.argsort(q11)]
+        n_ok = len(ok) if ok.all() else int(np.argmin(ok))
+        fig09[f"{name} MPC: stability limit q11(0) within the aerodynamic model's validity"] = (
+            np.sort(q11)[n_ok - 1] if n_ok else "—")
     expected["fig09"] = fig09
     at_1 = int(np.flatnonzero(np.isclose(q11, 1.0))[0])
     names = list(dist.attrs["input_names"])
@@ -139,6 +158,9 @@ def _expected(out_dir) -> dict[str, dict[str, float | str]]:
     for name in ("linear", "nonlinear"):
         expected["fig11"][f"{name} MPC: stable area fraction of the v2(0) x M2(0) grid"] = fractions[name]
         expected["fig11"][f"{name} MPC: stable grid points"] = int(regions[f"{name}/stable"].sum())
+        inside = ~regions[f"{name}/outside_validity"]  # the map itself; the per-run check is recomputed for Fig. 9
+        expected["fig11"][f"{name} MPC: stable area fraction within the aerodynamic model's validity"] = (
+            (weights * (regions[f"{name}/stable"] & inside)).sum() / weights.sum())
     expected.update(_expected_tracking(read_artefact(out_dir / "closed_loop" / "tracking.h5")))
     return expected
 
