@@ -161,3 +161,27 @@ def test_projected_rti_first_iterations_and_shifted_jacobians():
     strided.step(x)  # after the first step (every stage): stages 0, 3, …, 12 fresh, each held for 3 stages
     assert strided.n_jacobians == 15 + 5
     assert all(strided._stages[i] is strided._stages[3 * (i // 3)] for i in range(15))
+
+
+def test_rti_backtracks_a_nominal_that_overflows():
+    """ẋ = x² + u from x = 0.1: under a shifted plan of u = 50 the nominal blows up in finite time (x ~ 1/(t* − t)
+    within 0.3 s), so its exact ZOH overflows; the zero-input nominal x = 0.1/(1 − 0.1 t) stays finite over the
+    3-s horizon. The step backtracks the nominal inputs (here to α = 0) instead of failing, and its input is the
+    one of a fresh controller whose nominal is zero; a finite nominal is used unscaled."""
+    weights = MPCWeights(W1=np.eye(1), W2=np.eye(1), W3=np.eye(1), W4=np.eye(1))
+
+    def rhs(x, u):
+        return x**2 + u
+
+    def jacobian(x, u):
+        return np.array([[2.0 * x[0]]]), np.eye(1)
+
+    controller = RealTimeIterationMPC(rhs, jacobian, np.eye(1), weights, 15, 0.2)
+    controller.last_plan = np.full((15, 1), 50.0)
+    u = controller.step(np.array([0.1]))
+    fresh = RealTimeIterationMPC(rhs, jacobian, np.eye(1), weights, 15, 0.2)
+    assert controller.nominal_scale == 0.0 and np.isfinite(u).all()
+    np.testing.assert_allclose(u, fresh.step(np.array([0.1])), rtol=1e-12)
+    assert fresh.nominal_scale == 1.0
+    controller.step(np.array([0.1]))  # its own (finite) plan shifted: no backtracking
+    assert controller.nominal_scale == 1.0

@@ -53,6 +53,7 @@ class RealTimeIterationMPC:
         self.u_prev = np.zeros(self.weights.n_inputs)
         self.last_plan: FloatArray | None = None
         self.last_prediction: FloatArray | None = None
+        self.nominal_scale = 1.0
 
     def linearise_along(self, s_T: FloatArray, nominal_inputs: FloatArray) -> tuple[FloatArray, ...]:
         """(A (H, n_x, n_x), B (H, n_x, n_u), c (H, n_x), nominal states x̄_1..x̄_H (H, n_x)) along the nominal
@@ -75,6 +76,22 @@ class RealTimeIterationMPC:
             x = states[i] = A[i] @ x + B[i] @ u + c[i]
         return states
 
+    def finite_linearisation(self, s_T: FloatArray, candidate: FloatArray) -> tuple[FloatArray, ...]:
+        """(A, B, c) of :meth:`linearise_along` along the first finite nominal trajectory of α ``candidate``,
+        α in :data:`NOMINAL_SCALES` (a globalisation of the one Gauss–Newton step: a shifted plan that commands
+        hundreds of degrees of flap can make the nominal's exact ZOH overflow; the linearisation point then moves
+        towards the open loop from s_T). ``nominal_scale`` records α. Raises ``numpy.linalg.LinAlgError`` if even
+        the zero-input nominal is not finite."""
+        for alpha in NOMINAL_SCALES:
+            with np.errstate(all="ignore"):
+                A, B, c, _ = self.linearise_along(s_T, alpha * candidate)
+            if np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(c)):
+                self.nominal_scale = alpha
+                return A, B, c
+            if not np.any(candidate):
+                break
+        raise np.linalg.LinAlgError("the nominal trajectory of the internal model is not finite")
+
     def step(self, s_T: ArrayLike, Y_ref: ArrayLike | None = None, U_ref: ArrayLike | None = None) -> FloatArray:
         """Applied input u_T (n_u,) for the state s_T (n_x,); references as in
         :meth:`~vfapipe.control.mpc.CondensedMPC.solve`."""
@@ -84,9 +101,7 @@ class RealTimeIterationMPC:
             nominal = np.zeros((self.horizon, n_u))
         else:
             nominal = np.vstack([self.last_plan[1:], self.last_plan[-1:]])
-        A, B, c, _ = self.linearise_along(s_T, nominal)
-        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(c))):
-            raise np.linalg.LinAlgError("the nominal trajectory of the internal model is not finite")
+        A, B, c = self.finite_linearisation(s_T, nominal)
         factor = riccati_factor(A, B, self.C, self.weights, self.horizon)
         self.last_plan, self.last_prediction = factor.solve(s_T, Y_ref, U_ref, self.u_prev, c)
         self.u_prev = self.last_plan[0].copy()
@@ -296,6 +311,8 @@ class ProjectedRTIMPC:
         return plan, states[1:] + (predicted - reduced) @ self.R_pinv.T
 
 
+NOMINAL_SCALES = (1.0, 0.5, 0.25, 0.125, 0.0)
+"""Scalings of the nominal inputs tried in order by :meth:`RealTimeIterationMPC.finite_linearisation`."""
 NOMINAL_FALLBACKS = ((1.0, 1), (1.0, 4), (1.0, 16), (0.5, 16), (0.25, 16), (0.125, 16), (0.0, 16))
 """(scaling of the nominal inputs, substep refinement) tried in order by :meth:`ProjectedRTIMPC.finite_nominal`."""
 
