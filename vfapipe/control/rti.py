@@ -13,6 +13,7 @@ one Gauss–Newton/SQP iteration per step, as the real-time iteration of acados-
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Literal, get_args
 
 import numpy as np
 import scipy.linalg as sla
@@ -175,7 +176,7 @@ class ProjectedRTIMPC:
         weights: MPCWeights,
         H: int,
         dt: float,
-        jacobians: str = "every",
+        jacobians: JacobianSchedule = "every",
         linear_part: ArrayLike | None = None,
         substeps: int = 4,
         first_iterations: int = 3,
@@ -316,7 +317,8 @@ NOMINAL_SCALES = (1.0, 0.5, 0.25, 0.125, 0.0)
 NOMINAL_FALLBACKS = ((1.0, 1), (1.0, 4), (1.0, 16), (0.5, 16), (0.25, 16), (0.125, 16), (0.0, 16))
 """(scaling of the nominal inputs, substep refinement) tried in order by :meth:`ProjectedRTIMPC.finite_nominal`."""
 
-JACOBIAN_SCHEDULES = ("shifted", "every")
+JacobianSchedule = Literal["shifted", "every"]
+JACOBIAN_SCHEDULES = get_args(JacobianSchedule)
 """Jacobian schedules of :class:`ProjectedRTIMPC`: two per control step (stages 0 and H − 1, the others shifted
 from the previous step) or one per horizon stage."""
 
@@ -331,7 +333,7 @@ from trim: its Jacobian there is 20–30 % off; kept for the record)."""
 
 def rti_controller(
     kind: str, perturbation: PerturbationModel, rom: QuadraticROM, weights: MPCWeights, H: int, dt: float,
-    jacobians: str = "every", stride: int = 1,
+    jacobians: JacobianSchedule = "every", stride: int = 1,
 ) -> tuple[RealTimeIterationMPC | ProjectedRTIMPC, FloatArray, FloatArray]:
     """(MPC, feedback map (n_x, N_q), output matrix of its predicted states (10, n_x)) of the "rti" controller
     on the internal model ``kind`` (:data:`RTI_MODELS`); ``rom`` gives the basis ("projected") or the model
