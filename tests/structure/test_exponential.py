@@ -42,6 +42,17 @@ def _oscillators(omega: np.ndarray, zeta: float) -> np.ndarray:
     return sla.block_diag(*blocks)
 
 
+def _assert_step_matrices(m, step: float, J: np.ndarray) -> None:
+    """The ETDRK4 step matrices ``m`` of one level against the φ-functions of step·J (expm of the block matrix)."""
+    p1, p2, p3 = _phi_blocks(step * J)
+    half1, _, _ = _phi_blocks(step * J / 2)
+    scale = np.abs(step * p1).max()
+    assert np.abs(m.full - step * p1).max() < 1e-12 * scale
+    assert np.abs(m.half - step / 2 * half1).max() < 1e-12 * scale
+    assert np.abs(m.b2 - step * (2 * p2 - 4 * p3)).max() < 1e-12 * scale
+    assert np.abs(m.b4 - step * (-p2 + 4 * p3)).max() < 1e-12 * scale
+
+
 def test_step_matrices_are_the_phi_functions_of_hJ():
     rng = np.random.default_rng(1)
     J = rng.normal(size=(7, 7)) * 40.0
@@ -50,13 +61,7 @@ def test_step_matrices_are_the_phi_functions_of_hJ():
     ladder = step_ladder(J, h, 4)
     for k, m in ladder.items():
         step = h / 2**k
-        p1, p2, p3 = _phi_blocks(step * J)
-        half1, _, _ = _phi_blocks(step * J / 2)
-        scale = np.abs(step * p1).max()
-        assert np.abs(m.full - step * p1).max() < 1e-12 * scale
-        assert np.abs(m.half - step / 2 * half1).max() < 1e-12 * scale
-        assert np.abs(m.b2 - step * (2 * p2 - 4 * p3)).max() < 1e-12 * scale
-        assert np.abs(m.b4 - step * (-p2 + 4 * p3)).max() < 1e-12 * scale
+        _assert_step_matrices(m, step, J)
 
 
 @pytest.mark.parametrize("level", [2, 7, 9])
@@ -72,13 +77,7 @@ def test_cached_matrices_of_any_level_are_the_phi_functions_of_hJ(level):
     for k in (level, level + 1, max(level - 2, 0)):
         m = lin.matrices(0.2, k)
         step = 0.2 / 2**k
-        p1, p2, p3 = _phi_blocks(step * J)
-        half1, _, _ = _phi_blocks(step * J / 2)
-        scale = np.abs(step * p1).max()
-        assert np.abs(m.full - step * p1).max() < 1e-12 * scale
-        assert np.abs(m.half - step / 2 * half1).max() < 1e-12 * scale
-        assert np.abs(m.b2 - step * (2 * p2 - 4 * p3)).max() < 1e-12 * scale
-        assert np.abs(m.b4 - step * (-p2 + 4 * p3)).max() < 1e-12 * scale
+        _assert_step_matrices(m, step, J)
     assert {key[1] for key in lin.ladder} >= {level, level + 1}
     if level >= lin.levels:
         assert {key[1] for key in lin.ladder} == set(range(level - 2, level + 2))

@@ -35,7 +35,7 @@ from vfapipe.campaigns.closed_loop import (
     linear_closed_loop,
     phugoid_initial_condition,
 )
-from vfapipe.campaigns.validity import AeroValidity, stable_outside_message
+from vfapipe.campaigns.validity import AeroValidity, finite_or_none, stable_outside_message
 from vfapipe.config.errors import ConfigError
 from vfapipe.config.schema import ControlConfig, IntegratorConfig, ModelConfig
 from vfapipe.control.constraints import InputBounds
@@ -444,11 +444,6 @@ def disturbance_artefact(
     return datasets, attrs
 
 
-def _finite_or_none(values: FloatArray) -> list:
-    """Nested lists of ``values`` with NaN (a run without samples) as None, for JSON."""
-    return np.where(np.isfinite(values), values, None).tolist()
-
-
 def largest_stable_v2(stable: NDArray[np.bool_], v2_amplitudes: Sequence[float]) -> list[float | None]:
     """Per M2 row of the (n_M2, n_v2) stable map: the largest grid v2(0) whose run is stable (None: none)."""
     values = np.asarray(v2_amplitudes, dtype=float)
@@ -523,7 +518,7 @@ def stability_artefact(
             thrust_peak = np.nanmax(inputs[:, :, thrust_channels], axis=(1, 2)).reshape(shape)
         datasets[f"{name}/peak_flap_deg"] = Dataset(flap_peak, "deg", "(n_M2, n_v2) peak |flap channel command|")
         datasets[f"{name}/peak_thrust_N"] = Dataset(thrust_peak, "N", "(n_M2, n_v2) peak |thrust channel command|")
-        flap_peaks[name], thrust_peaks[name] = _finite_or_none(flap_peak), _finite_or_none(thrust_peak)
+        flap_peaks[name], thrust_peaks[name] = finite_or_none(flap_peak), finite_or_none(thrust_peak)
         stable_maps[name] = stable.tolist()
         status_maps[name] = np.array([r["status"] for r in group]).reshape(shape).tolist()
         bounds_maps[name] = np.array([r.get("bounds_reached") for r in group], dtype=object).reshape(shape).tolist()

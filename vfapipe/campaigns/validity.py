@@ -28,6 +28,11 @@ FloatArray = NDArray[np.float64]
 V2 = OUTPUT_NAMES.index("v2")
 
 
+def finite_or_none(values: FloatArray) -> list:
+    """Nested lists of ``values`` with NaN (a run without samples) as None, for JSON."""
+    return np.where(np.isfinite(values), values, None).tolist()
+
+
 @dataclass(frozen=True)
 class AeroValidity:
     """Limits of the aerodynamic model and what is needed to check a run against them.
@@ -71,8 +76,8 @@ class AeroValidity:
         flap, speed = self.peak_flap_deg(inputs), self.min_speed_fraction(outputs)
         outside = (flap > self.flap_limit_deg) | (speed < self.min_speed_ratio)
         return {
-            "peak_flap_deg": [None if not np.isfinite(v) else float(v) for v in flap],
-            "min_speed_fraction": [None if not np.isfinite(v) else float(v) for v in speed],
+            "peak_flap_deg": finite_or_none(flap),
+            "min_speed_fraction": finite_or_none(speed),
             "outside": [bool(v) for v in outside],
         }
 
