@@ -479,6 +479,7 @@ def _closed_loop_campaign(
         run_points,
     )
     from vfapipe.campaigns.output_feedback import check_output_feedback, output_units
+    from vfapipe.control.interface import controller_sources
 
     check_control(cfg, amplitudes)
     if "rti" in controllers:
@@ -490,6 +491,7 @@ def _closed_loop_campaign(
     provenance = Provenance.make(
         stage,
         {"control": config_section_dict(cfg, "control"), "controllers": controllers,
+         "controller_sources": controller_sources(controllers),
          "integrator": config_section_dict(cfg, "integrator"),
          **({"sensors": config_section_dict(cfg, "sensors")} if estimated else {})},
         {"rom.h5": rom_result.artefact.path},
@@ -605,6 +607,7 @@ def stage_gust(
     number of runs computed now)."""
     from vfapipe.campaigns.gust import check_gusts, gust_artefact, gust_points, run_gust_points
     from vfapipe.campaigns.mpc_campaigns import check_control, check_rti
+    from vfapipe.control.interface import controller_sources
     from vfapipe.io.artefacts import read_content_digest
 
     check_control(cfg, "q11_amplitudes")
@@ -615,7 +618,8 @@ def stage_gust(
     provenance = Provenance.make(
         "gust",
         {"control": config_section_dict(cfg, "control"), "gusts": config_section_dict(cfg, "gusts"),
-         "integrator": config_section_dict(cfg, "integrator"), "controllers": controllers, "preview": preview},
+         "integrator": config_section_dict(cfg, "integrator"), "controllers": controllers, "preview": preview,
+         "controller_sources": controller_sources(controllers)},
         {"rom.h5": rom_result.artefact.path},
         stage_code("gust"),
     )
@@ -708,6 +712,7 @@ def stage_tracking(
         tracking_artefact,
         tracking_point,
     )
+    from vfapipe.control.interface import controller_sources
     from vfapipe.io.artefacts import read_content_digest
     from vfapipe.trim.sweep import run_sweep
 
@@ -721,7 +726,8 @@ def stage_tracking(
     digests = [f"{POINT_PREFIX}digest_{name}={read_content_digest(path)}" for name, path in upstream.items()]
     provenance = Provenance.make(
         "track",
-        {"control": config_section_dict(cfg, "control", "tracking"), "points": [p.tokens() for p in points]},
+        {"control": config_section_dict(cfg, "control", "tracking"), "points": [p.tokens() for p in points],
+         "controller_sources": controller_sources([p.controller for p in points])},
         upstream,
         stage_code("track"),
     )
@@ -730,7 +736,9 @@ def stage_tracking(
     def compute():
         sweep_dir = out_dir / "sweeps" / "tracking"
         point_overrides = [[*overrides, *digests, *point.tokens()] for point in points]
-        keys = [flight_key(cfg, [*digests, *point.tokens()], stage_code("track")) for point in points]  # what the flight depends on
+        sources = controller_sources([p.controller for p in points])  # a user controller's code
+        keys = [flight_key(cfg, [*digests, *point.tokens(), sources.get(point.controller, "")], stage_code("track"))
+                for point in points]  # what the flight depends on
         cached = [sweep_dir / f"{key}.json" for key in keys]
         if force:
             for path in cached:

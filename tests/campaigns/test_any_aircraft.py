@@ -200,3 +200,28 @@ def test_worked_example_lqr_is_the_same_controller(python_case):
     example.reset(context)
     user.reset(context)
     np.testing.assert_allclose(example.gain, user.K, rtol=1e-9, atol=1e-12 * np.abs(user.K).max())
+
+
+def test_editing_a_user_controller_recomputes_its_cached_runs(chain, case, tmp_path, monkeypatch):
+    """The cached runs of a user controller are keyed on its module's source: rerunning with nothing changed reuses
+    them, an edit of the file recomputes them (and only them: the built-in controller's runs stay cached)."""
+    from pathlib import Path
+
+    from vfapipe.control.interface import controller_source_digest
+
+    config, out = case
+    module = tmp_path / "edited_user_lqr.py"
+    source = Path(__file__).with_name("lqr_user.py").read_text()
+    module.write_text(source)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    entry = "edited_user_lqr:make_lqr"
+    args = ("disturbance", "--config", str(config), "--out", str(out), "--jobs", "1",
+            "--set", "control.q11_amplitudes=[0.5]", "--controllers", f"linear,{entry}")
+    first = _json(*args)
+    assert first["runs"][entry][0]["status"] == "completed"
+    assert _json(*args)["runs_computed"] == 0
+    digest = controller_source_digest(entry)
+    module.write_text(source + "\n# an edit of the controller's code\n")
+    assert controller_source_digest(entry) != digest
+    assert _json(*args)["runs_computed"] == 1  # the user controller's run; the linear MPC's is reused
+    assert controller_source_digest("linear") is None and controller_source_digest("nowhere_module:make") is None

@@ -432,15 +432,20 @@ def run_points(
     ``point_worker`` (default :func:`closed_loop_point`) runs one point as ``worker(overrides, out_dir=...,
     build_case=...)``; ``label`` names the campaign in the log line.
 
-    The point overrides are ``[*overrides, @rom=<rom.h5 content digest>, *point.tokens()]``; ``force`` discards
+    The point overrides are ``[*overrides, @rom=<rom.h5 content digest>, *point.tokens()]`` (plus
+    ``@source=<digest>`` of a user controller's module file); ``force`` discards
     the cached records of these points first; ``build_case`` rebuilds the case in the workers; ``code``: the
     campaign's code version in the point keys (default: every source).
     """
+    from vfapipe.control.interface import controller_sources
     from vfapipe.io.artefacts import read_content_digest
     from vfapipe.trim.sweep import point_key, run_sweep
 
     rom_token = f"{POINT_PREFIX}rom={read_content_digest(out_dir / 'rom.h5')}"
-    point_overrides = [[*overrides, rom_token, *point.tokens()] for point in points]
+    sources = controller_sources(sorted({point.controller for point in points}))  # a user controller's code
+    point_overrides = [[*overrides, rom_token, *point.tokens(),
+                        *([f"{POINT_PREFIX}source={sources[point.controller]}"] if point.controller in sources else [])]
+                       for point in points]
     keys = [point_key(str(config_path), p, code) for p in point_overrides]
     cached_files = [sweep_dir / f"{key}.json" for key in keys]
     if force:

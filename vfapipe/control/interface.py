@@ -22,7 +22,9 @@ directory. docs/guides/controllers.md has a worked example (examples/lqr_control
 
 from __future__ import annotations
 
+import hashlib
 import importlib
+import importlib.util
 import os
 import sys
 from collections.abc import Callable
@@ -124,6 +126,31 @@ def load_factory(spec: str, field_name: str = "--controllers") -> ControllerFact
         raise ConfigError(field_name, f"'{module_name}' has no callable '{attribute}'",
                           "name a function returning a controller")
     return factory
+
+
+def controller_source_digest(spec: str) -> str | None:
+    """Content digest (16 hex) of the source file of a ``module:factory`` entry's module, so that a campaign's
+    cached runs of a user controller are recomputed after its code is edited; None for a built-in name or a module
+    that cannot be found (loading it then raises the ConfigError of :func:`load_factory`)."""
+    if not is_user_controller(spec):
+        return None
+    if os.getcwd() not in sys.path:
+        sys.path.append(os.getcwd())
+    try:
+        module_spec = importlib.util.find_spec(spec.partition(":")[0])
+    except (ImportError, ValueError):
+        return None
+    origin = getattr(module_spec, "origin", None)
+    if not origin or not os.path.isfile(origin):
+        return None
+    with open(origin, "rb") as handle:
+        return hashlib.sha256(handle.read()).hexdigest()[:16]
+
+
+def controller_sources(controllers: list[str] | tuple[str, ...]) -> dict[str, str]:
+    """{entry: source digest} of the user controllers among ``controllers`` (:func:`controller_source_digest`)."""
+    digests = {name: controller_source_digest(name) for name in controllers}
+    return {name: digest for name, digest in digests.items() if digest is not None}
 
 
 def make_user_controller(spec: str, field_name: str = "--controllers") -> Controller:
