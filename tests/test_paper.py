@@ -334,6 +334,7 @@ def test_stage_graph_follows_the_stage_definitions(tmp_path):
     ("modes.n_modes=0", "modes.n_modes"),
     ("paper.tracking_circles_m=[1000.0,90.0]", "paper.tracking_circles_m[1]"),  # below R_g/2 = 100 m
     ("paper.tracking_controllers=[nonlinear,pid]", "paper.tracking_controllers[1]"),
+    ("paper.tracking_controllers=[linear,tests.nowhere:make]", "paper.tracking_controllers[1]"),
     ("tracking.omega_limit_rad_s=0.1", "tracking.omega_limit_rad_s"),  # outside the quick turn grid (0.075)
 ])
 def test_bad_input_to_paper_exits_2_naming_the_field_before_any_stage(tmp_path, override, field):
@@ -411,3 +412,11 @@ def test_free_aircraft_artefacts_match_the_artefact_reference(first):
     check_against_reference([first[0]], ("modes.h5", "trim.h5", "rom.h5", "simulations/*.h5",
                                          "closed_loop/disturbance.h5", "closed_loop/stability_regions.h5",
                                          "turns.h5", "closed_loop/tracking.h5"))
+
+
+def test_paper_flies_a_user_controller_listed_in_the_paper_section():
+    from vfapipe.campaigns.paper import check_paper, tracking_argv
+
+    cfg = load_config(CONFIG, ["paper.tracking_controllers=[linear,tests.campaigns.lqr_user:make_lqr]"])
+    check_paper(cfg)  # accepted: an importable module:factory
+    assert tracking_argv(cfg)[-2:] == ("--controllers", "linear,tests.campaigns.lqr_user:make_lqr")

@@ -121,12 +121,15 @@ def check_paper(cfg) -> None:
     """Bad `paper` input -> ConfigError naming the field, before any stage runs: an unreadable stability sweep, a
     circle the guidance cannot fly (radius below R_g/2), or a turn-rate limit outside the turn-library grid
     (``tracking.omega_limit_rad_s``)."""
+    from vfapipe.campaigns.controllers import parse_controllers
     from vfapipe.campaigns.tracking import TrackingPoint, check_tracking
     from vfapipe.config.errors import ConfigError
 
     check_stability_sweep(cfg)
     if tracking_argv(cfg) is None or cfg.structure.boundary.kind == "clamped":
         return
+    for k, name in enumerate(cfg.paper.tracking_controllers):  # a built-in tracking MPC or a user controller
+        parse_controllers([name], "tracking", f"paper.tracking_controllers[{k}]")
     radius_g = cfg.tracking.guidance_radius_m
     for k, radius in enumerate(cfg.paper.tracking_circles_m):
         if radius < 0.5 * radius_g:

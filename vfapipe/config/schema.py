@@ -942,8 +942,10 @@ class PaperConfig:
         "Square sides flown (seed Fig. 14: 1500 m; Figs. 15-16 show its first turn).", unit="m", min=0.0,
         exclusive_min=True, default_factory=lambda: [1500.0],
     )
-    tracking_controllers: list[Literal["nonlinear", "linear", "6dof"]] = option(
-        "MPCs that fly every path (docs/theory.md §9.3).", default_factory=lambda: ["nonlinear", "linear", "6dof"],
+    tracking_controllers: list[str] = option(
+        "Controllers that fly every path (docs/theory.md §9.3): the built-in MPCs nonlinear, linear and 6dof, or "
+        "user controllers as 'module:factory' (docs/guides/controllers.md).",
+        default_factory=lambda: ["nonlinear", "linear", "6dof"],
     )
 
 
