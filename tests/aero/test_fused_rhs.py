@@ -60,15 +60,41 @@ def test_fused_rhs_equals_the_term_by_term_rhs(wing, variant) -> None:
     assert system.fused is not None
 
 
-def test_gust_and_point_loads_take_the_term_by_term_path(wing) -> None:
+GUST_ROUTES = ("motion_lag", "kussner", "lagged_only", "uniform")
+
+
+def _gusts(system, rng, route):
+    """(gust, gust_lagged) of a route: per-strip inertial gusts of a few m/s (every direction), their Küssner part."""
+    ns = system.strips.n_strips
+    g, lagged = 2.0 * rng.normal(size=(ns, 3)), 1.5 * rng.normal(size=(ns, 3))
+    return {"motion_lag": (g, None), "kussner": (g, lagged), "lagged_only": (None, lagged),
+            "uniform": (np.array([0.4, -0.3, 1.5]), np.array([0.1, 0.2, 0.9]))}[route]
+
+
+@pytest.mark.parametrize("route", GUST_ROUTES)
+def test_fused_rhs_with_a_gust_equals_the_term_by_term_rhs(wing, route) -> None:
+    """The gust terms of the fused path (T_sᵀ g from the pointer-jumped node rotations, ℓ and upwash shifts of the
+    Küssner route) against the term-by-term strips (element_midpoint_frames, gust_upwash_split): the same sums in
+    another order, so equal to rounding (measured ≤ 5e-16 of each block's scale; asserted 1e-13)."""
     cfg, model, system = wing
-    y = next(_states(system, np.random.default_rng(RNG_SEED), 1))
-    flaps, thrust = np.zeros(len(system.flap_names)), np.zeros(system.engines.n_engines)
-    gust = np.array([0.0, 0.0, 1.5])
-    np.testing.assert_array_equal(system.rhs(y, flaps, thrust, gust=gust), system.rhs_terms(y, flaps, thrust, gust))
-    assert not np.allclose(system.rhs(y, flaps, thrust, gust=gust), system.rhs(y, flaps, thrust), atol=1e-3)
+    rng = np.random.default_rng(RNG_SEED)
+    n_flaps, n_engines = len(system.flap_names), system.engines.n_engines
+    for y in _states(system, rng, 3):
+        flaps, thrust = 0.2 * rng.normal(size=n_flaps), 30.0 * rng.normal(size=n_engines)
+        gust, lagged = _gusts(system, rng, route)
+        fused = system.rhs(y, flaps, thrust, gust=gust, gust_lagged=lagged)
+        reference = system.rhs_terms(y, flaps, thrust, gust, gust_lagged=lagged)
+        numpy_path = system.fused.numpy_rhs(y, flaps, thrust, 1.0, gust, lagged)
+        still = system.rhs(y, flaps, thrust)
+        for block in (system.structure.layout.q1, system.structure.layout.q2, system.structure.layout.quat,
+                      system.structure.layout.r0, system.lag):
+            scale = np.abs(reference[block]).max()
+            np.testing.assert_allclose(fused[block], reference[block], rtol=0, atol=1e-13 * scale)
+            np.testing.assert_allclose(numpy_path[block], reference[block], rtol=0, atol=1e-13 * scale)
+        q1 = system.structure.layout.q1  # the gust changes the loads (and, on the motion-lag route, the lag rates)
+        assert np.abs(fused[q1] - still[q1]).max() > 1e-3 * np.abs(still[q1]).max()
     with pytest.raises(ValueError, match="flap"):
-        system.rhs(y, flaps[:1], thrust)
+        system.rhs(y, flaps[:1], thrust, gust=gust)
 
 
 def test_rotation_rows_equal_exp_so3_from_zero_to_pi() -> None:

@@ -19,7 +19,13 @@ non-circulatory forces lie in the (t, n) plane of the strip and the moments alon
 projected mode shapes. The node frames enter only through gravity, T_nᵀ g = F_nᵀ (T0ᵀ g), so only the rotations of
 the strain integration are composed (pointer jumping as :func:`~vfapipe.structure.kinematics.integrate_shape`,
 positions are not needed). The result equals the term-by-term RHS to rounding (tests/aero/test_fused_rhs.py);
-clamped wings, gusts and static point loads keep the term-by-term path.
+clamped wings and static point loads keep the term-by-term path.
+
+A gust (docs/theory_gusts.md) enters through four numbers per strip, :meth:`FusedRhs.gust_terms`: the inertial gust
+g is rotated into the deformed strip frame, T_sᵀ g = exp(½Δs κ_e)ᵀ J_eᵀ F_pᵀ T0ᵀ g (the element-midpoint frame from
+the parent node's rotation F_p of the same pointer jumping), and its components g_t, g_n are subtracted from v_t, v_n
+(u = v − g). On the Küssner route the circulatory upwash w_eff = (1 − Σ A)(w − g_n) + ℓ + ĝ_n is that of the products
+with ℓ shifted by ĝ_n − (1 − Σ A) g_n, and the motion lag is driven by w − g_n.
 """
 
 from __future__ import annotations
@@ -177,6 +183,11 @@ class FusedRhs:
     strip_coefficients: FloatArray  # (4, 10, Ns): (f_t, f_n, m_a, m_(t×n)) per product of _PAIRS
     flap: IntArray
     mass_inverse: FloatArray | None
+    strip_element: IntArray  # (Ns,) element of each strip (gust terms)
+    strip_parent: IntArray  # (Ns,) parent node of that element
+    strip_tangent: FloatArray  # (Ns, 3) t, local element frame
+    strip_normal: FloatArray  # (Ns, 3) n
+    direct: float  # 1 − Σ A_k, the unlagged share of the motion upwash
 
     @classmethod
     def from_system(cls, system: AeroelasticSystem) -> FusedRhs:
@@ -223,33 +234,73 @@ class FusedRhs:
             inverse_semichord=1.0 / strips.semichord, three_quarter_arm=strips.three_quarter_arm,
             strip_coefficients=strip_load_coefficients(system), flap=strips.flap.astype(np.intp),
             mass_inverse=system.q1_mass_inverse,
+            strip_element=strips.element.astype(np.intp), strip_parent=topology.elem_parent[strips.element].astype(np.intp),
+            strip_tangent=np.ascontiguousarray(strips.tangent), strip_normal=np.ascontiguousarray(strips.normal),
+            direct=float(1.0 - strips.lag_amplitude.sum()),
         )
 
     def gravity_local(self, kappa: FloatArray, T0: FloatArray) -> FloatArray:
         """T_nᵀ g (Nn, 3) from the element curvatures κ (Ne, 3) and the reference frame T0 (3, 3): the rotations
         F_n of the strain integration composed root-ward by pointer jumping (eqs. (7)–(8), THEORY §3.2)."""
+        return (T0.T @ self.gravity) @ self.node_rotations(kappa)
+
+    def node_rotations(self, kappa: FloatArray) -> FloatArray:
+        """F_n (Nn, 3, 3), T_n = T0 F_n, from the element curvatures κ (Ne, 3) by pointer jumping."""
         relative = np.empty((self.n_nodes, 3, 3))
         relative[0] = np.eye(3)
         relative[self.elem_child] = self.frame_jump @ rotation_rows(self.elem_length[:, None] * kappa)
         for ancestor in self.jumps:
             relative = relative[ancestor] @ relative
-        return (T0.T @ self.gravity) @ relative
+        return relative
 
-    def __call__(self, y: FloatArray, flaps: FloatArray, thrust: FloatArray, load_factor: float = 1.0
-                 ) -> FloatArray:
-        """dy/dt (size,) of the full state y (size,) with flaps (N_flap,) [rad], thrust (Nk,) [N]: the compiled
+    def gust_terms(self, kappa: FloatArray, T0: FloatArray, gust: FloatArray | None,
+                   gust_lagged: FloatArray | None) -> FloatArray:
+        """G (4, Ns) = (g_t, g_n, ℓ shift, upwash shift) of the inertial gust ``gust`` (Ns, 3) and its
+        Küssner-lagged part ``gust_lagged`` (Ns, 3) or None (motion-lag route) (module docstring): g_t, g_n the
+        components of T_sᵀ g along t, n; on the Küssner route the ℓ shift ĝ_n − (1 − Σ A) g_n and the motion-lag
+        upwash shift −g_n (zero otherwise). κ (Ne, 3), T0 (3, 3)."""
+        relative = self.node_rotations(kappa)
+        element = self.strip_element
+        midpoint = relative[self.strip_parent] @ self.frame_jump[element] @ rotation_rows(
+            0.5 * self.elem_length[element, None] * kappa[element])  # T0ᵀ T_s (Ns, 3, 3)
+
+        def along(vectors: FloatArray) -> tuple[FloatArray, FloatArray]:
+            local = np.einsum("sji,sj->si", midpoint, vectors @ T0)  # T_sᵀ v (Ns, 3)
+            return (np.einsum("sk,sk->s", self.strip_tangent, local),
+                    np.einsum("sk,sk->s", self.strip_normal, local))
+
+        G = np.zeros((4, self.n_strips))
+        if gust is not None:
+            G[0], G[1] = along(gust)
+        if gust_lagged is not None:
+            G[2] = along(gust_lagged)[1] - self.direct * G[1]
+            G[3] = -G[1]
+        return G
+
+    def __call__(self, y: FloatArray, flaps: FloatArray, thrust: FloatArray, load_factor: float = 1.0,
+                 gust: FloatArray | None = None, gust_lagged: FloatArray | None = None) -> FloatArray:
+        """dy/dt (size,) of the full state y (size,) with flaps (N_flap,) [rad], thrust (Nk,) [N], the inertial
+        gust (Ns, 3) or (3,) [m/s] and its Küssner-lagged part (None: still air / motion-lag route): the compiled
         kernel (:mod:`vfapipe.aero.fused_kernel`) when numba is enabled (:data:`vfapipe.jit.ENABLED`), else
         :meth:`numpy_rhs`."""
         from vfapipe.aero import fused_kernel
 
         if not fused_kernel.ENABLED:
-            return self.numpy_rhs(y, flaps, thrust, load_factor)
+            return self.numpy_rhs(y, flaps, thrust, load_factor, gust, gust_lagged)
         flaps = np.asarray(flaps, dtype=float).reshape(-1)
         if self.flap.size and self.flap.max() >= flaps.size:
             raise ValueError(f"strip flap index {self.flap.max()} but only {flaps.size} flap deflections")
+        mode = 0 if gust is None and gust_lagged is None else (1 if gust_lagged is None else 2)
         return fused_kernel.fused_rhs(
             np.ascontiguousarray(y, dtype=float), np.append(flaps, 0.0)[self.flap],
-            np.ascontiguousarray(thrust, dtype=float).reshape(-1), float(load_factor), *self._kernel_arguments)
+            np.ascontiguousarray(thrust, dtype=float).reshape(-1), float(load_factor), *self._kernel_arguments,
+            self._strip_vectors(gust), self._strip_vectors(gust_lagged), mode)
+
+    def _strip_vectors(self, vectors: FloatArray | None) -> FloatArray:
+        """(Ns, 3) C-contiguous float copy of per-strip or common (3,) vectors (zeros for None)."""
+        if vectors is None:
+            return np.zeros((self.n_strips, 3))
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(vectors, dtype=float), (self.n_strips, 3)))
 
     @functools.cached_property
     def _kernel_arguments(self) -> tuple:
@@ -262,10 +313,11 @@ class FusedRhs:
                 self.inverse_semichord, self.three_quarter_arm, np.ascontiguousarray(self.strip_coefficients),
                 _PAIR_I.astype(np.intp), _PAIR_J.astype(np.intp), _COMBINE, _A.astype(np.intp), _B.astype(np.intp),
                 _C.astype(np.intp), _D.astype(np.intp), mass_inverse, self.mass_inverse is not None,
-                FORWARD_COMPONENT)
+                FORWARD_COMPONENT, self.strip_element, self.strip_parent, self.strip_tangent, self.strip_normal,
+                self.direct)
 
-    def numpy_rhs(self, y: FloatArray, flaps: FloatArray, thrust: FloatArray, load_factor: float = 1.0
-                  ) -> FloatArray:
+    def numpy_rhs(self, y: FloatArray, flaps: FloatArray, thrust: FloatArray, load_factor: float = 1.0,
+                  gust: FloatArray | None = None, gust_lagged: FloatArray | None = None) -> FloatArray:
         """:meth:`__call__` in numpy (the reference of the compiled kernel, used with ``VFAPIPE_JIT=0``)."""
         n_modes, n_el = self.q1_in.shape[0], self.q2_in.shape[0]
         q1, q2 = y[:n_modes], y[n_modes:n_modes + n_el]
@@ -291,6 +343,13 @@ class FusedRhs:
         X = np.empty((6, ns))
         X[:3] = x[18 * n_points:].reshape(3, ns)
         X[_ELL] = reduced * (lam @ self.lag_weight)
+        shift = None
+        if gust is not None or gust_lagged is not None:  # u = v − g; Küssner: ℓ and the motion upwash shifted
+            shift = self.gust_terms(rows[: self.n_elements, _EPS + 3:_EPS + 6], T0, None if gust is None else
+                                    self._strip_vectors(gust),
+                                    None if gust_lagged is None else self._strip_vectors(gust_lagged))
+            X[:2] -= shift[:2]
+            X[_ELL] += shift[2]
         X[_DVT:] = np.append(flaps, 0.0)[self.flap] * X[:2]
         strip = np.einsum("kps,ps->ks", self.strip_coefficients, X[_PAIR_I] * X[_PAIR_J])
 
@@ -311,5 +370,7 @@ class FusedRhs:
                                           0.5 * (z0 * w3 + z1 * w2 - z2 * w1))
         out[quat_start + 4:quat_start + 7] = T0 @ rows[0, _X1:_X1 + 3]
         upwash = self.three_quarter_arm * X[_OM] - X[_VN]  # w (Ns,), eq. (9b)
+        if shift is not None:
+            upwash += shift[3]
         out[self.lag_start:] = (upwash[:, None] - (reduced[:, None] * self.lag_decay) * lam).reshape(-1)
         return out

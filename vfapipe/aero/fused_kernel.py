@@ -21,10 +21,13 @@ __all__ = ["ENABLED", "fused_rhs"]
 def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, n_rigid, omega_elastic,
               elem_child, frame_jump, elem_length, jumps, gravity, size, lag_start, n_lag, lag_weight, lag_decay,
               inverse_semichord, three_quarter_arm, strip_coefficients, pair_i, pair_j, combine, col_a, col_b,
-              col_c, col_d, mass_inverse, has_mass_inverse, forward):  # pragma: no cover - compiled
+              col_c, col_d, mass_inverse, has_mass_inverse, forward, strip_element, strip_parent, strip_tangent,
+              strip_normal, direct, gust, gust_lagged, gust_mode):  # pragma: no cover - compiled
     """dy/dt (size,) of :meth:`FusedRhs.__call__ <vfapipe.aero.fused.FusedRhs.__call__>` (same arguments as its
     attributes; ``strip_flap`` (Ns,) the flap deflection of each strip, ``jumps`` (n_jumps, Nn), ``combine`` (27,
-    18) and ``col_*`` (27,) the gather of the quadratic terms, ``pair_*`` (10,) the strip products)."""
+    18) and ``col_*`` (27,) the gather of the quadratic terms, ``pair_*`` (10,) the strip products; ``gust``,
+    ``gust_lagged`` (Ns, 3) inertial, ``gust_mode`` 0 still air, 1 motion-lag route, 2 Küssner route, the terms
+    of :meth:`FusedRhs.gust_terms <vfapipe.aero.fused.FusedRhs.gust_terms>`)."""
     n_modes = q1_in.shape[0]
     n_el = q2_in.shape[0]
     n_points = q2_in.shape[1] // 12
@@ -117,6 +120,17 @@ def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, 
         for k in range(n_lag):
             acc += y[lag_start + s_ * n_lag + k] * lag_weight[k]
         X[3, s_] = reduced[s_] * acc
+    if gust_mode > 0:  # gust: T_sᵀ g = exp(½Δs κ_e)ᵀ J_eᵀ F_pᵀ T0ᵀ g, u = v − g, Küssner shifts of ℓ and w
+        shift = _gust_terms(T0, relative, rows, frame_jump, elem_length, strip_element, strip_parent, strip_tangent,
+                            strip_normal, direct, gust, gust_lagged, gust_mode)
+    else:
+        shift = np.zeros((4, 1))  # unused in still air
+    if gust_mode > 0:
+        for s_ in range(ns):
+            X[0, s_] -= shift[0, s_]
+            X[1, s_] -= shift[1, s_]
+            X[3, s_] += shift[2, s_]
+    for s_ in range(ns):
         X[4, s_] = strip_flap[s_] * X[0, s_]
         X[5, s_] = strip_flap[s_] * X[1, s_]
     n_thrust = thrust.shape[0]
@@ -163,7 +177,55 @@ def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, 
         out[quat_start + 4 + i] = T0[i, 0] * rows[0, 0] + T0[i, 1] * rows[0, 1] + T0[i, 2] * rows[0, 2]
     for s_ in range(ns):
         upwash = three_quarter_arm[s_] * X[2, s_] - X[1, s_]
+        if gust_mode == 2:
+            upwash -= shift[1, s_]
         for k in range(n_lag):
             index = lag_start + s_ * n_lag + k
             out[index] = upwash - reduced[s_] * lag_decay[k] * y[index]
     return out
+
+
+@kernel
+def _gust_terms(T0, relative, rows, frame_jump, elem_length, strip_element, strip_parent, strip_tangent, strip_normal,
+                direct, gust, gust_lagged, gust_mode):  # pragma: no cover - compiled
+    """G (4, Ns) of :meth:`FusedRhs.gust_terms <vfapipe.aero.fused.FusedRhs.gust_terms>` from the composed node
+    rotations ``relative`` (Nn, 3, 3) and the curvatures in ``rows`` (columns 27:30)."""
+    ns = strip_element.shape[0]
+    shift = np.zeros((4, ns))
+    g0 = np.empty(3)
+    gp = np.empty(3)
+    gj = np.empty(3)
+    local = np.empty(3)
+    for s_ in range(ns):
+        e = strip_element[s_]
+        p = strip_parent[s_]
+        t0 = 0.5 * elem_length[e] * rows[e, 27]
+        t1 = 0.5 * elem_length[e] * rows[e, 28]
+        t2 = 0.5 * elem_length[e] * rows[e, 29]
+        angle = max(np.sqrt(t0 * t0 + t1 * t1 + t2 * t2), 1e-150)
+        a = np.sin(angle) / angle
+        h = np.sin(0.5 * angle) / angle
+        b = 2.0 * (h * h)
+        c = 1.0 - b * (angle * angle)
+        for which in range(2):
+            if which == 1 and gust_mode != 2:
+                break
+            source = gust if which == 0 else gust_lagged
+            for i in range(3):
+                g0[i] = T0[0, i] * source[s_, 0] + T0[1, i] * source[s_, 1] + T0[2, i] * source[s_, 2]
+            for j in range(3):
+                gp[j] = relative[p, 0, j] * g0[0] + relative[p, 1, j] * g0[1] + relative[p, 2, j] * g0[2]
+            for j in range(3):
+                gj[j] = frame_jump[e, 0, j] * gp[0] + frame_jump[e, 1, j] * gp[1] + frame_jump[e, 2, j] * gp[2]
+            dot = t0 * gj[0] + t1 * gj[1] + t2 * gj[2]  # exp(skew θ)ᵀ v = c v − a θ × v + b θ (θ·v)
+            local[0] = c * gj[0] - a * (t1 * gj[2] - t2 * gj[1]) + b * t0 * dot
+            local[1] = c * gj[1] - a * (t2 * gj[0] - t0 * gj[2]) + b * t1 * dot
+            local[2] = c * gj[2] - a * (t0 * gj[1] - t1 * gj[0]) + b * t2 * dot
+            along_t = strip_tangent[s_, 0] * local[0] + strip_tangent[s_, 1] * local[1] + strip_tangent[s_, 2] * local[2]
+            along_n = strip_normal[s_, 0] * local[0] + strip_normal[s_, 1] * local[1] + strip_normal[s_, 2] * local[2]
+            if which == 0:
+                shift[0, s_] = along_t
+                shift[1, s_] = along_n
+            else:
+                shift[2, s_] = along_n - direct * shift[1, s_]
+    return shift

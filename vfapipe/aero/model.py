@@ -213,7 +213,7 @@ class AeroelasticSystem:
     phi1_strip: FloatArray = field(init=False, repr=False)
     fused: FusedRhs | None = field(init=False, repr=False, compare=False)
     """The fused right-hand side (:mod:`vfapipe.aero.fused`) of a free aircraft without static point loads, built
-    on the first call of :meth:`rhs` in still air (None until then, and for clamped wings)."""
+    on the first call of :meth:`rhs` (None until then, and for clamped wings)."""
 
     def __post_init__(self) -> None:
         basis = self.structure.basis
@@ -223,8 +223,8 @@ class AeroelasticSystem:
 
     @property
     def fusable(self) -> bool:
-        """Whether :meth:`rhs` in still air takes the fused path: a free aircraft without static point loads (and
-        ``fuse``)."""
+        """Whether :meth:`rhs` takes the fused path (still air or gust): a free aircraft without static point loads
+        (and ``fuse``)."""
         return self.fuse and self.structure.free and self.structure.loads.node.size == 0
 
     # ------------------------------------------------------------------ layout
@@ -339,11 +339,11 @@ class AeroelasticSystem:
         the Küssner-lagged gust ĝ (:mod:`vfapipe.aero.gusts`; None: the gust goes through the motion lag).
         """
         y = np.asarray(y, dtype=float)
-        if gust is None and gust_lagged is None and self.fusable:
+        if self.fusable:
             if self.fused is None:
                 object.__setattr__(self, "fused", FusedRhs.from_system(self))
             assert self.fused is not None
-            return self.fused(y, flaps, np.asarray(thrust, dtype=float).reshape(-1), load_factor)
+            return self.fused(y, flaps, np.asarray(thrust, dtype=float).reshape(-1), load_factor, gust, gust_lagged)
         return self.rhs_terms(y, flaps, thrust, gust, load_factor, gust_lagged)
 
     def rhs_terms(
@@ -356,7 +356,7 @@ class AeroelasticSystem:
         gust_lagged: ArrayLike | None = None,
     ) -> FloatArray:
         """:meth:`rhs` term by term (structure, strain integration, strips; the reference of the fused path and
-        the path of clamped wings, gusts and point loads)."""
+        the path of clamped wings and point loads)."""
         y = np.asarray(y, dtype=float)
         lam = y[self.lag].reshape(-1, self.strips.n_lag)
         thrust_modal = self.thrust_forces @ np.asarray(thrust, dtype=float).reshape(-1)
