@@ -300,6 +300,9 @@ class FusedRhs:
         """(Ns, 3) C-contiguous float copy of per-strip or common (3,) vectors (zeros for None)."""
         if vectors is None:
             return np.zeros((self.n_strips, 3))
+        if (isinstance(vectors, np.ndarray) and vectors.shape == (self.n_strips, 3) and vectors.dtype == np.float64
+                and vectors.flags.c_contiguous):
+            return vectors
         return np.ascontiguousarray(np.broadcast_to(np.asarray(vectors, dtype=float), (self.n_strips, 3)))
 
     @functools.cached_property

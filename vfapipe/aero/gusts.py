@@ -24,6 +24,8 @@ integrated exactly for a piecewise-linear g (:func:`kussner_filter`).
 
 from __future__ import annotations
 
+import bisect
+import functools
 from dataclasses import dataclass
 from functools import cache
 
@@ -35,6 +37,7 @@ from scipy.signal import lfilter
 from vfapipe.aero.unsteady import theodorsen
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
 
 SEARS_SPARKS: tuple[tuple[float, float], tuple[float, float]] = ((0.5, 0.5), (0.13, 1.0))
 """(A_k, β_k) of the Sears–Sparks approximation of Küssner's function, ψ(s) ≈ 1 − 0.5 e^{−0.13 s} − 0.5 e^{−s}
@@ -321,31 +324,49 @@ class GustEncounter:
         """Size of the linear gust input d = (g (3 Ns), ĝ (3 Ns)) (ĝ = 0 on the motion-lag route)."""
         return 6 * self.n_strips
 
-    def _interpolate(self, values: FloatArray, time: float) -> FloatArray:
+    def _weights(self, times: FloatArray) -> tuple[IntArray, FloatArray, NDArray[np.bool_]]:
+        """(sample index i (M,), weight w (M,), inside [t[0], t[-1]] (M,)) of the linear interpolation
+        (1 − w) v_i + w v_{i+1} at ``times`` (M,)."""
         t = self.t
-        if time < t[0] or time > t[-1]:
-            return np.zeros(values.shape[1:])
-        index = min(int(np.searchsorted(t, time, side="right")) - 1, t.size - 2)
-        weight = (time - t[index]) / (t[index + 1] - t[index])
-        return (1.0 - weight) * values[index] + weight * values[index + 1]
+        index = np.minimum(np.searchsorted(t, times, side="right") - 1, t.size - 2)
+        inside = (times >= t[0]) & (times <= t[-1])
+        index = np.where(inside, index, 0)
+        return index, (times - t[index]) / (t[index + 1] - t[index]), inside
+
+    def _interpolate(self, values: FloatArray, times: FloatArray) -> FloatArray:
+        """``values`` (K, ...) interpolated at ``times`` (M,) -> (M, ...), zero outside the samples."""
+        index, weight, inside = self._weights(times)
+        shape = (-1,) + (1,) * (values.ndim - 1)
+        out = (1.0 - weight).reshape(shape) * values[index] + weight.reshape(shape) * values[index + 1]
+        out[~inside] = 0.0
+        return out
+
+    @functools.cached_property
+    def _samples(self) -> tuple[list[float], list[bool], FloatArray]:
+        """(t as a list, still air at every strip per sample (K,), g and ĝ stacked (K, 2 or 1, Ns, 3)): what
+        :meth:`at` reads on every plant RHS call."""
+        stacked = self.velocity[:, None] if self.lagged is None else np.stack([self.velocity, self.lagged], axis=1)
+        return self.t.tolist(), (~np.any(stacked, axis=(1, 2, 3))).tolist(), stacked
 
     def at(self, time: float) -> tuple[FloatArray | None, FloatArray | None]:
         """(g (Ns, 3), ĝ (Ns, 3) or None) at ``time``; (None, None) where the air is still at every strip (so
         that the plant takes exactly the undisturbed path)."""
-        g = self._interpolate(self.velocity, time)
-        lagged = None if self.lagged is None else self._interpolate(self.lagged, time)
-        if not np.any(g) and (lagged is None or not np.any(lagged)):
+        t, still, stacked = self._samples
+        if time < t[0] or time > t[-1]:
             return None, None
-        return g, lagged
+        index = min(bisect.bisect_right(t, time) - 1, len(t) - 2)
+        if still[index] and still[index + 1]:
+            return None, None
+        weight = (time - t[index]) / (t[index + 1] - t[index])
+        both = (1.0 - weight) * stacked[index] + weight * stacked[index + 1]
+        return both[0], None if self.lagged is None else both[1]
 
     def inputs(self, times: ArrayLike) -> FloatArray:
         """Linear gust inputs d (len(times), 6 Ns) = (g, ĝ) flattened strip-major (ĝ = 0 when None)."""
-        rows = []
-        for time in np.atleast_1d(np.asarray(times, dtype=float)):  # per sample: interpolation of two arrays
-            g = self._interpolate(self.velocity, float(time))
-            lagged = np.zeros_like(g) if self.lagged is None else self._interpolate(self.lagged, float(time))
-            rows.append(np.concatenate([g.reshape(-1), lagged.reshape(-1)]))
-        return np.array(rows)
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        g = self._interpolate(self.velocity, times).reshape(times.size, -1)
+        lagged = np.zeros_like(g) if self.lagged is None else self._interpolate(self.lagged, times).reshape(times.size, -1)
+        return np.concatenate([g, lagged], axis=1)
 
     def interval_means(self, start: float, dt: float, n_steps: int) -> FloatArray:
         """(n_steps, 6 Ns) mean gust inputs over [start + i dt, start + (i+1) dt] (trapezoid on 8 sub-samples):
