@@ -269,7 +269,8 @@ def stage_reduce(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log 
                           "at least one", "define channels under `inputs` (the flaps and engines they drive)")
     model, system, perturbation, trim_result = perturbation_model_at_trim(cfg, out_dir, force, log)
     settings = cfg.reduction
-    specs = sorted({(spec.size, spec.frequency_limit_rad_s, spec.selection) for spec in settings.roms})
+    specs = sorted({(spec.size, spec.frequency_limit_rad_s, spec.selection, spec.gust_weight,
+                     tuple(spec.gust_directions)) for spec in settings.roms})
     sizes = [size for size, *_ in specs]
     if len(set(sizes)) != len(sizes):
         raise ConfigError("reduction.roms", "two ROMs have the same size", "give each ROM a distinct size")
@@ -298,8 +299,10 @@ def stage_reduce(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log 
             "output_names": lin.output_names,
             "output_units": list(perturbation.output_units),
             "bode_errors": {},
-            "frequency_limits_rad_s": {str(size): band for size, band, _ in specs},
-            "selections": {str(size): selection for size, _, selection in specs},
+            "frequency_limits_rad_s": {str(size): band for size, band, *_ in specs},
+            "selections": {str(size): selection for size, _, selection, *_ in specs},
+            "gust_balancing": {str(size): {"weight": weight, "directions": list(directions)}
+                               for size, _, _, weight, directions in specs if weight is not None},
         }
         for size, rom in red.roms.items():
             group = f"rom_{size}"
@@ -583,7 +586,7 @@ def gust_case(config_path: str, overrides: tuple[str, ...], out_dir: str, rom_di
 
     cfg = load_config(config_path, list(overrides))
     _, _, perturbation, result = stage_reduce(cfg, Path(out_dir), log=lambda message: None)
-    rom = rom_from_artefact(result.artefact, cfg.control.rom_size)
+    rom = rom_from_artefact(result.artefact, cfg.gusts.rom_size or cfg.control.rom_size)
     return GustCase.build(perturbation, rom, cfg.control, cfg.gusts, cfg.integrator,
                           rti_basis=_rti_basis(result.artefact, cfg))
 
@@ -609,6 +612,10 @@ def stage_gust(
 
     check_control(cfg, "q11_amplitudes")
     check_gusts(cfg.gusts, cfg.control)
+    rom_sizes = [spec.size for spec in cfg.reduction.roms]
+    if cfg.gusts.rom_size is not None and cfg.gusts.rom_size not in rom_sizes:
+        raise ConfigError("gusts.rom_size", f"no ROM of size {cfg.gusts.rom_size} in reduction.roms",
+                          f"use one of {rom_sizes} or add a ROM of that size (e.g. with gust_weight)")
     if "rti" in controllers:
         check_rti(cfg)
     _, _, _, rom_result = stage_reduce(cfg, out_dir, force=False, log=log)

@@ -71,18 +71,45 @@ def test_small_one_minus_cos_response_equals_the_linearised_model(case, aerodyna
     assert np.max(np.abs(run.outputs_fine[:, M2] - reference)) <= 1e-3 * peak
 
 
+def _rom_gust_errors(rom, gust_case, artefact):
+    """Max |ΔM2| / peak |M2| of the ROM (A_r, R S_E, C_r) against the full linear model, same exact hold, for the
+    1-cos gusts of H = 6, 12, 24 m (0.01 m/s, 10 s from trim)."""
+    errors = []
+    for H in (6.0, 12.0, 24.0):
+        encounter = gust_case.encounter(GustSpec("one_minus_cos", H, 0.01))
+        full = exact_linear_response(artefact["S_A"], gust_case.S_E, encounter) @ artefact["S_C"].T
+        reduced = exact_linear_response(rom.A_r, rom.R @ gust_case.S_E, encounter) @ rom.C_r.T
+        errors.append(np.max(np.abs(reduced[:, M2] - full[:, M2])) / np.max(np.abs(full[:, M2])))
+    return np.array(errors)
+
+
 def test_rom_gust_response_error_is_bounded(case):
-    """ROM (A_r, R S_E, C_r) against the full linear model, same exact hold. The ROM is balanced for the six
-    control inputs (Bode error 0.3 dB, 3.4 %, in those channels below 1 rad/s), not for the 162 strip gust
-    inputs: its gust response is measured 13.6 % of the peak root moment off (10-s, H = 12 m encounter). A
-    ROM for gust preview would balance [S_B, S_E] (not done: the MPC's ROM is shared with the seed campaigns)."""
+    """The control ROM (15 states, balanced on the six control inputs only, the seed's): its gust response is
+    measured 12.6-14.7 % of the peak root moment off, against a control Bode error of 2.6 dB (34 %) in v3/δ_s."""
     gust_case, artefact = case
-    encounter = gust_case.encounter(GustSpec("one_minus_cos", 12.0, 0.01))
-    full = exact_linear_response(artefact["S_A"], gust_case.S_E, encounter) @ artefact["S_C"].T
-    rom = gust_case.rom
-    reduced = exact_linear_response(rom.A_r, rom.R @ gust_case.S_E, encounter) @ rom.C_r.T
-    peak = np.max(np.abs(full[:, M2]))
-    assert np.max(np.abs(reduced[:, M2] - full[:, M2])) <= 0.15 * peak
+    assert np.max(_rom_gust_errors(gust_case.rom, gust_case, artefact)) <= 0.15
+
+
+def test_gust_aware_rom_reproduces_the_gust_response_within_its_bode_error(case):
+    """A 30-state ROM balanced on [S_B, w G] (G the uniform vertical gust's shapes g and ĝ, weight 10:
+    reduction.roms gust_weight) against the full linear model: 1-cos M2 errors measured 1.2-2.2 % of the peak,
+    within its control Bode error (0.8 dB = 9.6 % in v3/δ_s, 0.9 dB in ω3/δ_a), and at least three times smaller
+    than the classical 30-state ROM's (measured 11-15 %: balancing on the controls alone misses the gust
+    directions)."""
+    from vfapipe.rom.balanced import balanced_truncation
+    from vfapipe.rom.model import bode_errors, reduce
+
+    gust_case, artefact = case
+    reduction = reduce(gust_case.perturbation, [(30, None, "hankel", 10.0, ("vertical",))])
+    gust_rom = reduction.roms[30]
+    classical = balanced_truncation(artefact["S_A"], artefact["S_B"], artefact["S_C"], 30)
+    errors = _rom_gust_errors(gust_rom, gust_case, artefact)
+    omegas = np.logspace(-2, 0, 100)  # the configured Bode band, 0.01-1 rad/s (seed Fig. 4)
+    bode_db = min(e["max_magnitude_error_db"] for e in bode_errors(reduction.linear, gust_rom, omegas).values())
+    assert np.max(errors) <= 10.0 ** (bode_db / 20.0) - 1.0
+    assert np.max(errors) <= np.min(_rom_gust_errors(classical, gust_case, artefact)) / 3.0
+    # the control input matrix stays R S_B (only the balancing saw the gust shapes)
+    np.testing.assert_allclose(gust_rom.B_r, gust_rom.R @ reduction.linear.S_B, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("controller", ["open", "linear", "nonlinear", "rti"])

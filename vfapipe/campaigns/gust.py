@@ -475,6 +475,7 @@ def gust_artefact(case: GustCase, records: Sequence[dict[str, Any]]) -> tuple[di
         "kussner": case.gusts.kussner,
         "preview_steps": case.preview_steps,
         "saturation": case.saturation,
+        "rom_size": int(case.rom.A_r.shape[0]),
         "wall_time_s": [r["wall_time_s"] for r in records],
     }
     return datasets, attrs

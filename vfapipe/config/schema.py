@@ -607,6 +607,16 @@ class RomSpec:
         "forcing of the phugoid motion in every output (vfapipe.rom.nonlinear_basis, docs/studies/rom_basis.md).",
         "hankel",
     )
+    gust_weight: float | None = option(
+        "Also balance on the uniform gust inputs of gust_directions (inertial and Kussner-lagged parts), scaled so "
+        "that their controllability gramian's trace is this many times the control inputs' (a gust-aware ROM for "
+        "`vfa gust` with preview, gusts.rom_size; docs/theory_gusts.md). null: the control inputs only (the seed's).",
+        None, min=0.0, exclusive_min=True,
+    )
+    gust_directions: list[Literal["vertical", "lateral"]] = option(
+        "Gust directions whose uniform gust inputs the balancing sees when gust_weight is set.",
+        default_factory=lambda: ["vertical"],
+    )
 
 
 @dataclass(frozen=True)
@@ -1027,4 +1037,8 @@ class GustsConfig:
     preview_steps: int | None = option(
         "Preview horizon of the MPC with preview, in control intervals (None: the whole horizon control.horizon_steps;"
         " 0 equals no preview).", None, min=0,
+    )
+    rom_size: int | None = option(
+        "ROM of the campaign's MPCs and preview (a size of reduction.roms, e.g. a gust-aware one with gust_weight; "
+        "None: control.rom_size).", None, min=1,
     )

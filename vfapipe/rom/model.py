@@ -19,7 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vfapipe.rom.balanced import BalancedROM, balanced_truncation, balancing_factors, bode
+from vfapipe.rom.balanced import (
+    BalancedROM,
+    balanced_truncation,
+    balancing_factors,
+    bode,
+    split_unstable,
+    stable_gramians,
+)
 from vfapipe.rom.frequency_limited import frequency_limited_factors
 from vfapipe.rom.quadratic import QuadraticROM, reduced_input_coupling_tensor, reduced_quadratic_tensor
 from vfapipe.trim.perturbation import PerturbationModel
@@ -47,6 +54,34 @@ def linear_model(perturbation: PerturbationModel) -> LinearModel:
                        list(perturbation.output_names))
 
 
+GUST_COMPONENT = {"vertical": 2, "lateral": 0}
+"""Inertial component of a gust direction (:func:`~vfapipe.aero.gusts.gust_direction`: up +z, starboard +x)."""
+
+
+def uniform_gust_shapes(perturbation: PerturbationModel, directions: tuple[str, ...] = ("vertical",)) -> np.ndarray:
+    """(Nq, 2 n_dir) gust input shapes: the columns of S_E (:meth:`~vfapipe.trim.perturbation.PerturbationModel.gust_input_matrix`,
+    Küssner route) summed over the strips, i.e. ∂f/∂(uniform gust) of every direction, the inertial part g then
+    the Küssner-lagged part ĝ: [g_d1, g_d2, ..., ĝ_d1, ĝ_d2, ...]."""
+    S_E = perturbation.gust_input_matrix(kussner=True)
+    n_strips = S_E.shape[1] // 6
+    return np.column_stack([S_E[:, 3 * n_strips * part + GUST_COMPONENT[d]: 3 * n_strips * (part + 1): 3].sum(axis=1)
+                            for part in (0, 1) for d in directions])
+
+
+def gust_balancing_inputs(linear: LinearModel, shapes: np.ndarray, weight: float, eps: float) -> np.ndarray:
+    """[S_B, w G] (Nq, 6 + n_g): the control inputs and the gust shapes G (Nq, n_g) scaled so that the trace of
+    the gust block's controllability gramian (stable part) is ``weight`` times the control inputs'. Balancing on
+    these inputs keeps the gust response in the ROM (docs/theory_gusts.md); B_r stays R S_B."""
+    split = split_unstable(linear.S_A, eps)
+    C_s = linear.S_C @ split.S_s
+
+    def gramian_trace(B: np.ndarray) -> float:
+        return float(np.trace(stable_gramians(split.A_s, split.Pi_s @ B, C_s)[0]))
+
+    scale = np.sqrt(weight * gramian_trace(linear.S_B) / gramian_trace(shapes))
+    return np.hstack([linear.S_B, scale * shapes])
+
+
 @dataclass(frozen=True)
 class Reduction:
     linear: LinearModel
@@ -59,7 +94,8 @@ class Reduction:
 
 def reduce(
     perturbation: PerturbationModel,
-    specs: list[tuple[int, float | None]] | list[tuple[int, float | None, str]],
+    specs: list[tuple[int, float | None]] | list[tuple[int, float | None, str]]
+    | list[tuple[int, float | None, str, float | None, tuple[str, ...]]],
     eps: float = 1e-3,
     step: float = 1e-3,
     control_coupling: bool = False,
@@ -69,7 +105,9 @@ def reduce(
     ``specs``: (size, frequency limit [rad/s] or None[, selection]) per ROM; a limit balances the band-limited
     controllability gramian against the true observability one (:mod:`vfapipe.rom.frequency_limited`);
     selection "hankel" (default) keeps the balanced states of largest Hankel singular value, "nonlinear" the
-    ones selected for the quadratic forcing (:mod:`vfapipe.rom.nonlinear_basis`).
+    ones selected for the quadratic forcing (:mod:`vfapipe.rom.nonlinear_basis`); gust weight (default None, the
+    seed's balancing on the control inputs) and gust directions (default vertical): also balance on those uniform gust
+    shapes (:func:`uniform_gust_shapes`, :func:`gust_balancing_inputs`).
     ``control_coupling``: also project the bilinear state-input term (N_r).
     """
     linear = linear_model(perturbation)
@@ -81,19 +119,26 @@ def reduce(
 
     roms, balanced = {}, {}
     for spec in specs:
-        size, band, selection = (*spec, "hankel")[:3]
-        if band not in factors_by_band:
+        size, band = spec[0], spec[1]
+        selection = spec[2] if len(spec) > 2 else "hankel"
+        gust_weight = spec[3] if len(spec) > 3 else None
+        directions = tuple(spec[4]) if len(spec) > 4 else ("vertical",)
+        key = band if gust_weight is None else (band, gust_weight, directions)
+        if key not in factors_by_band:
+            inputs = linear.S_B
+            if gust_weight is not None:
+                inputs = gust_balancing_inputs(linear, uniform_gust_shapes(perturbation, directions), gust_weight, eps)
             gramians = None
             if band is not None:
-                gramians = frequency_limited_factors(linear.S_A, linear.S_B, linear.S_C, band, eps)
-            factors_by_band[band] = balancing_factors(linear.S_A, linear.S_B, linear.S_C, eps, gramian_factors=gramians)
+                gramians = frequency_limited_factors(linear.S_A, inputs, linear.S_C, band, eps)
+            factors_by_band[key] = balancing_factors(linear.S_A, inputs, linear.S_C, eps, gramian_factors=gramians)
         if selection == "nonlinear":
             from vfapipe.rom.nonlinear_basis import nonlinear_selection
 
             rom = nonlinear_selection(perturbation, linear.S_A, linear.S_B, linear.S_C, size, eps,
-                                      factors=factors_by_band[band], h=step, scale=scales)
+                                      factors=factors_by_band[key], h=step, scale=scales)
         else:
-            rom = balanced_truncation(linear.S_A, linear.S_B, linear.S_C, size, eps, factors=factors_by_band[band])
+            rom = balanced_truncation(linear.S_A, linear.S_B, linear.S_C, size, eps, factors=factors_by_band[key])
         q_r = reduced_quadratic_tensor(f, rom.R, rom.R_pinv, h=step, scale=scales)
         n_r = None
         if control_coupling:
