@@ -8,6 +8,8 @@ elsewhere against finite differences) and S_E (central differences of the RHS) w
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -234,3 +236,37 @@ def test_lateral_gust_excites_the_antisymmetric_motion_only(case):
     antisymmetric = np.abs(outputs[:, list(ANTISYMMETRIC_OUTPUTS)]).max()
     assert antisymmetric > 1e-3
     assert np.abs(outputs[:, list(SYMMETRIC_OUTPUTS)]).max() <= 1e-8 * antisymmetric
+
+
+def _summary_row(controller, H, preview, moment, tip, status="completed"):
+    return {"controller": controller, "gust": {"kind": "one_minus_cos", "H_m": H, "amplitude_m_s": 1.0, "seed": None},
+            "preview": preview, "status": status, "peak_root_moment_kNm": 25.0 + moment,
+            "incremental_root_moment_kNm": moment, "peak_tip_deflection_m": tip, "peak_load_factor": 1.1,
+            "peak_pitch_deg": 1.0, "bounds_reached": None if controller == "open" else True, "validity": {}}
+
+
+def test_report_gust_section_is_drawn_from_the_artefact():
+    """REPORT.md's gust section (reports/case_results.gust_section) on a hand-made artefact: every number in the
+    alleviation table and the findings is the artefact's (ratios from alleviation_ratios, 1 − 0.5/1.0 = +0.50 ...);
+    no section without the artefact."""
+    from types import SimpleNamespace
+
+    from vfapipe.reports.case_results import gust_section
+
+    rows = [_summary_row("open", 6.0, False, 1.0, 0.1), _summary_row("linear", 6.0, False, 0.9, 0.2),
+            _summary_row("linear", 6.0, True, 0.5, 0.3), _summary_row("open", 12.0, False, 0.8, 0.1),
+            _summary_row("linear", 12.0, False, 1.2, 0.2), _summary_row("linear", 12.0, True, 0.6, 0.25)]
+    ratios = alleviation_ratios(rows)
+    assert ratios[:3] == [None, pytest.approx(0.1), pytest.approx(0.5)]
+    runs = [{**row, "alleviation_ratio": ratio} for row, ratio in zip(rows, ratios, strict=True)]
+    attrs = {"runs": runs, "aerodynamics": "kussner", "kussner": "fitted", "preview_steps": 10, "saturation": True,
+             "rom_size": 15}
+    text = "\n".join(gust_section(SimpleNamespace(attrs=attrs), [], Path(".")))
+    assert "| linear | +0.10 | -0.50 |" in text
+    assert "| linear + preview | +0.50 | +0.25 |" in text
+    assert "1-cos H = 6 m, 1 m/s: the largest alleviation is linear + preview's, 50 %" in text
+    assert "mean alleviation over the discrete gusts from -20 % to 38 %" in text  # (0.1 − 0.5)/2, (0.5 + 0.25)/2
+    assert "linear, 1-cos H = 12 m, 1 m/s (1.50 × open loop)" in text
+    assert "Peak tip deflection of the closed loops: 2.00 to 3.00 times" in text
+    assert "15-state ROM" in text
+    assert gust_section(None, [], Path(".")) == []

@@ -191,6 +191,97 @@ def closed_loop_section(disturbance: Artefact | None, regions: Artefact | None, 
     return ["", "## Closed loop", "", *_table(rows)] if rows else []
 
 
+def _gust_label(gust: dict) -> str:
+    if gust["kind"] == "one_minus_cos":
+        return f"1-cos H = {fmt(gust['H_m'])} m, {fmt(gust['amplitude_m_s'])} m/s"
+    if gust["kind"] == "turbulence":
+        return f"turbulence seed {gust['seed']}, σ {fmt(gust['amplitude_m_s'])} m/s"
+    return gust["kind"]
+
+
+def _controller_label(run: dict) -> str:
+    return run["controller"] + (" + preview" if run["preview"] else "")
+
+
+def gust_findings(runs: list[dict]) -> list[str]:
+    """Sentences on what the gust runs show, each computed from the runs: the best alleviation per gust, preview's
+    effect on each MPC (mean alleviation over the discrete gusts with and without), the runs that amplify the root
+    moment, the runs that did not complete and the cost in tip deflection."""
+    closed = [r for r in runs if r["controller"] != "open" and r["alleviation_ratio"] is not None]
+    findings = []
+    for key in dict.fromkeys(_gust_label(r["gust"]) for r in closed):
+        best = max((r for r in closed if _gust_label(r["gust"]) == key), key=lambda r: r["alleviation_ratio"])
+        findings.append(f"{key}: the largest alleviation is {_controller_label(best)}'s, "
+                        f"{100 * best['alleviation_ratio']:.0f} % of the open-loop root-moment increment.")
+    discrete = [r for r in closed if r["gust"]["kind"] == "one_minus_cos"]
+    for name in dict.fromkeys(r["controller"] for r in discrete):
+        means = {preview: [r["alleviation_ratio"] for r in discrete if r["controller"] == name and r["preview"] == preview]
+                 for preview in (False, True)}
+        if means[False] and means[True]:
+            findings.append(f"Preview changes the {name} MPC's mean alleviation over the discrete gusts from "
+                            f"{100 * np.mean(means[False]):.0f} % to {100 * np.mean(means[True]):.0f} %.")
+    amplified = [r for r in closed if r["alleviation_ratio"] < 0.0]
+    if amplified:
+        findings.append("Amplified root-moment increment (alleviation < 0): " + "; ".join(
+            f"{_controller_label(r)}, {_gust_label(r['gust'])} ({1.0 - r['alleviation_ratio']:.2f} × open loop)"
+            for r in amplified) + ".")
+    failed = [r for r in runs if r["status"] != "completed"]
+    if failed:
+        findings.append("Not completed: " + "; ".join(f"{_controller_label(r)}, {_gust_label(r['gust'])} ({r['status']})"
+                                                      for r in failed) + ".")
+    open_tip = {_gust_label(r["gust"]): r["peak_tip_deflection_m"] for r in runs if r["controller"] == "open"}
+    ratios = [r["peak_tip_deflection_m"] / open_tip[_gust_label(r["gust"])] for r in closed
+              if open_tip.get(_gust_label(r["gust"]))]
+    if ratios:
+        findings.append(f"Peak tip deflection of the closed loops: {min(ratios):.2f} to {max(ratios):.2f} times the "
+                        "open loop's.")
+    return findings
+
+
+def gust_section(gust: Artefact | None, extra: list[Path], out_dir: Path) -> list[str]:
+    """`vfa gust`: the alleviation ratio against the gradient H per controller, every run's root moment, tip
+    deflection, load factor and bounds, and :func:`gust_findings` (nothing when closed_loop/gust.h5 is absent)."""
+    if gust is None:
+        return []
+    a = gust.attrs
+    runs = a["runs"]
+    source = "closed_loop/gust.h5 attrs runs"
+    lines = ["", "## Gust encounters", "",
+             f"{len(runs)} runs of `vfa gust` from trim ({a['aerodynamics']} gust aerodynamics"
+             + (f", {a['kussner']} Küssner approximation" if a["aerodynamics"] == "kussner" else "")
+             + f"; input saturation {'on' if a['saturation'] else 'off'}; preview over {a['preview_steps']} steps"
+             + (f"; {a['rom_size']}-state ROM" if "rom_size" in a else "") + "). Alleviation ratio = 1 − ΔM2 closed "
+             "/ ΔM2 open (incremental root bending moment)."]
+    discrete = [r for r in runs if r["gust"]["kind"] == "one_minus_cos"]
+    gradients = sorted({r["gust"]["H_m"] for r in discrete})
+    amplitudes = sorted({r["gust"]["amplitude_m_s"] for r in discrete})
+    if gradients:
+        for amplitude in amplitudes:
+            lines += ["", f"Alleviation ratio against the gradient H ({fmt(amplitude)} m/s 1-cos gusts):", "",
+                      "| controller | " + " | ".join(f"H = {fmt(h)} m" for h in gradients) + " |",
+                      "|---|" + "---|" * len(gradients)]
+            closed = [r for r in discrete if r["controller"] != "open" and r["gust"]["amplitude_m_s"] == amplitude]
+            for label in dict.fromkeys(_controller_label(r) for r in closed):
+                cells = []
+                for h in gradients:
+                    found = [r for r in closed if _controller_label(r) == label and r["gust"]["H_m"] == h]
+                    ratio = found[0]["alleviation_ratio"] if found else None
+                    cells.append("—" if ratio is None else f"{ratio:+.2f}")
+                lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += ["", "| gust | controller | status | peak M2 [kNm] | ΔM2 [kNm] | alleviation | tip [m] | n peak | bounds |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for run in runs:
+        ratio, bounds = run["alleviation_ratio"], run["bounds_reached"]
+        lines.append(f"| {_gust_label(run['gust'])} | {_controller_label(run)} | {run['status']} | "
+                     f"{fmt(run['peak_root_moment_kNm'])} | {fmt(run['incremental_root_moment_kNm'])} | "
+                     f"{'—' if ratio is None else f'{ratio:+.2f}'} | {fmt(run['peak_tip_deflection_m'])} | "
+                     f"{fmt(run['peak_load_factor'])} | {'—' if bounds is None else ('yes' if bounds else 'no')} |")
+    lines += ["", f"Source: {source}.", "", "What the runs show:", "", *(f"* {text}" for text in gust_findings(runs))]
+    lines += _figure(extra, "gust_alleviation", out_dir, "alleviation ratio against the gust gradient")
+    lines += _figure(extra, "gust_histories", out_dir, "root moment and tip deflection through a gust")
+    return lines
+
+
 def case_results(ctx: ReportContext, extra: list[Path]) -> tuple[list[str], list[dict[str, str]]]:
     """(markdown lines, missing results) of the case's own results; "missing" only for a case that is not the
     seed's (the seed's case lists its missing seed figures instead)."""
@@ -221,6 +312,7 @@ def case_results(ctx: ReportContext, extra: list[Path]) -> tuple[list[str], list
         lines += rom_section(artefacts["rom.h5"])
         lines += closed_loop_section(artefacts["closed_loop/disturbance.h5"],
                                      artefacts["closed_loop/stability_regions.h5"], artefacts["closed_loop/tracking.h5"])
+        lines += gust_section(ctx.artefact("closed_loop/gust.h5"), extra, out_dir)
         commands = {"trim.h5": "trim", "rom.h5": "reduce", "closed_loop/disturbance.h5": "disturbance",
                     "closed_loop/stability_regions.h5": "sweep-stability"}
         missing += [_missing(Path(name).stem, f"no valid {name}", ctx.command(command))

@@ -115,6 +115,12 @@ def extra_figures(ctx: ReportContext, directory: Path) -> list[Path]:
             written.append(plot_stability_sweep(sweep, directory / f"stability_{sweep['sweep']}.png"))
         elif "least_damping_ratio" in sweep:
             written.append(plot_flutter_sweep(sweep, directory / "flutter_sweep.png"))
+    gust = ctx.artefact("closed_loop/gust.h5")
+    if gust is not None:  # `vfa gust`: the figures of its REPORT section
+        from vfapipe.reports.gust_figures import plot_alleviation, plot_gust_histories
+
+        written += [plot_alleviation(gust, directory / "gust_alleviation.png"),
+                    plot_gust_histories(gust, directory / "gust_histories.png")]
     return written
 
 
