@@ -10,9 +10,15 @@ H = C (iω − S_A + S_B K)⁻¹ S_E G(iω), G the strips' delays e^{−iωΔ_s/
 the issue's criterion is 10 %. The same realisation on the linearised plant (exact hold) is reported beside it:
 its scatter about 1 is the statistical error of the finite record, which the nonlinear run shares.
 
-    python benchmarks/gust_psd_benchmark.py [--duration 1200] [--out results/gust_psd.json]
+    python benchmarks/gust_psd_benchmark.py [--duration 1200] [--sigma 0.77] [--rtol R] [--out results/gust_psd.json]
 
-About 0.2 s of wall time per simulated second (2 cores shared); not part of ``run_benchmarks.py``.
+About 0.15–0.25 s of wall time per simulated second (2 cores shared); not part of ``run_benchmarks.py``.
+Measured: σ_w = 0.077 m/s, 600 s: band ratios 0.93–1.09 against the prediction, nonlinear / linearised
+0.993–1.003 (the linear regime: what is left is the record's statistical error); σ_w = 0.77 m/s, 1200 s:
+0.98, 0.98, 1.06, 1.19, 1.03 (the linearised plant on the same realisation: 0.94–1.06), i.e. at the light
+turbulence intensity of MIL-F-8785C the nonlinear plant puts 19 % more power into 4–8 rad/s than the linear
+prediction. The integrator's error control (rtol 10⁻³ of the full state, trim included) is not the cause: it is
+ten times coarser relative to the response at σ_w = 0.077 m/s, where the match is exact.
 """
 
 from __future__ import annotations
@@ -68,7 +74,10 @@ def band_ratios(moment: np.ndarray, predicted_psd, dt: float) -> list[float]:
     return ratios
 
 
-def psd_report(duration_s: float = 1200.0) -> dict:
+def psd_report(duration_s: float = 1200.0, sigma_m_s: float = SIGMA_M_S, rtol: float | None = None) -> dict:
+    """The benchmark's dictionary (module docstring); ``rtol`` of the plant integrator (None: the config's)."""
+    from dataclasses import replace
+
     from vfapipe.aero import gusts
     from vfapipe.campaigns.gust import GustCase
     from vfapipe.campaigns.open_loop import PLANT_METHOD, plant_linearisation
@@ -92,7 +101,7 @@ def psd_report(duration_s: float = 1200.0) -> dict:
         t = np.arange(0.0, duration_s, SAMPLE_S)
         up = np.array([0.0, 0.0, 1.0])
         field = gusts.encounter(
-            lambda xi: np.where(xi >= 0, gusts.turbulence_realisation(xi, SIGMA_M_S, LENGTH_M, "von_karman", SEED), 0.0),
+            lambda xi: np.where(xi >= 0, gusts.turbulence_realisation(xi, sigma_m_s, LENGTH_M, "von_karman", SEED), 0.0),
             geometry, t, up, 0.0, kussner=kussner)
 
         def rhs(time_s: float, y: np.ndarray) -> np.ndarray:
@@ -101,7 +110,8 @@ def psd_report(duration_s: float = 1200.0) -> dict:
             return system.rhs(y, flaps, thrust, gust=g, gust_lagged=lagged)
 
         started = time.perf_counter()
-        history = integrate_with(cfg.integrator, rhs, p.to_full(np.zeros(p.size)), t[-1], t,
+        settings = cfg.integrator if rtol is None else replace(cfg.integrator, rtol=rtol)
+        history = integrate_with(settings, rhs, p.to_full(np.zeros(p.size)), t[-1], t,
                                  jacobian=plant_linearisation(system, p.trim), auto=PLANT_METHOD)
         wall = time.perf_counter() - started
         nonlinear = p.from_full(history.y) @ root_moment
@@ -115,15 +125,18 @@ def psd_report(duration_s: float = 1200.0) -> dict:
                 lagged = delayed * gusts.rational_sears(w * semichord / speed, *kussner)[:, None]
                 response = root_moment @ np.linalg.solve(1j * w * np.eye(A_cl.shape[0]) - A_cl,
                                                          case.S_E @ np.concatenate([delayed.ravel(), lagged.ravel()]))
-                values[k] = abs(response) ** 2 * gusts.turbulence_psd(w / speed, SIGMA_M_S, LENGTH_M) / speed
+                values[k] = abs(response) ** 2 * gusts.turbulence_psd(w / speed, sigma_m_s, LENGTH_M) / speed
             return values
 
         ratios_nonlinear = band_ratios(nonlinear, predicted, SAMPLE_S) if history.success else None
         ratios_linear = band_ratios(linear, predicted, SAMPLE_S)
-    return {"config": "flying_wing_quick", "duration_s": duration_s, "sigma_m_s": SIGMA_M_S, "length_m": LENGTH_M,
+    return {"config": "flying_wing_quick", "duration_s": duration_s, "sigma_m_s": sigma_m_s, "rtol": rtol,
+            "length_m": LENGTH_M,
             "seed": SEED, "bands_rad_s": [list(band) for band in BANDS_RAD_S], "status": history.message,
             "nonlinear_band_ratios": ratios_nonlinear, "linearised_band_ratios": ratios_linear,
             "rms_root_moment_kNm": {"nonlinear": float(np.std(nonlinear)), "linearised": float(np.std(linear))},
+            "nonlinear_over_linearised": None if ratios_nonlinear is None else
+            [a / b for a, b in zip(ratios_nonlinear, ratios_linear, strict=True)],
             "within_10_percent": bool(ratios_nonlinear and max(abs(r - 1.0) for r in ratios_nonlinear) <= 0.10),
             "plant_wall_s": wall, "rhs_calls": int(history.n_rhs)}
 
@@ -131,9 +144,11 @@ def psd_report(duration_s: float = 1200.0) -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=1200.0, help="simulated seconds (default 1200)")
+    parser.add_argument("--sigma", type=float, default=SIGMA_M_S, help="turbulence intensity σ_w [m/s]")
+    parser.add_argument("--rtol", type=float, default=None, help="plant integrator rtol (default: the config's)")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
-    report = psd_report(args.duration)
+    report = psd_report(args.duration, args.sigma, args.rtol)
     print(json.dumps(report, indent=2))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
