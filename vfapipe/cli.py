@@ -752,7 +752,8 @@ def gust_cmd(
                      f"{'-' if ratio is None else f'{ratio:+.2f}'}"))
     rows += _stage_rows(result, start)
     console.print(_table(f"{cfg.name}: gust encounters", rows))
-    _emit_json({"runs": runs, "artefact": str(art.path), "runs_computed": computed,
+    _emit_json({"runs": runs, "output_feedback": art.attrs.get("output_feedback"), "artefact": str(art.path),
+                "runs_computed": computed,
                 "figures": [str(out_dir / "figures" / f"gust_{name}.png") for name in ("histories", "alleviation")],
                 "recomputed": result.recomputed, "wall_time_s": time.perf_counter() - start}, json_)
 

@@ -435,13 +435,16 @@ def closed_loop_case(config_path: str, overrides: tuple[str, ...], out_dir: str,
     """The closed-loop campaign case (:class:`~vfapipe.campaigns.mpc_campaigns.ClosedLoopCase`) rebuilt from
     the cached stages, once per process, config and ``rom.h5`` digest (handed to the sweep workers)."""
     from vfapipe.campaigns.mpc_campaigns import case_from_artefact
+    from vfapipe.campaigns.output_feedback import rom_turbulence_process_noise, uses_turbulence_noise
     from vfapipe.config.loader import load_config
 
     cfg = load_config(config_path, list(overrides))
     _, _, perturbation, result = stage_reduce(cfg, Path(out_dir), log=lambda message: None)
     rom = rom_from_artefact(result.artefact, cfg.control.rom_size)
+    noise = (rom_turbulence_process_noise(perturbation, rom, cfg.gusts, cfg.control.dt_s)
+             if uses_turbulence_noise(cfg.control, "disturbance") else None)
     return case_from_artefact(perturbation, rom, result.artefact, cfg.control, cfg.integrator,
-                              rti_basis=_rti_basis(result.artefact, cfg), sensors=cfg.sensors)
+                              rti_basis=_rti_basis(result.artefact, cfg), sensors=cfg.sensors, process_noise=noise)
 
 
 def _rti_basis(artefact, cfg: ModelConfig):
@@ -478,7 +481,7 @@ def _closed_loop_campaign(
         output_feedback_artefact,
         run_points,
     )
-    from vfapipe.campaigns.output_feedback import check_output_feedback, output_units
+    from vfapipe.campaigns.output_feedback import check_output_feedback, output_units, uses_turbulence_noise
 
     check_control(cfg, amplitudes)
     if "rti" in controllers:
@@ -491,7 +494,8 @@ def _closed_loop_campaign(
         stage,
         {"control": config_section_dict(cfg, "control"), "controllers": controllers,
          "integrator": config_section_dict(cfg, "integrator"),
-         **({"sensors": config_section_dict(cfg, "sensors")} if estimated else {})},
+         **({"sensors": config_section_dict(cfg, "sensors")} if estimated else {}),
+         **({"gusts": config_section_dict(cfg, "gusts")} if uses_turbulence_noise(cfg.control, stage) else {})},
         {"rom.h5": rom_result.artefact.path},
         stage_code(stage),
     )
@@ -585,7 +589,7 @@ def gust_case(config_path: str, overrides: tuple[str, ...], out_dir: str, rom_di
     _, _, perturbation, result = stage_reduce(cfg, Path(out_dir), log=lambda message: None)
     rom = rom_from_artefact(result.artefact, cfg.control.rom_size)
     return GustCase.build(perturbation, rom, cfg.control, cfg.gusts, cfg.integrator,
-                          rti_basis=_rti_basis(result.artefact, cfg))
+                          rti_basis=_rti_basis(result.artefact, cfg), sensors=cfg.sensors)
 
 
 def stage_gust(
@@ -605,28 +609,39 @@ def stage_gust(
     number of runs computed now)."""
     from vfapipe.campaigns.gust import check_gusts, gust_artefact, gust_points, run_gust_points
     from vfapipe.campaigns.mpc_campaigns import check_control, check_rti
+    from vfapipe.campaigns.output_feedback import check_output_feedback, output_units
     from vfapipe.io.artefacts import read_content_digest
 
     check_control(cfg, "q11_amplitudes")
     check_gusts(cfg.gusts, cfg.control)
     if "rti" in controllers:
         check_rti(cfg)
-    _, _, _, rom_result = stage_reduce(cfg, out_dir, force=False, log=log)
+    _, _, perturbation, rom_result = stage_reduce(cfg, out_dir, force=False, log=log)
+    estimated = cfg.control.feedback == "estimated"
+    check_output_feedback(cfg.control, cfg.sensors, perturbation.output_names, output_units(perturbation.output_names),
+                          controllers)
     provenance = Provenance.make(
         "gust",
         {"control": config_section_dict(cfg, "control"), "gusts": config_section_dict(cfg, "gusts"),
-         "integrator": config_section_dict(cfg, "integrator"), "controllers": controllers, "preview": preview},
+         "integrator": config_section_dict(cfg, "integrator"), "controllers": controllers, "preview": preview,
+         **({"sensors": config_section_dict(cfg, "sensors")} if estimated else {})},
         {"rom.h5": rom_result.artefact.path},
         stage_code("gust"),
     )
     computed = [0]
 
     def compute():
+        from vfapipe.campaigns.output_feedback import monte_carlo_gust_points
+
         points = gust_points(cfg.gusts, controllers, preview)
-        records, computed[0] = run_gust_points(config_path, overrides, out_dir, points, out_dir / "sweeps" / "gust",
-                                               gust_case, n_jobs, backend, force, log, code=stage_code("gust"))
+        all_points = monte_carlo_gust_points(points, cfg.control, cfg.sensors)
+        records, computed[0] = run_gust_points(config_path, overrides, out_dir, all_points,
+                                               out_dir / "sweeps" / "gust", gust_case, n_jobs, backend, force, log,
+                                               code=stage_code("gust"))
         case = gust_case(str(config_path), tuple(overrides), str(out_dir), read_content_digest(out_dir / "rom.h5"))
-        return gust_artefact(case, records)
+        if not estimated:
+            return gust_artefact(case, records)
+        return _gust_output_feedback_artefact(case, points, all_points, records)
 
     artefact, recomputed = run_stage("gust", out_dir / "closed_loop" / "gust.h5", provenance, compute, force, log)
     from vfapipe.reports.gust_figures import plot_alleviation, plot_gust_histories
@@ -636,6 +651,27 @@ def stage_gust(
     plot_gust_histories(artefact, figures / "gust_histories.png")
     plot_alleviation(artefact, figures / "gust_alleviation.png")
     return StageResult(artefact, recomputed), computed[0]
+
+
+def _gust_output_feedback_artefact(case, points, all_points, records):
+    """(datasets, attrs) of an estimated-feedback gust campaign: the main runs are the first noise seed's (the open
+    loop its own), ``attrs["output_feedback"]`` the sensors and estimator, the observability of the sensor set and
+    the Monte Carlo spread against full-state feedback (:func:`~vfapipe.campaigns.output_feedback.gust_monte_carlo_summary`)."""
+    from vfapipe.campaigns.gust import alleviation_ratios, gust_artefact
+    from vfapipe.campaigns.mpc_campaigns import mpc_weights
+    from vfapipe.campaigns.output_feedback import (
+        first_seed_records,
+        gust_monte_carlo_summary,
+        output_feedback_header,
+    )
+
+    p, control = case.perturbation, case.control
+    summary = gust_monte_carlo_summary(all_points, records, alleviation_ratios(records))
+    datasets, attrs = gust_artefact(case, first_seed_records(points, all_points, records, summary["seeds"][0]))
+    weights = mpc_weights(control, p.output_names, p.input_names, p.output_set.quantities, p.input_units)
+    attrs["output_feedback"] = {**output_feedback_header(p, case.rom, control, case.sensors, weights.W1, "gust"),
+                                **summary}
+    return datasets, attrs
 
 
 def stage_turns(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log = print):

@@ -107,3 +107,28 @@ def test_full_order_loop_on_estimates_runs_and_reports_the_estimation_error(case
     assert set(rms) == set(perturbation.output_names) and all(np.isfinite(list(rms.values())))
     v2 = perturbation.output_names.index("v2")
     assert rms["v2"] < np.max(np.abs(result.outputs[:, v2]))
+
+
+@pytest.mark.parametrize("direction", ["vertical", "lateral"])
+def test_turbulence_process_noise_on_the_rom_respects_the_symmetry_of_the_aircraft(case, direction):
+    """Uniform-span turbulence on the symmetric flying wing: a vertical gust drives only the symmetric outputs
+    (M2, v2, v3, ω1, ψ1), a lateral one (side gust) mostly the antisymmetric ones; Q is symmetric positive
+    semi-definite. The covariance in the outputs C Q Cᵀ is compared on the two output groups: the antisymmetric
+    part of a vertical gust's is below 1e-6 of the symmetric part (the S_E columns by central differences, exact
+    to O(h²) ≈ 1e-6, and the mesh's mirror symmetry to rounding)."""
+    from vfapipe.campaigns.output_feedback import rom_turbulence_process_noise
+    from vfapipe.config.schema import GustsConfig
+
+    perturbation, rom, _ = case
+    Q = rom_turbulence_process_noise(perturbation, rom, GustsConfig(direction=direction), DT)
+    assert np.allclose(Q, Q.T) and np.linalg.eigvalsh(Q).min() > -1e-12 * np.abs(Q).max()
+    C = rom.C_r
+    names = list(perturbation.output_names)
+    sym = [names.index(n) for n in SYMMETRIC]
+    anti = [k for k in range(len(names)) if k not in sym]
+    covariance = C @ Q @ C.T
+    sym_part, anti_part = np.abs(covariance[np.ix_(sym, sym)]).max(), np.abs(covariance[np.ix_(anti, anti)]).max()
+    if direction == "vertical":
+        assert anti_part < 1e-6 * sym_part and sym_part > 0
+    else:
+        assert anti_part > sym_part

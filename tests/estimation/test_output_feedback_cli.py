@@ -75,3 +75,39 @@ def test_estimated_stability_sweep_has_the_spread_over_seeds(estimated):
     fraction = feedback["controllers"]["nonlinear"]["stable_fraction"]
     assert len(fraction["per_seed"]) == 2 and fraction["state_feedback"] in (0.0, 1.0)
     assert "max_stable_q11" not in feedback["controllers"]["nonlinear"]  # a grid, not a q11 ladder
+
+
+GUST = [
+    "--set", "gusts.duration_s=1.0", "--set", "gusts.start_s=0.0", "--set", "gusts.gradients_m=[6.0]",
+    "--set", "gusts.turbulence_seeds=[]", "--controllers", "open,linear", "--no-preview",
+]
+
+
+def test_estimated_gust_campaign_carries_the_runs_and_the_spread_over_seeds(estimated):
+    """`vfa gust` on estimated states: the open loop once (no feedback), the linear MPC per seed and with full-state
+    feedback; per run the contract fields, the spread over seeds against the full-state run; the estimators' process
+    noise from the `gusts` turbulence ('auto' in the gust campaign)."""
+    out = str(read_artefact(estimated["artefact"]).path.parents[1])
+    options = [item for item in ESTIMATED if item not in ("--controllers", "nonlinear")]
+    payload = _json(runner.invoke(app, ["gust", "--config", CONFIG, "--out", out, *options, *GUST, "--json"],
+                                  catch_exceptions=False))
+    assert payload["runs_computed"] == 4  # open, linear x 2 seeds, linear full state
+    feedback = payload["output_feedback"]
+    assert feedback["estimator"] == "ekf" and feedback["seeds"] == [11, 12]
+    assert feedback["process_noise_model"] == "turbulence"
+    runs = feedback["runs"]
+    assert [(run["controller"], run["feedback"], run["seed"]) for run in runs] == [
+        ("linear", "estimated", 11), ("linear", "estimated", 12), ("open", "state", None), ("linear", "state", None)]
+    for run in runs[:2]:
+        assert run["status"] == "completed" and set(run["estimation_rms"]) == set(OUTPUT_NAMES)
+        assert all(np.isfinite(value) and value >= 0 for value in run["estimation_rms"].values())
+    (point,) = feedback["controllers"]["linear"]
+    moments = [run["incremental_root_moment_kNm"] for run in runs[:2]]
+    spread = point["incremental_root_moment_kNm"]
+    assert spread["estimated"]["mean"] == pytest.approx(np.mean(moments))
+    assert spread["estimated"]["std"] == pytest.approx(np.std(moments, ddof=1))
+    assert spread["state_feedback"] == pytest.approx(runs[3]["incremental_root_moment_kNm"])
+    assert point["completed_fraction"] == 1.0 and point["estimation_rms"]["M2"]["n"] == 2
+    # the artefact's main runs: the open loop and the first seed's estimated run
+    assert [run["controller"] for run in payload["runs"]] == ["open", "linear"]
+    assert payload["runs"][1]["incremental_root_moment_kNm"] == pytest.approx(moments[0])

@@ -15,6 +15,7 @@ Array conventions: outputs (T, 10) Table 3 units, inputs (T, 6) Table 2 units (i
 
 from __future__ import annotations
 
+import functools
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -32,9 +33,16 @@ from vfapipe.campaigns.mpc_campaigns import input_bounds, mpc_weights, run_point
 from vfapipe.campaigns.open_loop import PLANT_METHOD, plant_linearisation
 from vfapipe.campaigns.validity import AeroValidity
 from vfapipe.config.errors import ConfigError
-from vfapipe.config.schema import ChannelBoundsConfig, ControlConfig, GustsConfig, IntegratorConfig
+from vfapipe.config.schema import (
+    ChannelBoundsConfig,
+    ControlConfig,
+    GustsConfig,
+    IntegratorConfig,
+    SensorsConfig,
+)
 from vfapipe.control.constraints import InputBounds
 from vfapipe.control.rti import rti_controller
+from vfapipe.estimation.sensors import EstimatedFeedback
 from vfapipe.rom.quadratic import QuadraticROM
 from vfapipe.structure.rotations import quat_normalise, quat_to_matrix
 from vfapipe.structure.solvers import integrate_with
@@ -102,6 +110,8 @@ class GustRun:
     controller: str
     wall_time_s: float
     bounds_active: NDArray[np.bool_] | None = None
+    estimation: dict | None = None
+    """Output feedback only: :meth:`~vfapipe.estimation.sensors.EstimatedFeedback.summary` of the run."""
 
 
 def preview_matrix(rom: QuadraticROM, S_E: FloatArray, dt: float) -> FloatArray:
@@ -149,6 +159,7 @@ def gust_closed_loop(
     rti_basis: QuadraticROM | None = None,
     duration: float | None = None,
     substeps: int = SUBSTEPS,
+    observer: EstimatedFeedback | None = None,
 ) -> GustRun:
     """Full nonlinear plant through ``encounter`` under ``controller`` (:data:`CONTROLLERS`) over ``duration``
     (default: the encounter's time span), in control intervals of `control.dt_s` (horizon `control.horizon_steps`).
@@ -159,6 +170,8 @@ def gust_closed_loop(
     plant samples per interval (1: the sampling of :func:`~vfapipe.campaigns.closed_loop.closed_loop`, whose
     still-air runs this one then reproduces bit for bit). ``bounds`` saturate the linear and nonlinear MPCs (the RTI has none). A
     non-finite state or |v2| > V∞ ends the run "diverged", an unsolvable QP "mpc_failed": both are results.
+    ``observer`` (:class:`~vfapipe.estimation.sensors.EstimatedFeedback`, reset here at trim): the MPC gets the
+    estimate ŝ from the noisy sensed outputs instead of s_k = R q(t_k) (output feedback; not with the RTI).
     """
     if controller not in CONTROLLERS:
         raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
@@ -189,6 +202,8 @@ def gust_closed_loop(
     times, outputs, inputs, active = [], [], [], []
     fine_t, fine_states = [0.0], [state]
     status = "completed"
+    if observer is not None:
+        observer.reset(np.zeros(perturbation.size))
     for k in range(n_steps + 1):
         t_k = k * dt
         q = perturbation.from_full(state)
@@ -203,12 +218,13 @@ def gust_closed_loop(
             disturbance = np.zeros((H, E_bar.shape[0]))
             disturbance[:stages] = means @ E_bar.T
         try:
+            s = feedback @ q if observer is None else observer(q, inputs[-1] if inputs else None)
             if mpc is None:
                 u = np.zeros(perturbation.n_inputs)
             elif controller == "rti":
-                u = mpc.step(feedback @ q)
+                u = mpc.step(s)
             else:
-                u = mpc.step(feedback @ q, disturbance=disturbance)
+                u = mpc.step(s, disturbance=disturbance)
         except (np.linalg.LinAlgError, ValueError):
             status = "mpc_failed"
             break
@@ -249,6 +265,7 @@ def gust_closed_loop(
         tip_deflection_m=heights - heights[0], load_factor=1.0 + acceleration / gravity, status=status,
         controller=controller, wall_time_s=time.perf_counter() - started,
         bounds_active=None if bounds is None or controller in ("open", "rti") else np.array(active, dtype=bool),
+        estimation=None if observer is None else observer.summary(),
     )
 
 
@@ -260,11 +277,14 @@ class GustPoint:
     controller: str
     gust: GustSpec
     preview: bool = False
+    noise_seed: int | None = None
+    """Sensor-noise seed of an estimated-feedback run (None: full-state feedback)."""
 
     def tokens(self) -> list[str]:
         """Point tokens appended to the sweep overrides (stripped by :func:`split_gust_tokens`)."""
         values = {"controller": self.controller, "kind": self.gust.kind, "H_m": self.gust.H_m,
-                  "amplitude_m_s": self.gust.amplitude_m_s, "seed": self.gust.seed, "preview": int(self.preview)}
+                  "amplitude_m_s": self.gust.amplitude_m_s, "seed": self.gust.seed, "preview": int(self.preview),
+                  "noise_seed": self.noise_seed}
         return [f"{POINT_PREFIX}{name}={value}" for name, value in values.items() if value is not None]
 
 
@@ -280,7 +300,9 @@ def split_gust_tokens(overrides: Sequence[str]) -> tuple[list[str], GustPoint, s
     spec = GustSpec(fields["kind"], float(fields["H_m"]) if "H_m" in fields else None,
                     float(fields["amplitude_m_s"]) if "amplitude_m_s" in fields else None,
                     int(fields["seed"]) if "seed" in fields else None)
-    return config_overrides, GustPoint(fields["controller"], spec, fields.get("preview") == "1"), fields.get("rom", "")
+    noise_seed = int(fields["noise_seed"]) if "noise_seed" in fields else None
+    return (config_overrides, GustPoint(fields["controller"], spec, fields.get("preview") == "1", noise_seed),
+            fields.get("rom", ""))
 
 
 def gust_points(gusts: GustsConfig, controllers: Sequence[str], preview: bool) -> list[GustPoint]:
@@ -332,15 +354,36 @@ class GustCase:
     integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
     rti_basis: QuadraticROM | None = None
     saturation: bool = True
+    sensors: SensorsConfig = field(default_factory=SensorsConfig)
+    """Output feedback (a point with a noise seed): the `sensors` section."""
 
     @classmethod
     def build(cls, perturbation: PerturbationModel, rom: QuadraticROM, control: ControlConfig, gusts: GustsConfig,
-              integrator: IntegratorConfig | None = None, rti_basis: QuadraticROM | None = None) -> GustCase:
+              integrator: IntegratorConfig | None = None, rti_basis: QuadraticROM | None = None,
+              sensors: SensorsConfig | None = None) -> GustCase:
         from vfapipe.aero.gusts import strip_geometry
 
         return cls(perturbation, rom, strip_geometry(perturbation.system, perturbation.trim.state),
                    perturbation.gust_input_matrix(kussner=gusts.aerodynamics == "kussner"), control, gusts,
-                   integrator or IntegratorConfig(), rti_basis)
+                   integrator or IntegratorConfig(), rti_basis, sensors=sensors or SensorsConfig())
+
+    @functools.cached_property
+    def process_noise(self) -> FloatArray | None:
+        """The estimators' added turbulence process noise (Ns, Ns), or None (`control.estimator_process_noise_model`)."""
+        from vfapipe.campaigns.output_feedback import rom_turbulence_process_noise, uses_turbulence_noise
+
+        if not uses_turbulence_noise(self.control, "gust"):
+            return None
+        return rom_turbulence_process_noise(self.perturbation, self.rom, self.gusts, self.control.dt_s, self.S_E)
+
+    def observer(self, point: GustPoint) -> EstimatedFeedback | None:
+        """The estimated-state feedback of a point with a noise seed (None: full-state feedback)."""
+        from vfapipe.campaigns.output_feedback import observer_for
+
+        if point.noise_seed is None:
+            return None
+        return observer_for(self.perturbation, self.rom, self.control, self.sensors, point.noise_seed,
+                            self.process_noise)
 
     @property
     def preview_steps(self) -> int:
@@ -355,7 +398,7 @@ class GustCase:
         return gust_closed_loop(
             self.perturbation, self.rom, self.encounter(point.gust), point.controller, self.control, bounds,
             self.preview_steps if point.preview else 0, E_bar, self.integrator, self.rti_basis,
-            duration=self.gusts.duration_s,
+            duration=self.gusts.duration_s, observer=self.observer(point),
         )
 
 
@@ -392,6 +435,7 @@ def run_record(run: GustRun, point: GustPoint, validity: AeroValidity, trim_mome
         "wall_time_s": run.wall_time_s,
         "t": run.t.tolist(), "outputs": run.outputs.tolist(), "inputs": run.inputs.tolist(),
         "t_fine": run.t_fine.tolist(), "M2_fine": moment.tolist(), "tip_deflection_fine": run.tip_deflection_m.tolist(),
+        **(run.estimation or {}),
     }
 
 

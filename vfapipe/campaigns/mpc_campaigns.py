@@ -314,6 +314,7 @@ class ClosedLoopCase:
     integrator: IntegratorConfig = IntegratorConfig()  # the plant integrator: the config's `integrator` section
     rti_basis: QuadraticROM | None = None  # the "rti" controller's ROM (`control.rti_basis_size`; None: ``rom``)
     sensors: SensorsConfig = SensorsConfig()  # output feedback (a point with a seed): the `sensors` section
+    process_noise: FloatArray | None = None  # output feedback: the turbulence's process noise (Ns, Ns), or None
 
     def run(self, point: ClosedLoopPoint) -> ClosedLoopResult:
         """Full nonlinear plant under the point's controller (:func:`closed_loop`)."""
@@ -327,7 +328,7 @@ class ClosedLoopCase:
             bounds=input_bounds(c, self.perturbation.input_names),
             rti_model=c.rti_model if rti else None, linear_model=(self.S_A, self.S_B, self.S_C),
             observer=None if point.seed is None else observer_for(self.perturbation, self.rom, c, self.sensors,
-                                                                  point.seed),
+                                                                  point.seed, self.process_noise),
         )
 
     @property
@@ -377,10 +378,12 @@ def case_from_artefact(
     integrator: IntegratorConfig | None = None,
     rti_basis: QuadraticROM | None = None,
     sensors: SensorsConfig | None = None,
+    process_noise: FloatArray | None = None,
 ) -> ClosedLoopCase:
     """ClosedLoopCase from the perturbation model, the MPC's ROM and the ``rom.h5`` artefact (full linear
     model S_A, S_B, S_C), with the plant ``integrator`` (default: the `integrator` section's defaults) and the
-    "rti" controller's ROM ``rti_basis`` (default: the MPC's ROM)."""
+    "rti" controller's ROM ``rti_basis`` (default: the MPC's ROM); ``sensors`` and the estimators' added
+    ``process_noise`` (Ns, Ns) of the output feedback."""
     return ClosedLoopCase(
         perturbation=perturbation,
         rom=rom,
@@ -391,6 +394,7 @@ def case_from_artefact(
         integrator=integrator or IntegratorConfig(),
         rti_basis=rti_basis,
         sensors=sensors or SensorsConfig(),
+        process_noise=process_noise,
     )
 
 
@@ -720,30 +724,19 @@ def output_feedback_artefact(
     from vfapipe.campaigns.output_feedback import (
         estimation_errors,
         monte_carlo_summary,
-        output_units,
-        sensor_observability,
-        sensor_set,
+        output_feedback_header,
     )
 
     control, names = case.control, list(case.perturbation.output_names)
-    sensed = sensor_set(case.sensors, names, output_units(names), control.dt_s)
-    report = sensor_observability(case.perturbation, case.rom, control, case.sensors, mpc_weights(control).W1)
-    for message in report.warnings:
-        warnings.warn(message, stacklevel=2)
+    campaign = "disturbance" if points and points[0].q11 is not None else "stability_regions"
+    header = output_feedback_header(case.perturbation, case.rom, control, case.sensors, case.weights.W1, campaign)
     n_samples = int(round(control.duration_s / control.dt_s)) + 1
     for name, errors in estimation_errors(points, records, n_samples, len(names)).items():
         datasets[f"{name}/estimation_error"] = Dataset(
             errors, "output units", "(S, A, T, P) output estimation errors S_rC s_hat - S_C q per noise seed, point "
             "and sample; NaN after a divergence")
     attrs["output_feedback"] = {
-        "feedback": "estimated",
-        "estimator": control.estimator,
-        "sensors": {name: {"noise_std": float(std), "bias": float(bias)}
-                    for name, std, bias in zip(sensed.names, sensed.noise_std, sensed.bias, strict=True)},
-        "sample_s": sensed.sample_steps * control.dt_s,
-        "initial_error": control.estimator_initial_error,
-        "process_noise": control.estimator_process_noise,
-        "observability": report.as_dict(),
+        **header,
         **monte_carlo_summary(points, records, case.perturbation.input_names),
         "runs": [{"controller": point.controller, **{key: value for key, value in
                                                      (("q11", point.q11), ("v2_m_s", point.v2_m_s),

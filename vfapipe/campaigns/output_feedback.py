@@ -9,6 +9,7 @@ noise and an exact initial estimate its loop equals the full-state loop.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -17,7 +18,7 @@ from numpy.typing import NDArray
 
 from vfapipe.campaigns.validity import max_stable_amplitude
 from vfapipe.config.errors import ConfigError
-from vfapipe.config.schema import ControlConfig, SensorsConfig
+from vfapipe.config.schema import ControlConfig, GustsConfig, SensorsConfig
 from vfapipe.estimation.ekf import rom_prediction
 from vfapipe.estimation.kalman import measurement_covariance
 from vfapipe.estimation.observability import ObservabilityReport, observability_report
@@ -127,13 +128,43 @@ def check_output_feedback(control: ControlConfig, sensors: SensorsConfig, output
 
 
 def observer_for(perturbation: PerturbationModel, rom: QuadraticROM, control: ControlConfig, sensors: SensorsConfig,
-                 seed: int) -> EstimatedFeedback:
-    """The estimated-state feedback of a closed-loop run from the config, with the noise seed ``seed``."""
+                 seed: int, extra_process_noise: FloatArray | None = None) -> EstimatedFeedback:
+    """The estimated-state feedback of a closed-loop run from the config, with the noise seed ``seed`` and the
+    process-noise covariance ``extra_process_noise`` (Ns, Ns) added to the white allowance (the turbulence's,
+    :func:`rom_turbulence_process_noise`; None: none)."""
     names = list(perturbation.output_names)
     sensed = sensor_set(sensors, names, output_units(names), control.dt_s)
-    estimator = make_estimator(control.estimator, rom, control.dt_s, sensed, control.estimator_process_noise)
+    estimator = make_estimator(control.estimator, rom, control.dt_s, sensed, control.estimator_process_noise,
+                               extra_process_noise)
     return EstimatedFeedback(estimator, sensed, perturbation.outputs_matrix(), rom.C_r, rom.R, names,
                              control.estimator_initial_error, seed, control.estimator, lift=rom.R_pinv)
+
+
+def uses_turbulence_noise(control: ControlConfig, campaign: str) -> bool:
+    """Whether the estimators of ``campaign`` ("disturbance", "stability_regions", "gust") add the turbulence's
+    process noise (`control.estimator_process_noise_model`; 'auto': only in the gust campaign)."""
+    model = control.estimator_process_noise_model
+    return control.feedback == "estimated" and (model == "turbulence" or (model == "auto" and campaign == "gust"))
+
+
+def rom_turbulence_process_noise(perturbation: PerturbationModel, rom: QuadraticROM, gusts: GustsConfig, dt: float,
+                                 S_E: FloatArray | None = None) -> FloatArray:
+    """Q (Ns, Ns): covariance of the ROM-state increment over ``dt`` caused by the continuous turbulence of the
+    ``gusts`` section (σ_w, L_w of :func:`~vfapipe.aero.gusts.turbulence_parameters`, its spectrum and direction, the
+    Küssner lag with ``aerodynamics: kussner``) met on the trim path, entering the ROM at trim through R S_E
+    (:func:`vfapipe.estimation.turbulence.turbulence_process_noise_of`). ``S_E`` (N_q, 6 Ns): the perturbation
+    model's gust-input matrix (computed when None)."""
+    from vfapipe.aero.gusts import gust_direction, kussner_coefficients, strip_geometry, turbulence_parameters
+    from vfapipe.estimation.turbulence import turbulence_process_noise_of
+
+    kussner = gusts.aerodynamics == "kussner"
+    if S_E is None:
+        S_E = perturbation.gust_input_matrix(kussner=kussner)
+    sigma, length = turbulence_parameters(gusts)
+    geometry = strip_geometry(perturbation.system, perturbation.trim.state)
+    lag = kussner_coefficients(gusts.kussner, gusts.kussner_terms) if kussner else None
+    return turbulence_process_noise_of(rom.A_r, rom.R @ S_E, geometry, gust_direction(gusts.direction), sigma,
+                                       length, gusts.turbulence_spectrum, dt, lag)
 
 
 def output_units(names: Sequence[str]) -> dict[str, str]:
@@ -151,6 +182,32 @@ def sensor_observability(perturbation: PerturbationModel, rom: QuadraticROM, con
     R = measurement_covariance(sensed.noise_std, MEASUREMENT_STD_FLOOR)
     return observability_report(rom.A_r, rom.C_r[rows], rom.C_r, W1, R, control.dt_s, control.horizon_steps,
                                 sensed.names)
+
+
+def output_feedback_header(perturbation: PerturbationModel, rom: QuadraticROM, control: ControlConfig,
+                           sensors: SensorsConfig, W1: FloatArray, campaign: str) -> dict[str, Any]:
+    """The campaign-independent part of an artefact's ``output_feedback`` attrs: feedback, estimator, sensors (noise
+    and bias per output), sample interval, initial error, process noise (white intensity and model) and the
+    observability report of the sensor set (its warnings also issued as Python warnings); ``W1`` the MPC's output
+    weight (the controlled outputs of the report)."""
+    import warnings
+
+    names = list(perturbation.output_names)
+    sensed = sensor_set(sensors, names, output_units(names), control.dt_s)
+    report = sensor_observability(perturbation, rom, control, sensors, W1)
+    for message in report.warnings:
+        warnings.warn(message, stacklevel=3)
+    return {
+        "feedback": "estimated",
+        "estimator": control.estimator,
+        "sensors": {name: {"noise_std": float(std), "bias": float(bias)}
+                    for name, std, bias in zip(sensed.names, sensed.noise_std, sensed.bias, strict=True)},
+        "sample_s": sensed.sample_steps * control.dt_s,
+        "initial_error": control.estimator_initial_error,
+        "process_noise": control.estimator_process_noise,
+        "process_noise_model": "turbulence" if uses_turbulence_noise(control, campaign) else "white",
+        "observability": report.as_dict(),
+    }
 
 
 # ---------------------------------------------------------------------------------------------- Monte Carlo summary
@@ -253,3 +310,71 @@ def report_lines(output_feedback: dict[str, Any]) -> list[str]:
     for message in observability.get("warnings", []):
         lines.append(f"\nWarning: {message}")
     return lines
+
+
+# ---------------------------------------------------------------------------------------------- gust campaign
+GUST_METRICS = ("incremental_root_moment_kNm", "peak_root_moment_kNm", "peak_tip_deflection_m", "peak_load_factor",
+                "peak_pitch_deg", "alleviation_ratio")
+"""Metrics of a gust run (:func:`~vfapipe.campaigns.gust.run_record`) spread over the noise seeds."""
+
+
+def monte_carlo_gust_points(points: Sequence[Any], control: ControlConfig, sensors: SensorsConfig) -> list[Any]:
+    """With `control.feedback: estimated`, every MPC point of a gust campaign (:class:`~vfapipe.campaigns.gust.GustPoint`)
+    once per noise seed (seed-major), then the campaign's points themselves (full-state feedback; the open loop,
+    whose runs do not depend on any feedback, only there); else ``points`` unchanged."""
+    if control.feedback != "estimated":
+        return list(points)
+    return [dataclasses.replace(point, noise_seed=seed) for seed in monte_carlo_seeds(control, sensors)
+            for point in points if point.controller != "open"] + list(points)
+
+
+def first_seed_records(points: Sequence[Any], all_points: Sequence[Any], records: Sequence[dict[str, Any]],
+                       seed: int) -> list[dict[str, Any]]:
+    """The records of the campaign ``points`` on estimated states with the noise seed ``seed`` (the open loop's
+    own), from the records of ``all_points`` (:func:`monte_carlo_gust_points` order)."""
+    by_point = dict(zip(all_points, records, strict=True))
+    return [by_point[point if point.controller == "open" else dataclasses.replace(point, noise_seed=seed)]
+            for point in points]
+
+
+def _gust_label(point: Any) -> str:
+    return f"{point.controller}{' +preview' if point.preview else ''}"
+
+
+def gust_monte_carlo_summary(all_points: Sequence[Any], records: Sequence[dict[str, Any]],
+                             ratios: Sequence[float | None]) -> dict[str, Any]:
+    """Over the noise seeds of an estimated-feedback gust campaign (``all_points`` of :func:`monte_carlo_gust_points`
+    with their ``records`` and alleviation ``ratios``): per controller (+preview) and gust the completed fraction,
+    the spread of every :data:`GUST_METRICS` and of the estimation RMS per output, against the full-state run;
+    and ``runs`` (per run: controller, preview, gust, feedback, estimator, seed, status, estimation RMS, metrics)."""
+    seeds = sorted({point.noise_seed for point in all_points if point.noise_seed is not None})
+    values = [{**record, "alleviation_ratio": ratio} for record, ratio in zip(records, ratios, strict=True)]
+    groups: dict[tuple, dict[str, Any]] = {}
+    for point, record in zip(all_points, values, strict=True):
+        if point.controller == "open":
+            continue
+        entry = groups.setdefault((_gust_label(point), point.gust), {"runs": [], "reference": None})
+        if point.noise_seed is None:
+            entry["reference"] = record
+        else:
+            entry["runs"].append(record)
+    controllers: dict[str, list[dict[str, Any]]] = {}
+    for (label, gust), entry in groups.items():
+        runs, reference = entry["runs"], entry["reference"]
+        controllers.setdefault(label, []).append({
+            "gust": gust.record(),
+            "completed_fraction": float(np.mean([run["status"] == "completed" for run in runs])) if runs else None,
+            "state_feedback_status": None if reference is None else reference["status"],
+            "estimation_rms": estimation_rms_spread([run["estimation_rms"] for run in runs]),
+            **{name: {"estimated": spread([run.get(name) for run in runs]),
+                      "state_feedback": None if reference is None else reference.get(name)} for name in GUST_METRICS},
+        })
+    return {
+        "seeds": seeds,
+        "controllers": controllers,
+        "runs": [{"controller": point.controller, "preview": point.preview, "gust": point.gust.record(),
+                  "feedback": record.get("feedback", "state"), "estimator": record.get("estimator"),
+                  "seed": record.get("seed"), "status": record["status"], "estimation_rms": record.get("estimation_rms"),
+                  **{name: record.get(name) for name in GUST_METRICS}}
+                 for point, record in zip(all_points, values, strict=True)],
+    }

@@ -832,6 +832,14 @@ class ControlConfig:
         "to the MPC).",
         0.05, min=0.0, exclusive_min=True,
     )
+    estimator_process_noise_model: Literal["auto", "white", "turbulence"] = option(
+        "Process noise of the estimators besides the white `estimator_process_noise`: 'turbulence' adds the "
+        "covariance of the ROM-state increment over dt_s caused by the continuous turbulence of the `gusts` section "
+        "(its spectrum, sigma_w and L_w, direction, Kussner lag and penetration delays) through the ROM's gust-input "
+        "matrix; 'white' adds nothing; 'auto' (default): 'turbulence' in `vfa gust` (the aircraft flies through the "
+        "`gusts` atmosphere), 'white' in the still-air disturbance and stability campaigns.",
+        "auto",
+    )
     monte_carlo_runs: int = option(
         "Noise realisations (seeds `sensors.seed` + 0, 1, ...) of every closed-loop run with 'estimated' feedback.",
         5, min=1,

@@ -49,8 +49,8 @@ def turbulence_process_noise(A_c: FloatArray, G_gust: FloatArray, gust_psd: Floa
 
     A two-sided spectral density S(ω) = Φ(ω)/2 is the white-noise intensity W of :func:`discrete_process_noise`.
     A coloured (Dryden / von Kármán) spectrum enters as the augmented model of its shaping filter driven by white
-    noise: pass that model's (A_c, G) here. Until the ROM carries a gust input, the process noise is the
-    configured white intensity on the balanced states (:func:`balanced_process_noise`).
+    noise: pass that model's (A_c, G) here. The estimators' turbulence process noise (any spectrum, with the
+    Küssner lag and the penetration delays) is :func:`vfapipe.estimation.turbulence.turbulence_process_noise_of`.
     """
     return discrete_process_noise(A_c, G_gust, 0.5 * np.asarray(gust_psd, dtype=float), dt)
 

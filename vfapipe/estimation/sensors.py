@@ -65,16 +65,19 @@ class SensorSet:
                    np.array([bias.get(name, 0.0) for name in names], dtype=float), int(sample_steps))
 
 
-def make_estimator(kind: str, rom: QuadraticROM, dt: float, sensors: SensorSet, process_noise: float
-                   ) -> KalmanFilter | ExtendedKalmanFilter:
+def make_estimator(kind: str, rom: QuadraticROM, dt: float, sensors: SensorSet, process_noise: float,
+                   extra_process_noise: FloatArray | None = None) -> KalmanFilter | ExtendedKalmanFilter:
     """The ``kind`` ("kf": steady-state Kalman filter on the ROM at trim; "ekf": EKF on the re-linearised ROM)
     estimator for the sensed rows of S_rC, with white process noise of intensity ``process_noise``² on the
-    balanced states (:func:`~vfapipe.estimation.kalman.balanced_process_noise`)."""
+    balanced states (:func:`~vfapipe.estimation.kalman.balanced_process_noise`) plus the covariance
+    ``extra_process_noise`` (Ns, Ns) per interval (e.g. the turbulence's, :mod:`vfapipe.estimation.turbulence`)."""
     if kind not in ESTIMATORS:
         raise ValueError(f"estimator must be one of {ESTIMATORS}, got {kind!r}")
     builder = DiscreteModelBuilder(rom, dt)
     C = rom.C_r[list(sensors.rows)]
     Q = balanced_process_noise(rom.A_r, process_noise, dt)
+    if extra_process_noise is not None:
+        Q = Q + np.asarray(extra_process_noise, dtype=float)
     R = measurement_covariance(sensors.noise_std, MEASUREMENT_STD_FLOOR)
     if kind == "kf":
         A_d, B_d = builder(np.zeros(rom.n_states))
