@@ -111,3 +111,36 @@ def test_estimated_gust_campaign_carries_the_runs_and_the_spread_over_seeds(esti
     # the artefact's main runs: the open loop and the first seed's estimated run
     assert [run["controller"] for run in payload["runs"]] == ["open", "linear"]
     assert payload["runs"][1]["incremental_root_moment_kNm"] == pytest.approx(moments[0])
+
+
+def test_report_has_the_output_feedback_section_generated_from_the_artefacts(estimated):
+    """REPORT.md of the case: the output-feedback section of every campaign run on estimated states, its numbers
+    those of the artefact (formatted as the report formats numbers), and the estimation-error figure."""
+    from vfapipe.reports.seed_figures import fmt
+
+    art = read_artefact(estimated["artefact"])
+    out = art.path.parents[1]
+    summary = _json(runner.invoke(app, ["report", "--config", CONFIG, "--out", str(out), "--json"],
+                                  catch_exceptions=False))
+    text = (out / "REPORT.md").read_text(encoding="utf-8")
+    assert "## Output feedback (estimated states)" in text and "### Disturbance ladder on estimated states" in text
+    feedback = art.attrs["output_feedback"]
+    entry = feedback["controllers"]["nonlinear"]
+    (point,) = entry["points"]
+    v2 = point["estimation_rms"]["v2"]
+    assert "| nonlinear, q11(0) = 0.5 | " in text and f"{fmt(v2['mean'])} ± {fmt(v2['std'])}" in text
+    q11 = entry["max_stable_q11"]
+    assert (f"| nonlinear | largest stabilised q11(0) | {fmt(q11['spread']['mean'])} ± {fmt(q11['spread']['std'])} |"
+            in text)
+    assert "(estimated feedback, noise seed 11)" in text  # the Closed loop rows are the first seed's runs
+    assert (out / "figures" / "estimation_error_disturbance.png").stat().st_size > 0
+    assert "estimation_error_disturbance" in summary["figures"]
+    regions = out / "closed_loop" / "stability_regions.h5"
+    if regions.exists():  # the stability test ran first: its stable-area fraction per seed
+        assert "### Stability regions on estimated states" in text and "| nonlinear | " in text
+    if (out / "closed_loop" / "gust.h5").exists():
+        gust = read_artefact(out / "closed_loop" / "gust.h5").attrs["output_feedback"]
+        (row,) = gust["controllers"]["linear"]
+        moment = row["incremental_root_moment_kNm"]
+        assert (f"| linear | 1-cos H 6 m, 1 m/s | 2 of 2 | {fmt(moment['estimated']['mean'])} ± "
+                f"{fmt(moment['estimated']['std'])} / {fmt(moment['state_feedback'])} |") in text

@@ -3,6 +3,8 @@ noise, Monte Carlo points and their summary, and one-line config errors."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -17,7 +19,6 @@ from vfapipe.campaigns.output_feedback import (
     check_output_feedback,
     monte_carlo_summary,
     output_units,
-    report_lines,
     sensor_set,
     spread,
 )
@@ -122,8 +123,20 @@ def test_monte_carlo_summary_spreads_over_seeds_against_the_state_references():
     assert first["estimation_rms"]["v2"]["mean"] == pytest.approx(0.2)
     assert first["estimation_rms"]["v2"]["std"] == pytest.approx(np.std([0.1, 0.3], ddof=1))
     assert first["peak_inputs"]["delta_s_deg"]["mean"] == pytest.approx(np.degrees(0.1))
-    lines = report_lines({"estimator": "ekf", "sensors": {"v2": {}}, **summary, "observability": {"warnings": []}})
-    assert any(line.startswith("| nonlinear | 0.50 ± 0.24 | 1.00 | 0.5-1 | 2.0 |") for line in lines)
+    from vfapipe.io.artefacts import Artefact
+    from vfapipe.reports.estimation_figures import output_feedback_section
+
+    feedback = {"estimator": "ekf", "sensors": {"v2": {"noise_std": 0.05, "bias": 0.0}}, "sample_s": 0.2,
+                "initial_error": 1.0, "process_noise": 0.05, **summary, "observability": {"warnings": ["w"]}}
+    art = Artefact(datasets={}, units={}, attrs={"output_feedback": feedback}, provenance=None, digest="",
+                   path=Path("disturbance.h5"))
+    text = "\n".join(output_feedback_section({"closed_loop/disturbance.h5": art}, [], Path(".")))
+    # largest stabilised q11(0) per seed 1.0 and 0.5: mean 0.75, std 0.3536; full state 2.0
+    assert "| nonlinear | largest stabilised q11(0) | 0.75 ± 0.3536 | 0.5–1 | 2 |" in text
+    assert "| nonlinear | fraction of stable runs | 0.5 ± 0.2357 | 0.3333–0.6667 | 1 |" in text
+    assert "| nonlinear | 1 | 1 of 2 | yes | delta_s 11.46 ± 0 / 11.46 deg |" in text  # q11(0) = 1, 0.2 rad
+    assert "| nonlinear, q11(0) = 0.5 | 0.2 ± 0.1414 |" in text and "Observability warning: w" in text
+    assert output_feedback_section({"closed_loop/disturbance.h5": None}, [], Path(".")) == []
 
 
 def test_spread_skips_missing_values():

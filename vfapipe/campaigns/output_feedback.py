@@ -292,26 +292,6 @@ def estimation_errors(points: Sequence[Any], records: Sequence[dict[str, Any]], 
     return {name: np.array([runs[seed] for seed in sorted(runs)]) for name, runs in groups.items()}
 
 
-def report_lines(output_feedback: dict[str, Any]) -> list[str]:
-    """Markdown lines (a REPORT section) of the ``output_feedback`` attrs of a campaign artefact."""
-    lines = [f"Output feedback: {output_feedback['estimator']} estimator on the ROM, sensors "
-             f"{', '.join(output_feedback['sensors'])}, {len(output_feedback['seeds'])} noise seeds.", "",
-             "| controller | stable fraction (estimated, mean ± std) | full state | largest stable q11(0) "
-             "(estimated: min-max) | full state |", "|---|---|---|---|---|"]
-    for name, entry in output_feedback["controllers"].items():
-        fraction = entry["stable_fraction"]
-        q11 = entry.get("max_stable_q11") or {}
-        q11_spread = q11.get("spread") or {}
-        span = "-" if q11_spread.get("n", 0) == 0 else f"{q11_spread['min']:g}-{q11_spread['max']:g}"
-        state_fraction = "-" if fraction["state_feedback"] is None else f"{fraction['state_feedback']:.2f}"
-        lines.append(f"| {name} | {fraction['spread']['mean']:.2f} ± {fraction['spread']['std']:.2f} | "
-                     f"{state_fraction} | {span} | {q11.get('state_feedback', '-')} |")
-    observability = output_feedback.get("observability") or {}
-    for message in observability.get("warnings", []):
-        lines.append(f"\nWarning: {message}")
-    return lines
-
-
 # ---------------------------------------------------------------------------------------------- gust campaign
 GUST_METRICS = ("incremental_root_moment_kNm", "peak_root_moment_kNm", "peak_tip_deflection_m", "peak_load_factor",
                 "peak_pitch_deg", "alleviation_ratio")

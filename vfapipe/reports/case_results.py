@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from vfapipe.io.artefacts import Artefact
+from vfapipe.reports.estimation_figures import CAMPAIGNS as FEEDBACK_CAMPAIGNS
+from vfapipe.reports.estimation_figures import output_feedback_section
 from vfapipe.reports.seed_figures import ReportContext, fmt
 
 ELASTIC_MODES_SHOWN = 8
@@ -169,17 +171,26 @@ def rom_section(rom: Artefact | None) -> list[str]:
     return ["", "## Reduced-order models", "", *_table(rows)]
 
 
+def _feedback_note(art: Artefact) -> str:
+    """' (estimated feedback, noise seed N)' for a campaign run on estimated states (its main runs are that seed's)."""
+    feedback = art.attrs.get("output_feedback")
+    return f" (estimated feedback, noise seed {feedback['seeds'][0]})" if feedback and feedback.get("seeds") else ""
+
+
 def closed_loop_section(disturbance: Artefact | None, regions: Artefact | None, tracking: Artefact | None) -> list[str]:
     from vfapipe.campaigns.tracking import flight_status
 
     rows: list[tuple[str, object, str, str]] = []
     if disturbance is not None:
+        note = _feedback_note(disturbance)
         for name, q11 in disturbance.attrs.get("max_stable_q11", {}).items():
-            rows.append((f"{name}: largest stable q11(0) of the disturbance runs", "none stable" if q11 is None else q11, "",
+            label = f"{name}: largest stable q11(0) of the disturbance runs{note if name != 'linear_system' else ''}"
+            rows.append((label, "none stable" if q11 is None else q11, "",
                          "closed_loop/disturbance.h5 attrs max_stable_q11"))
     if regions is not None:
+        note = _feedback_note(regions)
         for name, fraction in regions.attrs.get("stable_area_fraction", {}).items():
-            rows.append((f"{name}: stable area fraction of the v2(0) x M2(0) grid", fraction, "",
+            rows.append((f"{name}: stable area fraction of the v2(0) x M2(0) grid{note}", fraction, "",
                          "closed_loop/stability_regions.h5 attrs stable_area_fraction"))
     if tracking is not None:
         dt = float(tracking.attrs["dt_s"])
@@ -221,6 +232,7 @@ def case_results(ctx: ReportContext, extra: list[Path]) -> tuple[list[str], list
         lines += rom_section(artefacts["rom.h5"])
         lines += closed_loop_section(artefacts["closed_loop/disturbance.h5"],
                                      artefacts["closed_loop/stability_regions.h5"], artefacts["closed_loop/tracking.h5"])
+        lines += output_feedback_section({name: ctx.artefact(name) for name, _ in FEEDBACK_CAMPAIGNS}, extra, out_dir)
         commands = {"trim.h5": "trim", "rom.h5": "reduce", "closed_loop/disturbance.h5": "disturbance",
                     "closed_loop/stability_regions.h5": "sweep-stability"}
         missing += [_missing(Path(name).stem, f"no valid {name}", ctx.command(command))

@@ -115,6 +115,9 @@ def extra_figures(ctx: ReportContext, directory: Path) -> list[Path]:
             written.append(plot_stability_sweep(sweep, directory / f"stability_{sweep['sweep']}.png"))
         elif "least_damping_ratio" in sweep:
             written.append(plot_flutter_sweep(sweep, directory / "flutter_sweep.png"))
+    from vfapipe.reports.estimation_figures import CAMPAIGNS, report_figures
+
+    written += report_figures({name: ctx.artefact(name) for name, _ in CAMPAIGNS}, directory)
     return written
 
 
