@@ -43,25 +43,48 @@ EIGENVECTOR_CONDITION_LIMIT = 1e8
 """Largest eigenvector condition number of A for the modal form of :func:`interval_response` (beyond: expm)."""
 
 
+def _modal_form(A: FloatArray) -> tuple[ComplexArray, ComplexArray, ComplexArray] | None:
+    """(Λ (n,), V (n, n), V⁻¹) of A = V Λ V⁻¹, None when V is ill-conditioned (:data:`EIGENVECTOR_CONDITION_LIMIT`)."""
+    eigenvalues, V = np.linalg.eig(A)
+    if np.linalg.cond(V) >= EIGENVECTOR_CONDITION_LIMIT:
+        return None
+    return eigenvalues, V, np.linalg.inv(V)
+
+
+def _modal_weights(eigenvalues: ComplexArray, omega: FloatArray, dt: float) -> ComplexArray:
+    """(W, n) Δt e^{λΔt} φ1((iω − λ)Δt) = ∫_0^Δt e^{λ(Δt−τ)} e^{iωτ} dτ, φ1(z) = (e^z − 1)/z (1 at z = 0)."""
+    z = (1j * omega[:, None] - eigenvalues[None, :]) * dt
+    small = np.abs(z) < 1e-300
+    phi1 = np.where(small, 1.0, np.expm1(z) / np.where(small, 1.0, z))
+    return dt * np.exp(eigenvalues * dt)[None, :] * phi1
+
+
 def interval_response(A: FloatArray, omega: FloatArray, dt: float) -> ComplexArray:
     """M (W, n, n) = ∫_0^Δt e^{A(Δt−τ)} e^{iωτ} dτ at the frequencies ``omega`` (W,) [rad/s] for A (n, n).
 
-    Modal form A = V Λ V⁻¹: M = V diag(Δt e^{λΔt} φ1((iω − λ)Δt)) V⁻¹, φ1(z) = (e^z − 1)/z (1 at z = 0); when V is
-    ill-conditioned (cond > :data:`EIGENVECTOR_CONDITION_LIMIT`, a defective A) the top-right block of
-    expm(Δt [[A, I], [0, iω I]]) (stacked, one call, ~100x slower)."""
+    Modal form A = V Λ V⁻¹: M = V diag(Δt e^{λΔt} φ1((iω − λ)Δt)) V⁻¹; when V is ill-conditioned (cond >
+    :data:`EIGENVECTOR_CONDITION_LIMIT`, a defective A) the top-right block of expm(Δt [[A, I], [0, iω I]])
+    (stacked, one call, ~100x slower)."""
     n = A.shape[0]
-    eigenvalues, V = np.linalg.eig(A)
-    if np.linalg.cond(V) < EIGENVECTOR_CONDITION_LIMIT:
-        z = (1j * omega[:, None] - eigenvalues[None, :]) * dt  # (W, n)
-        small = np.abs(z) < 1e-300
-        phi1 = np.where(small, 1.0, np.expm1(z) / np.where(small, 1.0, z))
-        modal = dt * np.exp(eigenvalues * dt)[None, :] * phi1
-        return np.einsum("ij,wj,jk->wik", V, modal, np.linalg.inv(V))
+    modal = _modal_form(A)
+    if modal is not None:
+        eigenvalues, V, V_inv = modal
+        return np.einsum("ij,wj,jk->wik", V, _modal_weights(eigenvalues, omega, dt), V_inv)
     block = np.zeros((omega.size, 2 * n, 2 * n), dtype=complex)
     block[:, :n, :n] = A
     block[:, :n, n:] = np.eye(n)
     block[:, n:, n:] = 1j * omega[:, None, None] * np.eye(n)
     return sla.expm(dt * block)[:, :n, n:]
+
+
+def interval_input_response(A: FloatArray, inputs: ComplexArray, omega: FloatArray, dt: float) -> ComplexArray:
+    """h (W, n) = M(ω) b(ω) of :func:`interval_response` for the input vectors ``inputs`` b (W, n), without forming M
+    in the modal form (memory W n: fine for the full-order model)."""
+    modal = _modal_form(A)
+    if modal is None:
+        return np.einsum("wij,wj->wi", interval_response(A, omega, dt), inputs)
+    eigenvalues, V, V_inv = modal
+    return (_modal_weights(eigenvalues, omega, dt) * (inputs @ V_inv.T)) @ V.T
 
 
 def kussner_response(omega: FloatArray, semichord: ArrayLike, speed: float, amplitude: ArrayLike, beta: ArrayLike
@@ -98,12 +121,13 @@ def turbulence_increment_covariance(A: FloatArray, G: FloatArray, response, psd,
     ``response(ω (W,)) -> e (W, r)`` and ``psd(ω (W,)) -> Φ (W,)`` one-sided [(m/s)² s/rad]. Trapezoidal rule on the
     logarithmic grid of :func:`frequency_grid` (ω dω/ω) plus Φ(ω_0) Re[h hᴴ](ω_0) ω_0 for [0, ω_0]."""
     omega = frequency_grid(dt, omega_max, n)
-    h = np.einsum("wij,wj->wi", interval_response(A, omega, dt), response(omega) @ G.T)  # (W, n_s)
-    density = psd(omega)[:, None, None] * np.real(h[:, :, None] * np.conj(h[:, None, :]))  # (W, n_s, n_s)
-    log_omega = np.log(omega)
-    weighted = density * omega[:, None, None]
-    Q = 0.5 * np.sum((weighted[1:] + weighted[:-1]) * np.diff(log_omega)[:, None, None], axis=0)
-    Q += density[0] * omega[0]
+    h = interval_input_response(A, response(omega) @ G.T, omega, dt)  # (W, n_s)
+    log_step = np.diff(np.log(omega))
+    weights = np.zeros(omega.size)  # trapezoid in ln ω of Φ ω, plus Φ(ω_0) ω_0 for [0, ω_0]
+    weights[1:] += 0.5 * log_step
+    weights[:-1] += 0.5 * log_step
+    weights = (weights * omega + np.eye(1, omega.size).ravel() * omega[0]) * psd(omega)
+    Q = (h.real.T * weights) @ h.real + (h.imag.T * weights) @ h.imag  # Σ_w weight Re[h hᴴ]
     return 0.5 * (Q + Q.T)
 
 
