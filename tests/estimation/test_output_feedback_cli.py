@@ -64,6 +64,17 @@ def test_estimated_disturbance_artefact_carries_the_estimation_errors(estimated)
     np.testing.assert_allclose(rms, [run["estimation_rms"][name] for name in OUTPUT_NAMES], rtol=1e-12)
 
 
+def test_more_seeds_reuse_the_cached_runs_of_the_first_ones(estimated):
+    out = str(read_artefact(estimated["artefact"]).path.parents[1])
+    more = _json(runner.invoke(app, ["disturbance", "--config", CONFIG, "--out", out, *ESTIMATED,
+                                     "--set", "control.monte_carlo_runs=3", "--json"], catch_exceptions=False))
+    assert more["runs_computed"] == 1  # seed 13 only
+    runs = more["output_feedback"]["runs"]
+    assert [run["seed"] for run in runs] == [11, 12, 13, None]
+    assert runs[:2] == estimated["output_feedback"]["runs"][:2]  # read back from the per-seed cache
+    assert len(more["output_feedback"]["controllers"]["nonlinear"]["stable_fraction"]["per_seed"]) == 3
+
+
 def test_estimated_stability_sweep_has_the_spread_over_seeds(estimated):
     out = str(read_artefact(estimated["artefact"]).path.parents[1])  # the case directory (ROM cached)
     result = runner.invoke(app, ["sweep-stability", "--config", CONFIG, "--out", out, *ESTIMATED,
@@ -80,6 +91,7 @@ def test_estimated_stability_sweep_has_the_spread_over_seeds(estimated):
 GUST = [
     "--set", "gusts.duration_s=1.0", "--set", "gusts.start_s=0.0", "--set", "gusts.gradients_m=[6.0]",
     "--set", "gusts.turbulence_seeds=[]", "--controllers", "open,linear", "--no-preview",
+    "--set", "control.estimator_process_noise_model=auto",
 ]
 
 

@@ -162,3 +162,25 @@ def test_estimation_error_figure_from_a_campaign_artefact(tmp_path):
     assert plot_estimation_error(campaign, tmp_path / "error.png", point=1).stat().st_size > 0
     campaign.datasets.pop("nonlinear/estimation_error")
     assert plot_estimation_error(campaign, tmp_path / "none.png") is None
+
+
+def test_process_noise_model_adds_the_turbulence_only_where_configured():
+    from vfapipe.campaigns.output_feedback import uses_turbulence_noise
+    from vfapipe.estimation.kalman import balanced_process_noise
+
+    default = shipped("flying_wing", "control.feedback=estimated").control
+    assert default.estimator_process_noise_model == "white" and not uses_turbulence_noise(default, "gust")
+    auto = shipped("flying_wing", "control.feedback=estimated", "control.estimator_process_noise_model=auto").control
+    assert uses_turbulence_noise(auto, "gust") and not uses_turbulence_noise(auto, "disturbance")
+    forced = shipped("flying_wing", "control.feedback=estimated",
+                     "control.estimator_process_noise_model=turbulence").control
+    assert uses_turbulence_noise(forced, "disturbance") and uses_turbulence_noise(forced, "stability_regions")
+    white = shipped("flying_wing", "control.feedback=estimated", "control.estimator_process_noise_model=white").control
+    assert not uses_turbulence_noise(white, "gust")
+    assert not uses_turbulence_noise(shipped("flying_wing").control, "gust")  # full-state feedback: no estimator
+    rom, names = _rom(), ["a", "b", "c"]
+    sensors = SensorSet.of(names, {"a": 0.1, "c": 2.0})
+    extra = np.diag([1.0, 2.0, 3.0, 4.0])
+    for kind in ("kf", "ekf"):
+        estimator = make_estimator(kind, rom, 0.2, sensors, 0.1, extra)
+        np.testing.assert_allclose(estimator.Q, balanced_process_noise(rom.A_r, 0.1, 0.2) + extra, rtol=1e-14)

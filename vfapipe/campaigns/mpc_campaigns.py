@@ -62,6 +62,8 @@ CONTROLLERS = builtin_controllers("disturbance")
 LINEAR_SYSTEM = "linear_system"
 """Label of the reference run: linear plant (S_A, S_B) under the linear MPC (seed Figs. 9–10 normalisation)."""
 POINT_PREFIX = "@"
+RUN_COUNT_OVERRIDE = "control.monte_carlo_runs="
+"""The override left out of the point keys (:func:`run_points`): every seed's run is cached on its own."""
 NOISY_SETTLED_FRACTION = 0.1
 """``settled_fraction`` of :func:`~vfapipe.campaigns.closed_loop.is_stable` for runs on estimated states: sensor
 noise keeps |v2| at the noise level (~0.02 m/s with the default sensors), so a run whose last-quarter peak |v2|
@@ -436,7 +438,9 @@ def run_points(
     ``point_worker`` (default :func:`closed_loop_point`) runs one point as ``worker(overrides, out_dir=...,
     build_case=...)``; ``label`` names the campaign in the log line.
 
-    The point overrides are ``[*overrides, @rom=<rom.h5 content digest>, *point.tokens()]``; ``force`` discards
+    The point overrides are ``[*overrides, @rom=<rom.h5 content digest>, *point.tokens()]`` (the point key leaves
+    out a ``--set control.monte_carlo_runs=N``: a point's run does not depend on the number of seeds, so more seeds
+    reuse the runs of the first ones); ``force`` discards
     the cached records of these points first; ``build_case`` rebuilds the case in the workers; ``code``: the
     campaign's code version in the point keys (default: every source).
     """
@@ -445,7 +449,8 @@ def run_points(
 
     rom_token = f"{POINT_PREFIX}rom={read_content_digest(out_dir / 'rom.h5')}"
     point_overrides = [[*overrides, rom_token, *point.tokens()] for point in points]
-    keys = [point_key(str(config_path), p, code) for p in point_overrides]
+    keys = [point_key(str(config_path), [item for item in p if not item.startswith(RUN_COUNT_OVERRIDE)], code)
+            for p in point_overrides]
     cached_files = [sweep_dir / f"{key}.json" for key in keys]
     if force:
         for path in cached_files:

@@ -832,13 +832,15 @@ class ControlConfig:
         "to the MPC).",
         0.05, min=0.0, exclusive_min=True,
     )
-    estimator_process_noise_model: Literal["auto", "white", "turbulence"] = option(
+    estimator_process_noise_model: Literal["white", "turbulence", "auto"] = option(
         "Process noise of the estimators besides the white `estimator_process_noise`: 'turbulence' adds the "
         "covariance of the ROM-state increment over dt_s caused by the continuous turbulence of the `gusts` section "
         "(its spectrum, sigma_w and L_w, direction, Kussner lag and penetration delays) through the ROM's gust-input "
-        "matrix; 'white' adds nothing; 'auto' (default): 'turbulence' in `vfa gust` (the aircraft flies through the "
-        "`gusts` atmosphere), 'white' in the still-air disturbance and stability campaigns.",
-        "auto",
+        "matrix, as white noise; 'auto': 'turbulence' in `vfa gust` only; 'white' (default) adds nothing. On the "
+        "flying wing's 12 m 1-cos gust (nonlinear MPC, 3 seeds) 'turbulence' lowers the v3 estimation RMS from 0.18 "
+        "to 0.10 m/s but raises the root-moment increment from 1.19 to 1.52 kNm and the tip deflection from 0.15 to "
+        "0.50 m (the filter trusts the noisy sensors more and the MPC acts on that noise): hence the default.",
+        "white",
     )
     monte_carlo_runs: int = option(
         "Noise realisations (seeds `sensors.seed` + 0, 1, ...) of every closed-loop run with 'estimated' feedback.",
