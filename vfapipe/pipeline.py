@@ -639,7 +639,7 @@ def stage_gust(
                                                out_dir / "sweeps" / "gust", gust_case, n_jobs, backend, force, log,
                                                code=stage_code("gust"))
         case = gust_case(str(config_path), tuple(overrides), str(out_dir), read_content_digest(out_dir / "rom.h5"))
-        if not estimated:
+        if len(all_points) == len(points):  # full-state feedback, or only the open loop
             return gust_artefact(case, records)
         return _gust_output_feedback_artefact(case, points, all_points, records)
 

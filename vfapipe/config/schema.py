@@ -837,9 +837,9 @@ class ControlConfig:
         "covariance of the ROM-state increment over dt_s caused by the continuous turbulence of the `gusts` section "
         "(its spectrum, sigma_w and L_w, direction, Kussner lag and penetration delays) through the ROM's gust-input "
         "matrix, as white noise; 'auto': 'turbulence' in `vfa gust` only; 'white' (default) adds nothing. On the "
-        "flying wing's 12 m 1-cos gust (nonlinear MPC, 3 seeds) 'turbulence' lowers the v3 estimation RMS from 0.18 "
-        "to 0.10 m/s but raises the root-moment increment from 1.19 to 1.52 kNm and the tip deflection from 0.15 to "
-        "0.50 m (the filter trusts the noisy sensors more and the MPC acts on that noise): hence the default.",
+        "flying wing's 12 m 1-cos gust (nonlinear MPC, 5 seeds) 'turbulence' lowers the v3 estimation RMS from 0.18 "
+        "to 0.10 m/s but raises the root-moment increment from 1.19 to 1.54 kNm and the tip deflection from 0.14 to "
+        "0.51 m (the filter trusts the noisy sensors more and the MPC acts on that noise): hence the default.",
         "white",
     )
     monte_carlo_runs: int = option(
