@@ -125,6 +125,14 @@ def test_estimated_gust_campaign_carries_the_runs_and_the_spread_over_seeds(esti
     assert payload["runs"][1]["incremental_root_moment_kNm"] == pytest.approx(moments[0])
 
 
+def test_estimated_gust_campaign_refuses_the_rti_controller_in_one_line(estimated):
+    out = str(read_artefact(estimated["artefact"]).path.parents[1])
+    options = [item for item in ESTIMATED if item not in ("--controllers", "nonlinear")]
+    result = runner.invoke(app, ["gust", "--config", CONFIG, "--out", out, *options, *GUST[:8],
+                                 "--controllers", "open,rti"])
+    assert result.exit_code == 2 and "control.feedback" in result.output and "Traceback" not in result.output
+
+
 def test_report_has_the_output_feedback_section_generated_from_the_artefacts(estimated):
     """REPORT.md of the case: the output-feedback section of every campaign run on estimated states, its numbers
     those of the artefact (formatted as the report formats numbers), and the estimation-error figure."""

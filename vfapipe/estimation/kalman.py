@@ -43,18 +43,6 @@ def discrete_process_noise(A_c: FloatArray, G: FloatArray, W: FloatArray, dt: fl
     return 0.5 * (Q + Q.T)
 
 
-def turbulence_process_noise(A_c: FloatArray, G_gust: FloatArray, gust_psd: FloatArray, dt: float) -> FloatArray:
-    """Process-noise hook for a turbulence model: Q (n, n) of a white gust input of one-sided PSD
-    ``gust_psd`` (r, r) [(m/s)² s] entering through the ROM's gust-input matrix ``G_gust`` (n, r).
-
-    A two-sided spectral density S(ω) = Φ(ω)/2 is the white-noise intensity W of :func:`discrete_process_noise`.
-    A coloured (Dryden / von Kármán) spectrum enters as the augmented model of its shaping filter driven by white
-    noise: pass that model's (A_c, G) here. The estimators' turbulence process noise (any spectrum, with the
-    Küssner lag and the penetration delays) is :func:`vfapipe.estimation.turbulence.turbulence_process_noise_of`.
-    """
-    return discrete_process_noise(A_c, G_gust, 0.5 * np.asarray(gust_psd, dtype=float), dt)
-
-
 def balanced_process_noise(A_c: FloatArray, intensity: float, dt: float) -> FloatArray:
     """Q (n, n) of white noise of intensity ``intensity``² I on every state of ``ds/dt = A_c s`` (A_c (n, n)):
     the model-error allowance of the ROM in its balanced coordinates (``control.estimator_process_noise``)."""
