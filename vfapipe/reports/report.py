@@ -121,6 +121,9 @@ def extra_figures(ctx: ReportContext, directory: Path) -> list[Path]:
 
         written += [plot_alleviation(gust, directory / "gust_alleviation.png"),
                     plot_gust_histories(gust, directory / "gust_histories.png")]
+    from vfapipe.reports.estimation_figures import CAMPAIGNS, report_figures
+
+    written += report_figures({name: ctx.artefact(name) for name, _ in CAMPAIGNS}, directory)
     return written
 
 
