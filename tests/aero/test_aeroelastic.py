@@ -220,8 +220,10 @@ def test_full_rhs_aero_forces_equal_strip_loop_reference(case, request):
     np.testing.assert_allclose(system.aero_forces(y, flaps, gust), eta_reference, rtol=0, atol=1e-12 * scale)
     np.testing.assert_allclose(full[system.lag].reshape(-1, 2), lag_reference, rtol=0,
                                atol=1e-12 * np.abs(lag_reference).max())
-    # everything else of the structural state is untouched by the aerodynamics
-    np.testing.assert_array_equal(full[system.structure.layout.q2], structural[system.structure.layout.q2])
+    # everything else of the structural state is untouched by the aerodynamics (term by term: exactly; the free
+    # wing's fused RHS, tests/aero/test_fused_rhs.py, sums in another order)
+    terms = system.rhs_terms(y, flaps, thrust, gust)
+    np.testing.assert_array_equal(terms[system.structure.layout.q2], structural[system.structure.layout.q2])
 
 
 @pytest.mark.parametrize("alpha_deg", [2.0, -4.0, 9.0])
