@@ -297,7 +297,8 @@ class FusedRhs:
             self._strip_vectors(gust), self._strip_vectors(gust_lagged), mode)
 
     def _strip_vectors(self, vectors: FloatArray | None) -> FloatArray:
-        """(Ns, 3) C-contiguous float copy of per-strip or common (3,) vectors (zeros for None)."""
+        """(Ns, 3) C-contiguous float array of per-strip or common (3,) vectors (zeros for None; the input itself when
+        it already is one)."""
         if vectors is None:
             return np.zeros((self.n_strips, 3))
         if (isinstance(vectors, np.ndarray) and vectors.shape == (self.n_strips, 3) and vectors.dtype == np.float64
