@@ -13,8 +13,9 @@
    references (median µs), and (not ``--quick``) one full 300-m lap and the 1500-m square under the nonlinear MPC.
 5. Plant cost (issue 11, ``benchmarks/plant_benchmarks.py``, key ``plant``): fused against term-by-term plant RHS
    (µs, ratio) and one 25-s far-from-trim Fig. 11 run with the code path before issue 11 and now, in the same run.
-6. Gust encounter (``benchmarks/gust_benchmark.py``, key ``gust``): gust RHS against the fused still-air one and a
-   20-s 1-cos encounter under the linear MPC, without and with preview (goal 2 s).
+6. Gust encounter (``benchmarks/gust_benchmark.py``, key ``gust``): fused gust RHS against the still-air and the
+   term-by-term ones, a 20-s 1-cos encounter under the linear MPC, without and with preview (goal 2 s), and the
+   default `vfa gust` campaign on 2 cores (goal 5 min).
 7. Stiff vibration (``benchmarks/vibration_benchmarks.py``, key ``vibration``): the right-angle frame at 200 modes,
    DOP853 against the modal exponential integrator (`auto`) over the first 5 s, and the whole 30 s with `auto`.
 
