@@ -246,7 +246,7 @@ def closed_loop(
     signal_rows = perturbation.signals_matrix()
     speed_limit = abs(perturbation.trim_speed)
     system = perturbation.system
-    linearisation = plant_linearisation(system, perturbation.trim)  # J and its step matrices: once per run
+    linearisation = plant_linearisation(system, perturbation.trim, refresh=False)  # J at trim, its step matrices
     n_steps = int(round(duration / dt))
     n_inputs = perturbation.n_inputs
     started = time.perf_counter()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable
 
 import numpy as np
@@ -36,10 +37,30 @@ def plant_jacobian(system: AeroelasticSystem, flaps: np.ndarray, thrust: np.ndar
     return lambda y: system.jacobian(y, flaps, thrust)
 
 
-def plant_linearisation(system: AeroelasticSystem, trim: TrimState) -> Linearisation:
-    """Reusable linear part for the plant integrator, evaluated lazily at the first integrated state with the
-    trim inputs (:class:`~vfapipe.structure.exponential.Linearisation`)."""
-    return Linearisation(plant_jacobian(system, trim.flaps, trim.thrust))
+_TRIM_LINEARISATIONS: dict[int, tuple[weakref.ref, bytes, Linearisation]] = {}
+"""Per process: id(system) -> (the system, the trim it was taken at, its Linearisation at trim)."""
+
+
+def plant_linearisation(system: AeroelasticSystem, trim: TrimState, refresh: bool = True) -> Linearisation:
+    """Reusable linear part for the plant integrator (:class:`~vfapipe.structure.exponential.Linearisation`):
+    J at the trim state with the trim inputs, evaluated once per process and system; each call returns a fresh
+    Linearisation sharing that J and its cached step matrices (:meth:`Linearisation.shared`), so that the runs of
+    a sweep worker compute the φ-matrices once. The step-size control measures the modal coordinates (q1, q2) as
+    one group (:func:`~vfapipe.structure.exponential.error_scale`). ``refresh`` False: J is never re-evaluated
+    (the closed loop, which returns to trim; docs/studies/plant_integrator.md §7), else the refresh rules of
+    :func:`~vfapipe.structure.exponential.integrate_exponential`."""
+    key = b"".join(np.ascontiguousarray(a, dtype=float).tobytes() for a in (trim.state, trim.flaps, trim.thrust))
+    cached = _TRIM_LINEARISATIONS.get(id(system))
+    if cached is None or cached[0]() is not system or cached[1] != key:
+        layout = system.structure.layout
+        base = Linearisation(plant_jacobian(system, trim.flaps, trim.thrust),
+                             error_groups=(slice(layout.q1.start, layout.q2.stop),))
+        base.ensure(np.asarray(trim.state, dtype=float))
+        _TRIM_LINEARISATIONS[id(system)] = cached = (weakref.ref(system), key, base)
+    linearisation = cached[2].shared()
+    if not refresh:
+        linearisation.refresh_levels = linearisation.refresh_level = None
+    return linearisation
 
 
 def simulate_full(

@@ -23,7 +23,7 @@ and at every segment start while the segments need 2^6 or more steps (:data:`REF
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from math import factorial
 
 import numpy as np
@@ -117,6 +117,14 @@ after refreshes far from the anchor, where every segment gets a new J: a narrow 
 367 × 367 matrices on the flying wing at k = 8 (same Taylor scale there, so the same matrices)."""
 
 
+REFRESH_LEVEL = 6
+"""Segment level from which J is re-evaluated at every segment start (far from the anchor). A refresh (closed-form J
+plus the φ-matrix ladder of the 367-state plant) costs about as much as 2^6 ETDRK4 steps' RHS calls (4 per step),
+and a J taken at the segment start lets the steps grow: measured on the Fig. 11 point v2(0) = 1 m/s, M2(0) = 40 kNm
+under the linear MPC (levels 7-8 from the start), 2.25x fewer RHS calls over the first 3 s, outputs changed by
+< 4e-5 of their peaks (the integrator's tolerance). Near trim (levels 0-3) nothing changes."""
+
+
 @dataclass
 class Linearisation:
     """The linear part J of the split y' = J y + N(t, y) and its cached step matrices.
@@ -134,6 +142,18 @@ class Linearisation:
     hint: int = 0
     base_level: int = 0
     ladder: dict[tuple[float, int], StepMatrices] = field(default_factory=dict)
+    error_groups: tuple[slice, ...] = ()
+    """Blocks of the state measured together by the step-size control (:func:`error_scale`)."""
+    refresh_levels: int | None = 3
+    """Re-evaluate J once the steps fall this many levels below those after the last evaluation (None: never)."""
+    refresh_level: int | None = REFRESH_LEVEL
+    """Re-evaluate J at every segment that starts at this level or finer (None: never; :data:`REFRESH_LEVEL`)."""
+
+    def shared(self) -> Linearisation:
+        """A fresh Linearisation (own step-level state and refresh count) on the same J, anchor and cached step
+        matrices: a run started from it reuses every matrix computed so far, and the matrices it adds at this J
+        are kept for the next run (a refresh gives the run its own J and cache)."""
+        return replace(self, refreshes=0, hint=0, base_level=0)
 
     def ensure(self, y: FloatArray) -> None:
         if self.J is None:
@@ -182,14 +202,6 @@ def etdrk4_step(rhs: Rhs, J: FloatArray, m: StepMatrices, t: float, h: float, y:
     return y_new, m.b2 @ (Da + Db - Dc)
 
 
-REFRESH_LEVEL = 6
-"""Segment level from which J is re-evaluated at every segment start (far from the anchor). A refresh (closed-form J
-plus the φ-matrix ladder of the 367-state plant) costs about as much as 2^6 ETDRK4 steps' RHS calls (4 per step),
-and a J taken at the segment start lets the steps grow: measured on the Fig. 11 point v2(0) = 1 m/s, M2(0) = 40 kNm
-under the linear MPC (levels 7-8 from the start), 2.25x fewer RHS calls over the first 3 s, outputs changed by
-< 4e-5 of their peaks (the integrator's tolerance). Near trim (levels 0-3) nothing changes."""
-
-
 @dataclass
 class ExponentialRun:
     """Raw result of :func:`integrate_exponential`: samples ``t`` (T,), ``y`` (T, n); ``y_end`` (n,) the state
@@ -204,6 +216,28 @@ class ExponentialRun:
     n_rhs: int
     steps: int
     rejected: int
+
+
+GROUP_FLOOR = 0.1
+"""Within an error group (:attr:`Linearisation.error_groups`) every component's error scale is at least
+atol + rtol · GROUP_FLOOR · (RMS of the group)."""
+
+
+def error_scale(y: FloatArray, y_new: FloatArray, rtol: float, atol: float, groups: tuple[slice, ...] = ()
+                ) -> FloatArray:
+    """Error scale (n,) of a step from y to y_new (n,): atol + rtol max(|y_i|, |y_new_i|), and within each block of
+    ``groups`` at least atol + rtol · :data:`GROUP_FLOOR` · RMS of the block of y_new.
+
+    A group is a set of states with one physical scale: the modal coordinates of the plant (q1, q2), whose squares
+    sum to twice the structural energy (seed eqs. (1)–(2)), so that a lightly excited high mode is held to a
+    fraction of the whole modal state rather than to ``atol`` in its own coordinate (that component-wise
+    scale over-resolves the high modes when the aircraft is far from trim:
+    docs/studies/plant_integrator.md §7)."""
+    magnitude = np.maximum(np.abs(y), np.abs(y_new))
+    for block in groups:
+        values = y_new[block]
+        np.maximum(magnitude[block], GROUP_FLOOR * np.sqrt(values @ values / max(values.size, 1)), out=magnitude[block])
+    return atol + rtol * magnitude
 
 
 def _segments(t_end: float, t_eval: FloatArray | None, max_step: float | None) -> list[float]:
@@ -226,9 +260,9 @@ def integrate_exponential(
     atol: float = 1e-10,
     max_step: float | None = None,
     divergence_limit: float = 1e8,
-    refresh_levels: int = 3,
+    refresh_levels: int | None = None,
     max_level: int = 40,
-    refresh_level: int | None = REFRESH_LEVEL,
+    refresh_level: int | None = None,
 ) -> ExponentialRun:
     """Integrate y' = rhs(t, y) from y0 (n,) over [0, t_end] with ETDRK4 (:func:`etdrk4_step`).
 
@@ -237,10 +271,15 @@ def integrate_exponential(
     and falls by one when the error is below 1/10 and the position allows the doubled step. When k exceeds the
     level reached just after the last Jacobian evaluation by ``refresh_levels``, J is re-evaluated at the
     segment start (once per segment); J is also re-evaluated at the start of every segment that begins at level
-    k >= ``refresh_level`` (None: never), keeping k (:data:`REFRESH_LEVEL`). A non-finite state or max|y| > ``divergence_limit`` ends the run with
+    k >= ``refresh_level``, keeping k (:data:`REFRESH_LEVEL`). Both default to the linearisation's
+    (:attr:`Linearisation.refresh_levels`, :attr:`Linearisation.refresh_level`; 0 or None: never). The error of
+    a step is measured by :func:`error_scale` with the linearisation's ``error_groups``. A non-finite state or max|y| > ``divergence_limit`` ends the run with
     success False and message "diverged"; k > ``max_level`` ends it with "step size too small".
     """
     lin = linearisation
+    refresh_levels = lin.refresh_levels if refresh_levels is None else refresh_levels
+    refresh_levels = 10**6 if not refresh_levels else refresh_levels
+    refresh_level = lin.refresh_level if refresh_level is None else refresh_level
     y = np.array(y0, dtype=float)
     fresh = lin.J is None
     lin.ensure(y)
@@ -272,7 +311,7 @@ def integrate_exponential(
             h = length / 2.0**level
             assert lin.J is not None
             y_new, err = etdrk4_step(f, lin.J, lin.matrices(length, level), t, h, y, fy)
-            scale = atol + rtol * np.maximum(np.abs(y), np.abs(y_new))
+            scale = error_scale(y, y_new, rtol, atol, lin.error_groups)
             norm = float(np.sqrt(np.mean((err / scale) ** 2)))
             if not np.isfinite(norm) or norm > 1.0:
                 rejected += 1
@@ -414,7 +453,7 @@ def modal_linearisation(omega: FloatArray, n_rigid: int, size: int) -> ModalLine
     n = omega.size
     return ModalLinearisation(
         jacobian=lambda y: np.zeros((0, 0)), omega=np.asarray(omega[n_rigid:], float), size=size,
-        first=slice(n_rigid, n), second=slice(n, 2 * n - n_rigid),
+        first=slice(n_rigid, n), second=slice(n, 2 * n - n_rigid), refresh_levels=None, refresh_level=None,
     )
 
 
@@ -425,4 +464,4 @@ def integrate_modal_exponential(rhs: Rhs, y0: FloatArray, t_end: float, t_eval: 
     structural state y0 (n,) (q1, q2 first): ETDRK4 with ETD2 error control, no Jacobian refresh."""
     lin = modal_linearisation(omega, n_rigid, np.size(y0))
     return integrate_exponential(rhs, y0, t_end, t_eval, lin, rtol=rtol, atol=atol, max_step=max_step,
-                                 divergence_limit=divergence_limit, refresh_levels=10**6, refresh_level=None)
+                                 divergence_limit=divergence_limit)
