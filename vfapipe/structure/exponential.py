@@ -223,19 +223,20 @@ GROUP_FLOOR = 0.1
 atol + rtol · GROUP_FLOOR · (RMS of the group)."""
 
 
-def error_scale(y: FloatArray, y_new: FloatArray, rtol: float, atol: float, groups: tuple[slice, ...] = ()
-                ) -> FloatArray:
+def error_scale(y: FloatArray, y_new: FloatArray, rtol: float, atol: float, groups: tuple[slice, ...] = (),
+                anchor: FloatArray | None = None) -> FloatArray:
     """Error scale (n,) of a step from y to y_new (n,): atol + rtol max(|y_i|, |y_new_i|), and within each block of
-    ``groups`` at least atol + rtol · :data:`GROUP_FLOOR` · RMS of the block of y_new.
+    ``groups`` at least atol + rtol · :data:`GROUP_FLOOR` · RMS of the block of y_new − ``anchor`` (n,) (the
+    linearisation point; None: 0).
 
     A group is a set of states with one physical scale: the modal coordinates of the plant (q1, q2), whose squares
     sum to twice the structural energy (seed eqs. (1)–(2)), so that a lightly excited high mode is held to a
-    fraction of the whole modal state rather than to ``atol`` in its own coordinate (that component-wise
+    fraction of the whole modal motion about the anchor rather than to ``atol`` in its own coordinate (that component-wise
     scale over-resolves the high modes when the aircraft is far from trim:
     docs/studies/plant_integrator.md §7)."""
     magnitude = np.maximum(np.abs(y), np.abs(y_new))
     for block in groups:
-        values = y_new[block]
+        values = y_new[block] if anchor is None else y_new[block] - anchor[block]
         np.maximum(magnitude[block], GROUP_FLOOR * np.sqrt(values @ values / max(values.size, 1)), out=magnitude[block])
     return atol + rtol * magnitude
 
@@ -311,7 +312,7 @@ def integrate_exponential(
             h = length / 2.0**level
             assert lin.J is not None
             y_new, err = etdrk4_step(f, lin.J, lin.matrices(length, level), t, h, y, fy)
-            scale = error_scale(y, y_new, rtol, atol, lin.error_groups)
+            scale = error_scale(y, y_new, rtol, atol, lin.error_groups, lin.anchor)
             norm = float(np.sqrt(np.mean((err / scale) ** 2)))
             if not np.isfinite(norm) or norm > 1.0:
                 rejected += 1
