@@ -25,6 +25,7 @@ clamped wings, gusts and static point loads keep the term-by-term path.
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -250,6 +251,22 @@ class FusedRhs:
         return fused_kernel.fused_rhs(
             np.ascontiguousarray(y, dtype=float), np.append(flaps, 0.0)[self.flap],
             np.ascontiguousarray(thrust, dtype=float).reshape(-1), float(load_factor), *self._kernel_arguments)
+
+    def bound(self, flaps: FloatArray, thrust: FloatArray, load_factor: float = 1.0
+              ) -> Callable[[FloatArray], FloatArray]:
+        """y (size,) -> :meth:`__call__` (y, flaps, thrust, load_factor) with the inputs prepared once (the plant
+        over one ZOH interval): the compiled kernel called directly, without the per-call conversions."""
+        from vfapipe.aero import fused_kernel
+
+        if not fused_kernel.ENABLED:
+            return lambda y: self.numpy_rhs(y, flaps, thrust, load_factor)
+        flaps = np.asarray(flaps, dtype=float).reshape(-1)
+        if self.flap.size and self.flap.max() >= flaps.size:
+            raise ValueError(f"strip flap index {self.flap.max()} but only {flaps.size} flap deflections")
+        inputs = (np.append(flaps, 0.0)[self.flap], np.ascontiguousarray(thrust, dtype=float).reshape(-1),
+                  float(load_factor), *self._kernel_arguments)
+        kernel = fused_kernel.fused_rhs
+        return lambda y: kernel(np.ascontiguousarray(y, dtype=float), *inputs)
 
     @functools.cached_property
     def _kernel_arguments(self) -> tuple:

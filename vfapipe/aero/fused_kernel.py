@@ -42,14 +42,25 @@ def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, 
         for k in range(12):
             rows[p, 18 + k] = z[12 * p + k]
     # [L1(x1) p | L2(x2) ε | L1ᵀ(x̄1) ε] per point
+    # the nonzeros of ``combine`` (one per product) gathered once, in the same order
+    n_nonzero = 0
+    for c in range(27):
+        for o in range(18):
+            if combine[c, o] != 0.0:
+                n_nonzero += 1
+    nz_c, nz_o, nz_w = np.empty(n_nonzero, np.intp), np.empty(n_nonzero, np.intp), np.empty(n_nonzero)
+    n_nonzero = 0
+    for c in range(27):
+        for o in range(18):
+            if combine[c, o] != 0.0:
+                nz_c[n_nonzero], nz_o[n_nonzero], nz_w[n_nonzero] = c, o, combine[c, o]
+                n_nonzero += 1
     quadratic = np.zeros((n_points, 18))
     for p in range(n_points):
-        for c in range(27):
+        for k in range(n_nonzero):
+            c = nz_c[k]
             v = rows[p, col_a[c]] * rows[p, col_b[c]] - rows[p, col_c[c]] * rows[p, col_d[c]]
-            for o in range(18):
-                w = combine[c, o]
-                if w != 0.0:
-                    quadratic[p, o] += w * v
+            quadratic[p, nz_o[k]] += nz_w[k] * v
     # reference frame T0 from the (normalised) quaternion
     z0, z1, z2, z3 = y[quat_start], y[quat_start + 1], y[quat_start + 2], y[quat_start + 3]
     norm = np.sqrt(z0 * z0 + z1 * z1 + z2 * z2 + z3 * z3)

@@ -15,12 +15,14 @@ engine); the disturbance signals (v2, M2) of :meth:`~vfapipe.trim.perturbation.P
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from vfapipe.aero.model import AeroelasticSystem
 from vfapipe.campaigns.controllers import make_controller, mpc_controller
 from vfapipe.campaigns.open_loop import PLANT_METHOD, plant_linearisation
 from vfapipe.config.errors import ConfigError
@@ -290,7 +292,7 @@ def closed_loop(
         flaps, thrust = perturbation.inputs_to_full(u)
         history = integrate_with(
             settings,
-            lambda _t, x, flaps=flaps, thrust=thrust: system.rhs(x, flaps, thrust),
+            interval_rhs(system, flaps, thrust),
             state,
             dt,
             np.array([dt]),
@@ -318,6 +320,16 @@ def closed_loop(
         signals=np.array(signals).reshape(-1, signal_rows.shape[0]),
         estimation=None if observer is None else observer.summary(),
     )
+
+
+def interval_rhs(system: AeroelasticSystem, flaps: FloatArray, thrust: FloatArray
+                 ) -> Callable[[float, FloatArray], FloatArray]:
+    """(t, y) -> system.rhs(y, flaps, thrust): the plant over one ZOH interval, with the fused kernel's inputs
+    bound once when the fused path applies (:meth:`~vfapipe.aero.fused.FusedRhs.bound`)."""
+    if system.fusable and system.fused is not None:
+        bound = system.fused.bound(flaps, thrust)
+        return lambda _t, x: bound(x)
+    return lambda _t, x: system.rhs(x, flaps, thrust)
 
 
 def _stack_diagnostics(values: list[FloatArray | None], shape: tuple[int, int]) -> FloatArray | None:
