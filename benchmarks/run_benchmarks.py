@@ -306,13 +306,20 @@ def print_report(report: dict) -> None:
           f"({c['n_rhs']['exponential']} RHS), speed-up {c['speedup']:.1f}x; {f['duration_s']:g}-s open-loop "
           f"flight: {f['exponential']:.1f} s ({f['status']} at {f['reached_s']:.1f} s, {f['n_rhs']} RHS)")
     if report.get("plant", {}).get("closed_loop"):
-        rhs, run_ = report["plant"]["rhs"], report["plant"]["closed_loop"]
+        rhs = report["plant"]["rhs"]
         print(f"\nplant RHS (fused / term by term): trim {rhs['trim']['fused_us']:.0f} / {rhs['trim']['terms_us']:.0f} µs "
               f"({rhs['trim']['ratio']:.1f}x), far from trim {rhs['far_from_trim']['ratio']:.1f}x; compiled / numpy "
               f"fused {rhs['trim']['fused_us']:.0f} / {rhs['trim']['fused_numpy_us']:.0f} µs "
-              f"({rhs['trim']['compiled_ratio']:.1f}x); "
-              f"{run_['duration_s']:g}-s Fig. 11 run now / before: {run_['now_s']:.1f} / {run_['before_s']:.1f} s "
-              f"({run_['ratio']:.1f}x)")
+              f"({rhs['trim']['compiled_ratio']:.1f}x); bound (closed loop) {rhs['trim']['bound_us']:.0f} µs")
+        for key in ("closed_loop", "closed_loop_stable"):
+            r = report["plant"][key]
+            print(f"   Fig. 11 run {r['point']}: now / before {r['now_s']:.2f} / {r['before_s']:.2f} s ({r['ratio']:.1f}x), "
+                  f"RHS {r['n_rhs']['now']} / {r['n_rhs']['before']}, {r['status']['now']} / {r['status']['before']}")
+        sample = report["plant"].get("sweep_sample")
+        if sample:
+            sweep = sample["extrapolated_sweep_2_workers_s"]
+            print(f"   grid sample ({len(sample['points'])} runs): {sample['ratio']:.1f}x; 8 x 8 sweep extrapolated to 2 "
+                  f"workers: now {sweep['now']:.0f} s, before {sweep['before']:.0f} s")
     print(f"\ntotal benchmark wall time {report['total_wall_s']:.1f} s")
 
 
