@@ -215,7 +215,8 @@ def closed_loop(
     u = 0. At t_k the controller sees q_k = from_full(y(t_k)) (or y_k = S_C q_k if its ``feedback`` is
     "outputs"; the built-in MPCs reduce it to s_k = R q_k, eq. (16)) and returns u_k; the plant is integrated
     over [t_k, t_k + Δt] with flaps = δ_e + G_δ u_k and thrust = F_e + G_F u_k by ``integrator`` (default: the
-    exponential integrator with its default tolerances, J evaluated once at trim and reused). A state that
+    exponential integrator with its default tolerances, J at trim evaluated once per process and never refreshed:
+    :func:`~vfapipe.campaigns.open_loop.plant_linearisation`). A state that
     becomes non-finite or with |v2| > V∞ ends the run with status "diverged"; a controller that fails (the
     model re-linearised far from trim gives a numerically indefinite Hessian or non-finite matrices) or returns
     a non-finite command ends it with status "mpc_failed". Both are results: :func:`is_stable` is False.

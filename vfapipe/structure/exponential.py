@@ -13,11 +13,13 @@ order method of Cox & Matthews (J. Comput. Phys. 176, 2002, "ETDRK4") written wi
 (Hochbruck & Ostermann, Acta Numerica 19, 2010, eq. (2.42)); a second-order solution from the same four stages
 (ETD2 with the end-point stage) gives the embedded error estimate. Steps are h = L / 2^k on each output segment
 of length L (the 0.2-s ZOH control interval in the closed loop), so only a ladder of a few step sizes occurs and
-the φ-matrices are computed once per run (Taylor series of hJ / 2^s and the doubling formulas of Skaflestad &
-Wright, Appl. Numer. Math. 59, 2009) and reused for every interval: restarting at an input jump costs nothing.
-When the state moves far from the anchor the remainder becomes stiff, the step controller halves the step, and
-J is re-evaluated at the current state once the steps fall three levels below those after the last evaluation,
-and at every segment start while the segments need 2^6 or more steps (:data:`REFRESH_LEVEL`).
+the φ-matrices are computed once per J (Taylor series of hJ / 2^s and the doubling formulas of Skaflestad &
+Wright, Appl. Numer. Math. 59, 2009) and reused for every interval, and by every run that shares the
+linearisation (:meth:`Linearisation.shared`): restarting at an input jump costs nothing. When the state moves far
+from the anchor the remainder becomes stiff and the step controller halves the step; by the linearisation's
+policy J is then re-evaluated at the current state once the steps fall three levels below those after the last
+evaluation, and at every segment start while the segments need 2^6 or more steps (:data:`REFRESH_LEVEL`). The
+step error is measured per component, or per group of states with one physical scale (:func:`error_scale`).
 """
 
 from __future__ import annotations
