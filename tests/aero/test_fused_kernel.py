@@ -30,6 +30,7 @@ def test_compiled_fused_rhs_equals_the_numpy_path(added_mass) -> None:
         for load_factor in (1.0, 0.3):
             compiled = fused(y, flaps, thrust, load_factor)
             reference = fused.numpy_rhs(y, flaps, thrust, load_factor)
+            assert np.array_equal(fused.bound(flaps, thrust, load_factor)(y), compiled)  # the closed loop's path
             for block in (system.structure.layout.q1, system.structure.layout.q2, system.structure.layout.quat,
                           system.structure.layout.r0, system.lag):
                 scale = np.abs(reference[block]).max()

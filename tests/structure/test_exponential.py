@@ -17,7 +17,9 @@ import scipy.linalg as sla
 
 from vfapipe.config.schema import IntegratorConfig
 from vfapipe.structure.exponential import (
+    GROUP_FLOOR,
     Linearisation,
+    error_scale,
     finite_difference_rhs_jacobian,
     step_ladder,
     taylor_terms,
@@ -179,3 +181,41 @@ def test_method_auto_is_exponential_only_where_the_caller_says_so():
         integrate_with(IntegratorConfig(), lambda t, x: A @ x, np.ones(4), 0.2, np.array([0.2]),
                        jacobian=linearisation, auto=auto)
         assert linearisation.refreshes == expected_calls
+
+
+def test_an_error_group_floors_its_components_at_a_fraction_of_its_motion_about_the_anchor():
+    """Outside a group the scale is atol + rtol max(|y|, |y_new|); inside, at least atol + rtol GROUP_FLOOR RMS of
+    y_new − anchor over the group (here RMS 5 about an anchor of 100: the offset does not loosen the scale)."""
+    y = np.array([100.0, 100.0, 100.0, 100.0, 1e-3, 1e-3])
+    y_new = y + np.array([5.0, -5.0, 5.0, -5.0, 0.0, 0.0])
+    anchor = np.array([100.0, 100.0, 100.0, 100.0, 0.0, 0.0])
+    rtol, atol = 1e-3, 1e-5
+    plain = error_scale(y, y_new, rtol, atol)
+    assert np.allclose(plain, atol + rtol * np.maximum(np.abs(y), np.abs(y_new)))
+    grouped = error_scale(np.r_[0.0, 0.0, y[2:]], np.r_[1e-6, 0.0, y_new[2:]], rtol, atol, (slice(0, 4),), anchor)
+    motion = np.sqrt(np.mean((np.r_[1e-6, 0.0, y_new[2:4]] - anchor[:4]) ** 2))
+    assert grouped[0] == pytest.approx(atol + rtol * GROUP_FLOOR * motion)
+    assert grouped[2] == pytest.approx(atol + rtol * 105.0) and np.allclose(grouped[4:], plain[4:])
+
+
+def test_shared_linearisations_reuse_the_jacobian_and_the_step_matrices():
+    """Runs started from Linearisation.shared() evaluate J once in all and compute each step-matrix batch once;
+    with refreshes switched off a run keeps that J."""
+    A = _oscillators(np.array([5.0, 500.0]), 1e-2)
+    calls = []
+
+    def jacobian(y):
+        calls.append(1)
+        return A
+
+    base = Linearisation(jacobian)
+    base.ensure(np.zeros(4))
+    for k in range(3):
+        run = base.shared()
+        run.refresh_levels = run.refresh_level = None
+        history = integrate_with(IntegratorConfig(method="exponential"),
+                                 lambda t, x, k=k: A @ x + np.full(4, float(k)) + np.r_[0.5 * x[0] ** 2, 0.0, 0.0, 0.0], np.ones(4), 0.2,
+                                 np.array([0.2]), jacobian=run)
+        assert history.success and run.refreshes == 0
+        assert run.ladder is base.ladder
+    assert len(calls) == 1 and len(base.ladder) >= 7
