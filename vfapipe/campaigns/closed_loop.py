@@ -14,6 +14,7 @@ engine); the disturbance signals (v2, M2) of :meth:`~vfapipe.trim.perturbation.P
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -58,12 +59,28 @@ def _mode_with_real_output(vector: np.ndarray, output_row: FloatArray) -> FloatA
     return np.real(vector * np.exp(-1j * phase))
 
 
+_EIGEN: dict[bytes, tuple[NDArray[np.complex128], NDArray[np.complex128]]] = {}
+"""The eigendecompositions of :func:`_eigen` (the trim model S_A of a case: one per process in a sweep)."""
+
+
+def _eigen(S_A: FloatArray) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """np.linalg.eig(S_A) (N_q, N_q), computed once per matrix and process (every run of a sweep builds its initial
+    state from the same S_A; copies are returned)."""
+    key = hashlib.sha1(np.ascontiguousarray(S_A, dtype=float).tobytes()).digest() + repr(S_A.shape).encode()
+    if key not in _EIGEN:
+        if len(_EIGEN) >= 4:
+            _EIGEN.clear()
+        _EIGEN[key] = np.linalg.eig(S_A)
+    eigenvalues, eigenvectors = _EIGEN[key]
+    return eigenvalues.copy(), eigenvectors.copy()
+
+
 def phugoid_mode(S_A: FloatArray, signals: FloatArray) -> tuple[complex, FloatArray]:
     """(eigenvalue, real shape (N_q,)) of the phugoid: the oscillatory eigenpair of S_A (N_q, N_q) with the
     largest real part (unstable at the 227 kg trim, THEORY §7.3). The shape is the real part of the
     eigenvector rotated so that its v2 signal is real positive, normalised to v2 = signals[V2] · shape = 1 m/s
     (``signals`` (2, N_q): :meth:`~vfapipe.trim.perturbation.PerturbationModel.signals_matrix`)."""
-    eigenvalues, eigenvectors = np.linalg.eig(S_A)
+    eigenvalues, eigenvectors = _eigen(S_A)
     oscillatory = np.flatnonzero(eigenvalues.imag > 1e-6)
     if oscillatory.size == 0:
         raise ValueError("S_A has no oscillatory eigenpair (no phugoid)")
@@ -82,7 +99,7 @@ def symmetric_elastic_mode(S_A: FloatArray, perturbation: PerturbationModel) -> 
     """
     signals = perturbation.signals_matrix()
     phugoid_eigenvalue, _ = phugoid_mode(S_A, signals)
-    eigenvalues, eigenvectors = np.linalg.eig(S_A)
+    eigenvalues, eigenvectors = _eigen(S_A)
     symmetric_rows, antisymmetric_rows = perturbation.symmetry_rows()
     symmetric = np.linalg.norm(symmetric_rows @ eigenvectors, axis=0)
     antisymmetric = np.linalg.norm(antisymmetric_rows @ eigenvectors, axis=0)
