@@ -344,7 +344,7 @@ def interval_rhs(system: AeroelasticSystem, flaps: FloatArray, thrust: FloatArra
                  ) -> Callable[[float, FloatArray], FloatArray]:
     """(t, y) -> system.rhs(y, flaps, thrust): the plant over one ZOH interval, with the fused kernel's inputs
     bound once when the fused path applies (:meth:`~vfapipe.aero.fused.FusedRhs.bound`)."""
-    if system.fusable and system.fused is not None:
+    if getattr(system, "fusable", False) and system.fused is not None:
         bound = system.fused.bound(flaps, thrust)
         return lambda _t, x: bound(x)
     return lambda _t, x: system.rhs(x, flaps, thrust)

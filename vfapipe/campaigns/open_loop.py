@@ -48,16 +48,20 @@ def plant_linearisation(system: AeroelasticSystem, trim: TrimState, refresh: boo
     a sweep worker compute the φ-matrices once. The step-size control measures the modal coordinates (q1, q2) as
     one group (:func:`~vfapipe.structure.exponential.error_scale`). ``refresh`` False: J is never re-evaluated
     (the closed loop, which returns to trim; docs/studies/plant_integrator.md §7), else the refresh rules of
-    :func:`~vfapipe.structure.exponential.integrate_exponential`."""
-    key = b"".join(np.ascontiguousarray(a, dtype=float).tobytes() for a in (trim.state, trim.flaps, trim.thrust))
-    cached = _TRIM_LINEARISATIONS.get(id(system))
-    if cached is None or cached[0]() is not system or cached[1] != key:
-        layout = system.structure.layout
-        base = Linearisation(plant_jacobian(system, trim.flaps, trim.thrust),
-                             error_groups=(slice(layout.q1.start, layout.q2.stop),))
-        base.ensure(np.asarray(trim.state, dtype=float))
-        _TRIM_LINEARISATIONS[id(system)] = cached = (weakref.ref(system), key, base)
-    linearisation = cached[2].shared()
+    :func:`~vfapipe.structure.exponential.integrate_exponential`. A plant without a trim state (a duck-typed
+    system) gets its own J at the first integrated state."""
+    layout = getattr(getattr(system, "structure", None), "layout", None)
+    groups = () if layout is None else (slice(layout.q1.start, layout.q2.stop),)
+    if getattr(trim, "state", None) is None:  # a plant without a trim state: J at the first integrated state
+        linearisation = Linearisation(plant_jacobian(system, trim.flaps, trim.thrust), error_groups=groups)
+    else:
+        key = b"".join(np.ascontiguousarray(a, dtype=float).tobytes() for a in (trim.state, trim.flaps, trim.thrust))
+        cached = _TRIM_LINEARISATIONS.get(id(system))
+        if cached is None or cached[0]() is not system or cached[1] != key:
+            base = Linearisation(plant_jacobian(system, trim.flaps, trim.thrust), error_groups=groups)
+            base.ensure(np.asarray(trim.state, dtype=float))
+            _TRIM_LINEARISATIONS[id(system)] = cached = (weakref.ref(system), key, base)
+        linearisation = cached[2].shared()
     if not refresh:
         linearisation.refresh_levels = linearisation.refresh_level = None
     return linearisation
