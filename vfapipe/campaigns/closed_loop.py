@@ -14,13 +14,16 @@ engine); the disturbance signals (v2, M2) of :meth:`~vfapipe.trim.perturbation.P
 
 from __future__ import annotations
 
+import hashlib
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from vfapipe.aero.model import AeroelasticSystem
 from vfapipe.campaigns.controllers import make_controller, mpc_controller
 from vfapipe.campaigns.open_loop import PLANT_METHOD, plant_linearisation
 from vfapipe.config.errors import ConfigError
@@ -56,12 +59,28 @@ def _mode_with_real_output(vector: np.ndarray, output_row: FloatArray) -> FloatA
     return np.real(vector * np.exp(-1j * phase))
 
 
+_EIGEN: dict[bytes, tuple[NDArray[np.complex128], NDArray[np.complex128]]] = {}
+"""The eigendecompositions of :func:`_eigen` (the trim model S_A of a case: one per process in a sweep)."""
+
+
+def _eigen(S_A: FloatArray) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """np.linalg.eig(S_A) (N_q, N_q), computed once per matrix and process (every run of a sweep builds its initial
+    state from the same S_A; copies are returned)."""
+    key = hashlib.sha1(np.ascontiguousarray(S_A, dtype=float).tobytes()).digest() + repr(S_A.shape).encode()
+    if key not in _EIGEN:
+        if len(_EIGEN) >= 4:
+            _EIGEN.clear()
+        _EIGEN[key] = np.linalg.eig(S_A)
+    eigenvalues, eigenvectors = _EIGEN[key]
+    return eigenvalues.copy(), eigenvectors.copy()
+
+
 def phugoid_mode(S_A: FloatArray, signals: FloatArray) -> tuple[complex, FloatArray]:
     """(eigenvalue, real shape (N_q,)) of the phugoid: the oscillatory eigenpair of S_A (N_q, N_q) with the
     largest real part (unstable at the 227 kg trim, THEORY §7.3). The shape is the real part of the
     eigenvector rotated so that its v2 signal is real positive, normalised to v2 = signals[V2] · shape = 1 m/s
     (``signals`` (2, N_q): :meth:`~vfapipe.trim.perturbation.PerturbationModel.signals_matrix`)."""
-    eigenvalues, eigenvectors = np.linalg.eig(S_A)
+    eigenvalues, eigenvectors = _eigen(S_A)
     oscillatory = np.flatnonzero(eigenvalues.imag > 1e-6)
     if oscillatory.size == 0:
         raise ValueError("S_A has no oscillatory eigenpair (no phugoid)")
@@ -80,7 +99,7 @@ def symmetric_elastic_mode(S_A: FloatArray, perturbation: PerturbationModel) -> 
     """
     signals = perturbation.signals_matrix()
     phugoid_eigenvalue, _ = phugoid_mode(S_A, signals)
-    eigenvalues, eigenvectors = np.linalg.eig(S_A)
+    eigenvalues, eigenvectors = _eigen(S_A)
     symmetric_rows, antisymmetric_rows = perturbation.symmetry_rows()
     symmetric = np.linalg.norm(symmetric_rows @ eigenvectors, axis=0)
     antisymmetric = np.linalg.norm(antisymmetric_rows @ eigenvectors, axis=0)
@@ -213,7 +232,8 @@ def closed_loop(
     u = 0. At t_k the controller sees q_k = from_full(y(t_k)) (or y_k = S_C q_k if its ``feedback`` is
     "outputs"; the built-in MPCs reduce it to s_k = R q_k, eq. (16)) and returns u_k; the plant is integrated
     over [t_k, t_k + Δt] with flaps = δ_e + G_δ u_k and thrust = F_e + G_F u_k by ``integrator`` (default: the
-    exponential integrator with its default tolerances, J evaluated once at trim and reused). A state that
+    exponential integrator with its default tolerances, J at trim evaluated once per process and never refreshed:
+    :func:`~vfapipe.campaigns.open_loop.plant_linearisation`). A state that
     becomes non-finite or with |v2| > V∞ ends the run with status "diverged"; a controller that fails (the
     model re-linearised far from trim gives a numerically indefinite Hessian or non-finite matrices) or returns
     a non-finite command ends it with status "mpc_failed". Both are results: :func:`is_stable` is False.
@@ -246,7 +266,7 @@ def closed_loop(
     signal_rows = perturbation.signals_matrix()
     speed_limit = abs(perturbation.trim_speed)
     system = perturbation.system
-    linearisation = plant_linearisation(system, perturbation.trim)  # J and its step matrices: once per run
+    linearisation = plant_linearisation(system, perturbation.trim, refresh=False)  # J at trim, its step matrices
     n_steps = int(round(duration / dt))
     n_inputs = perturbation.n_inputs
     started = time.perf_counter()
@@ -290,7 +310,7 @@ def closed_loop(
         flaps, thrust = perturbation.inputs_to_full(u)
         history = integrate_with(
             settings,
-            lambda _t, x, flaps=flaps, thrust=thrust: system.rhs(x, flaps, thrust),
+            interval_rhs(system, flaps, thrust),
             state,
             dt,
             np.array([dt]),
@@ -318,6 +338,16 @@ def closed_loop(
         signals=np.array(signals).reshape(-1, signal_rows.shape[0]),
         estimation=None if observer is None else observer.summary(),
     )
+
+
+def interval_rhs(system: AeroelasticSystem, flaps: FloatArray, thrust: FloatArray
+                 ) -> Callable[[float, FloatArray], FloatArray]:
+    """(t, y) -> system.rhs(y, flaps, thrust): the plant over one ZOH interval, with the fused kernel's inputs
+    bound once when the fused path applies (:meth:`~vfapipe.aero.fused.FusedRhs.bound`)."""
+    if getattr(system, "fusable", False) and system.fused is not None:
+        bound = system.fused.bound(flaps, thrust)
+        return lambda _t, x: bound(x)
+    return lambda _t, x: system.rhs(x, flaps, thrust)
 
 
 def _stack_diagnostics(values: list[FloatArray | None], shape: tuple[int, int]) -> FloatArray | None:
