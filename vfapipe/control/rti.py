@@ -19,8 +19,9 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
+from vfapipe.control.horizon import affine_zoh_pade, condensed_tv_solve
 from vfapipe.control.internal_models import FullOrderModel, affine_zoh, perturbation_jacobian
-from vfapipe.control.mpc import MPCWeights, riccati_factor
+from vfapipe.control.mpc import CondensedSolver, MPCWeights, riccati_factor
 from vfapipe.rom.quadratic import QuadraticROM
 from vfapipe.trim.perturbation import PerturbationModel
 
@@ -43,10 +44,16 @@ class RealTimeIterationMPC:
         weights: MPCWeights,
         H: int,
         dt: float,
+        method: RTIMethod = "fast",
     ) -> None:
+        if method not in RTI_METHODS:
+            raise ValueError(f"method must be one of {RTI_METHODS}, got {method!r}")
         self.rhs, self.jacobian = rhs, jacobian
         self.C = np.asarray(C, dtype=float)
         self.weights, self.horizon, self.dt = weights, H, dt
+        self.method = method
+        self._zoh = affine_zoh_pade if method == "fast" else affine_zoh
+        self._condensed = CondensedSolver(self.C, weights, H, compiled=False) if method == "fast" else None
         self.bounds_active = False
         self.reset()
 
@@ -64,7 +71,7 @@ class RealTimeIterationMPC:
         x = s_T
         for i, u in enumerate(nominal_inputs):
             J, G = self.jacobian(x, u)
-            A[i], B[i], c[i] = affine_zoh(J, G, self.rhs(x, u) - J @ x - G @ u, self.dt)
+            A[i], B[i], c[i] = self._zoh(J, G, self.rhs(x, u) - J @ x - G @ u, self.dt)
             x = states[i] = A[i] @ x + B[i] @ u + c[i]
         return A, B, c, states
 
@@ -103,8 +110,12 @@ class RealTimeIterationMPC:
         else:
             nominal = np.vstack([self.last_plan[1:], self.last_plan[-1:]])
         A, B, c = self.finite_linearisation(s_T, nominal)
-        factor = riccati_factor(A, B, self.C, self.weights, self.horizon)
-        self.last_plan, self.last_prediction = factor.solve(s_T, Y_ref, U_ref, self.u_prev, c)
+        solved = None
+        if self._condensed is not None:
+            solved = condensed_tv_solve(A, B, c, self._condensed, s_T, Y_ref, U_ref, self.u_prev)
+        if solved is None:
+            solved = riccati_factor(A, B, self.C, self.weights, self.horizon).solve(s_T, Y_ref, U_ref, self.u_prev, c)
+        self.last_plan, self.last_prediction = solved
         self.u_prev = self.last_plan[0].copy()
         return self.u_prev.copy()
 
@@ -316,6 +327,13 @@ NOMINAL_SCALES = (1.0, 0.5, 0.25, 0.125, 0.0)
 """Scalings of the nominal inputs tried in order by :meth:`RealTimeIterationMPC.finite_linearisation`."""
 NOMINAL_FALLBACKS = ((1.0, 1), (1.0, 4), (1.0, 16), (0.5, 16), (0.25, 16), (0.125, 16), (0.0, 16))
 """(scaling of the nominal inputs, substep refinement) tried in order by :meth:`ProjectedRTIMPC.finite_nominal`."""
+
+RTIMethod = Literal["fast", "reference"]
+RTI_METHODS = get_args(RTIMethod)
+"""Implementations of :class:`RealTimeIterationMPC`'s step: "fast" (default: the ZOH exponentials by
+:func:`~vfapipe.control.horizon.expm_pade13` and the QP condensed, :func:`~vfapipe.control.horizon.condensed_tv_solve`,
+the Riccati recursion where that is unsound) and "reference" (``scipy.linalg.expm`` and the Riccati recursion at
+every step); the same plans to round-off (tests)."""
 
 JacobianSchedule = Literal["shifted", "every"]
 JACOBIAN_SCHEDULES = get_args(JacobianSchedule)
