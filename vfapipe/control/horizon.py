@@ -5,7 +5,8 @@ the exact ZOH step of each horizon stage and the time-varying QP of eq. (21) in 
 0]] (n + m + 1) (:func:`~vfapipe.control.internal_models.affine_zoh`, by ``scipy.linalg.expm``).
 :func:`expm_pade13` computes the same exponential by the [13/13] Padé approximant with scaling and squaring of
 Higham (SIAM J. Matrix Anal. Appl. 26, 2005, Algorithm 2.3): 6 matrix products, one LU solve and s squarings,
-s = ⌈log2(‖Δt M‖₁ / θ13)⌉ from the 1-norm (backward error ≤ unit round-off at ‖·‖₁ ≤ θ13). SciPy's ``expm``
+s = ⌈log2(‖Δt J‖₁ / θ13)⌉ from the 1-norm of the square block (backward error ≤ unit round-off at ‖·‖₁ ≤ θ13;
+the result is linear in the columns [G, r], which therefore do not enter the scaling). SciPy's ``expm``
 (Al-Mohy & Higham 2009) chooses the same degree and a scaling from norm estimates of powers; on the flying wing's
 370-dimensional augmented matrices (‖Δt M‖₁ ≈ 130, s = 5) it spends two thirds of its time in those estimates.
 Both are backward stable; they agree to round-off amplified by the squarings (measured 1e-13 relative to the
@@ -56,7 +57,10 @@ def expm_pade13(top: FloatArray) -> FloatArray:
     n, width = top.shape
     if not np.all(np.isfinite(top)):
         return np.full((n, width), np.nan)
-    norm = float(np.abs(top).sum(axis=0).max()) if top.size else 0.0  # ‖M‖₁ (the zero rows add nothing)
+    # scaling from ‖A11‖₁: e^M is linear in A12 (top row [e^{A11} | φ1(A11) A12]), so the trailing columns do not
+    # affect the approximant's relative accuracy, and scaling by them would drown A11 (overscaling: a huge affine
+    # column made e^{A11} ≈ I instead of overflowing, as it must and as scipy's expm does)
+    norm = float(np.abs(top[:, :n]).sum(axis=0).max()) if n else 0.0
     s = int(np.ceil(np.log2(norm / THETA13))) if norm > THETA13 else 0
     b = PADE13
     A = top / 2.0**s

@@ -13,6 +13,7 @@ one Gauss–Newton/SQP iteration per step, as the real-time iteration of acados-
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Literal, get_args
 
 import numpy as np
@@ -45,16 +46,20 @@ class RealTimeIterationMPC:
         H: int,
         dt: float,
         method: RTIMethod = "fast",
+        reuse_tolerance: float = 0.0,
     ) -> None:
         if method not in RTI_METHODS:
             raise ValueError(f"method must be one of {RTI_METHODS}, got {method!r}")
+        if not reuse_tolerance >= 0.0:
+            raise ValueError(f"reuse_tolerance must be >= 0, got {reuse_tolerance}")
         self.rhs, self.jacobian = rhs, jacobian
         self.C = np.asarray(C, dtype=float)
         self.weights, self.horizon, self.dt = weights, H, dt
-        self.method = method
+        self.method, self.reuse_tolerance = method, float(reuse_tolerance)
         self._zoh = affine_zoh_pade if method == "fast" else affine_zoh
         self._condensed = CondensedSolver(self.C, weights, H, compiled=False) if method == "fast" else None
         self.bounds_active = False
+        self.n_linearisations = 0  # stages linearised afresh (Jacobian + ZOH) so far (cost accounting)
         self.reset()
 
     def reset(self) -> None:
@@ -62,18 +67,41 @@ class RealTimeIterationMPC:
         self.last_plan: FloatArray | None = None
         self.last_prediction: FloatArray | None = None
         self.nominal_scale = 1.0
+        self._stages: list[StageModel] | None = None  # the last step's stage models (for reuse)
 
-    def linearise_along(self, s_T: FloatArray, nominal_inputs: FloatArray) -> tuple[FloatArray, ...]:
+    def linearise_along(self, s_T: FloatArray, nominal_inputs: FloatArray,
+                        reuse: bool = False) -> tuple[FloatArray, ...]:
         """(A (H, n_x, n_x), B (H, n_x, n_u), c (H, n_x), nominal states x̄_1..x̄_H (H, n_x)) along the nominal
-        trajectory from s_T under ``nominal_inputs`` (H, n_u)."""
+        trajectory from s_T under ``nominal_inputs`` (H, n_u). With ``reuse`` (and ``reuse_tolerance`` > 0) stage
+        i ≥ 1 keeps the previous step's stage i + 1 (the last stage: H − 1) where its linearisation reproduces
+        the vector field at the new nominal point (:meth:`reusable`); otherwise every stage is linearised afresh.
+        The stage models are left in ``_stage_candidates`` (kept by :meth:`finite_linearisation`)."""
         H, n_x, n_u = self.horizon, s_T.size, nominal_inputs.shape[1]
         A, B, c, states = np.empty((H, n_x, n_x)), np.empty((H, n_x, n_u)), np.empty((H, n_x)), np.empty((H, n_x))
+        previous = self._stages if reuse and self.reuse_tolerance > 0.0 else None
+        stages: list[StageModel] = []
         x = s_T
         for i, u in enumerate(nominal_inputs):
-            J, G = self.jacobian(x, u)
-            A[i], B[i], c[i] = self._zoh(J, G, self.rhs(x, u) - J @ x - G @ u, self.dt)
+            f = self.rhs(x, u)
+            old = None if previous is None or i == 0 else previous[min(i + 1, H - 1)]
+            if old is not None and self.reusable(old, x, u, f):
+                stage = old
+            else:
+                J, G = self.jacobian(x, u)
+                self.n_linearisations += 1
+                stage = StageModel(x, u, f, J, G, *self._zoh(J, G, f - J @ x - G @ u, self.dt))
+            stages.append(stage)
+            A[i], B[i], c[i] = stage.A, stage.B, stage.c
             x = states[i] = A[i] @ x + B[i] @ u + c[i]
+        self._stage_candidates = stages
         return A, B, c, states
+
+    def reusable(self, stage: StageModel, x: FloatArray, u: FloatArray, f: FloatArray) -> bool:
+        """True if the linearisation of ``stage`` predicts the vector field f(x, u) (n_x,) at the new nominal point
+        to ``reuse_tolerance`` relative (2-norms): ‖f − f_s − J_s (x − x_s) − G_s (u − u_s)‖ ≤ tol ‖f‖. The
+        exact ZOH step of either linearisation from x then differs by about Δt times that defect."""
+        defect = f - stage.f - stage.J @ (x - stage.x) - stage.G @ (u - stage.u)
+        return bool(np.linalg.norm(defect) <= self.reuse_tolerance * np.linalg.norm(f))
 
     def predict(self, s_T: FloatArray, nominal_inputs: FloatArray, plan: FloatArray) -> FloatArray:
         """Predicted states ξ_{T+1..T+H} (H, n_x) of the model linearised along ``nominal_inputs`` (H, n_u) from
@@ -92,9 +120,10 @@ class RealTimeIterationMPC:
         the zero-input nominal is not finite."""
         for alpha in NOMINAL_SCALES:
             with np.errstate(all="ignore"):
-                A, B, c, _ = self.linearise_along(s_T, alpha * candidate)
+                A, B, c, _ = self.linearise_along(s_T, alpha * candidate, reuse=True)
             if np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(c)):
                 self.nominal_scale = alpha
+                self._stages = self._stage_candidates
                 return A, B, c
             if not np.any(candidate):
                 break
@@ -118,6 +147,21 @@ class RealTimeIterationMPC:
         self.last_plan, self.last_prediction = solved
         self.u_prev = self.last_plan[0].copy()
         return self.u_prev.copy()
+
+
+@dataclass(frozen=True, eq=False)
+class StageModel:
+    """One horizon stage of :class:`RealTimeIterationMPC`: the linearisation point x (n_x,), u (n_u,), f(x, u)
+    (n_x,), J (n_x, n_x), G (n_x, n_u) and its exact ZOH step A (n_x, n_x), B (n_x, n_u), c (n_x,)."""
+
+    x: FloatArray
+    u: FloatArray
+    f: FloatArray
+    J: FloatArray
+    G: FloatArray
+    A: FloatArray
+    B: FloatArray
+    c: FloatArray
 
 
 def zoh_with_integral(J: FloatArray, G: FloatArray, dt: float) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -351,7 +395,7 @@ from trim: its Jacobian there is 20–30 % off; kept for the record)."""
 
 def rti_controller(
     kind: str, perturbation: PerturbationModel, rom: QuadraticROM, weights: MPCWeights, H: int, dt: float,
-    jacobians: JacobianSchedule = "every", stride: int = 1,
+    jacobians: JacobianSchedule = "every", stride: int = 1, method: RTIMethod = "fast", reuse_tolerance: float = 0.0,
 ) -> tuple[RealTimeIterationMPC | ProjectedRTIMPC, FloatArray, FloatArray]:
     """(MPC, feedback map (n_x, N_q), output matrix of its predicted states (10, n_x)) of the "rti" controller
     on the internal model ``kind`` (:data:`RTI_MODELS`); ``rom`` gives the basis ("projected") or the model
@@ -367,7 +411,7 @@ def rti_controller(
     if kind == "full":
         full = FullOrderModel.of(perturbation)
         return RealTimeIterationMPC(full.rhs, lambda q, u: perturbation_jacobian(perturbation, q, u), S_C, weights,
-                                    H, dt), full_state, S_C
+                                    H, dt, method, reuse_tolerance), full_state, S_C
     if kind == "rom":
         return RealTimeIterationMPC(rom.rhs, lambda s, u: (rom.jacobian(s, u), rom.input_matrix(s)), rom.C_r,
                                     weights, H, dt), rom.R, rom.C_r
