@@ -13,7 +13,9 @@ shared: CPU time excludes descheduled time, and the ratios within one run are re
   constrained step   linear MPC step with input bounds active (OSQP on the sparse QP, its set-up reused)
   *_consecutive_us   the nonlinear step alone in a tight loop (warm caches), compiled and numpy
   rti                the "rti" controller's step on the full plant state (fast projected RTI and exact
-                     full-order RTI, ms) and the exact RTI's pieces (:func:`measure_rti`)
+                     full-order RTI, ms) and the exact RTI's pieces (:func:`measure_rti`); ``transient``: the
+                     exact RTI's former path, fast path and fast path with stage reuse stepped in turn through
+                     the same closed-loop transient, with their ratios (:func:`measure_rti_transient`)
 With numba installed the default pieces run the compiled kernels (vfapipe.jit); the ``*_numpy_us`` entries are
 the numpy reference implementations of the same pieces (``compiled=False``), measured in the same rounds.
 
@@ -161,9 +163,11 @@ def measure_rti(perturbation, rom, S_A, calls: int = 10) -> dict:
     "full", the exact full-order RTI) on the full plant state of the default disturbance q11(0) = 2, CPU-time
     medians [ms] (repeated steps from the same state: after the first, the projected RTI's "shifted" schedule
     evaluates its 2 Jacobians per step), the first step (3 SQP iterations for "projected") and the pieces of
-    the exact RTI's step: full-order Jacobian, right-hand side, augmented expm of size N + 7, the (N + 6)-state
-    time-varying Riccati recursion."""
+    the exact RTI's step: full-order Jacobian, right-hand side, augmented exponential of size N + 7 (scipy's expm,
+    the reference, and the top-row Padé of :func:`~vfapipe.control.horizon.expm_pade13`, interleaved), the
+    (N + 6)-state time-varying Riccati recursion and the condensed QP that replaces it (interleaved; both solved)."""
     from vfapipe.campaigns.closed_loop import phugoid_initial_condition
+    from vfapipe.control.horizon import affine_zoh_pade, condensed_tv_solve
     from vfapipe.control.internal_models import affine_zoh, perturbation_jacobian
     from vfapipe.control.rti import rti_controller
 
@@ -177,14 +181,78 @@ def measure_rti(perturbation, rom, S_A, calls: int = 10) -> dict:
         result[f"{kind}_step_ms"] = cpu_ms(lambda mpc=mpc: mpc.step(q), n)[0]
     J, G = perturbation_jacobian(perturbation, q, u)
     r = perturbation.rhs(q, u) - J @ q
-    A, B, _ = affine_zoh(J, G, r, DT)
+    A, B, c = affine_zoh(J, G, r, DT)
     result["jacobian_ms"] = cpu_ms(lambda: perturbation_jacobian(perturbation, q, u), calls)[0]
     result["rhs_ms"] = cpu_ms(lambda: perturbation.rhs(q, u), calls)[0]
-    result["full_zoh_ms"] = cpu_ms(lambda: affine_zoh(J, G, r, DT), 3)[0]
+    zoh = {"full_zoh_ms": lambda: affine_zoh(J, G, r, DT), "full_zoh_pade_ms": lambda: affine_zoh_pade(J, G, r, DT)}
+    result.update({name: value / 1e3 for name, value in interleaved_medians_us(zoh, 3).items()})
     S_C = perturbation.outputs_matrix()
-    result["full_riccati_ms"] = cpu_ms(lambda: riccati_factor(np.stack([A] * H), np.stack([B] * H), S_C, weights, H), 2)[0]
+    A_h, B_h, c_h = np.stack([A] * H), np.stack([B] * H), np.stack([c] * H)
+    condensed = CondensedSolver(S_C, weights, H, compiled=False)
+    qp = {"full_riccati_ms": lambda: riccati_factor(A_h, B_h, S_C, weights, H).solve(q, None, None, u, c_h),
+          "full_condensed_ms": lambda: condensed_tv_solve(A_h, B_h, c_h, condensed, q, None, None, u)}
+    result.update({name: value / 1e3 for name, value in interleaved_medians_us(qp, 3).items()})
+    result["full_condensed_accepted"] = qp["full_condensed_ms"]() is not None
     result["n_states_full"], result["n_states_basis"] = int(perturbation.size), int(rom.n_states)
     result["speedup_projected_vs_full"] = result["full_step_ms"] / result["projected_step_ms"]
+    return result
+
+
+def closed_loop_states(perturbation, rom, q0, steps: int) -> np.ndarray:
+    """Perturbation states q_0..q_{steps−1} (steps, N_q) of the exact full-order RTI's closed loop with the full plant
+    from q0 (the states a controller meets in a transient: each step's nominal is the previous plan shifted)."""
+    from vfapipe.campaigns.closed_loop import closed_loop
+
+    result = closed_loop(perturbation, rom, q0, "rti", duration=DT * (steps - 1), rti_model="full")
+    return np.array([perturbation.from_full(y) for y in result.plant_states])[:steps]
+
+
+def replay_ms(controllers: dict, states: np.ndarray) -> dict:
+    """Every controller of ``controllers`` ({name: MPC}) stepped through the same state sequence (steps, n_x) in
+    turn, one step each per state (load drifts affect all alike): {name: (CPU ms per step (steps,), plans
+    (steps, H, n_u))}."""
+    times: dict = {name: [] for name in controllers}
+    plans: dict = {name: [] for name in controllers}
+    for q in states:
+        for name, mpc in controllers.items():
+            started = time.thread_time()
+            mpc.step(q)
+            times[name].append(1e3 * (time.thread_time() - started))
+            plans[name].append(mpc.last_plan.copy())
+    return {name: (np.array(times[name]), np.array(plans[name])) for name in controllers}
+
+
+RTI_REUSE_TOLERANCE = 1e-3
+"""Stage-reuse tolerance of the benchmarked "reuse" variants (:class:`~vfapipe.control.rti.RealTimeIterationMPC`)."""
+
+
+def measure_rti_transient(perturbation, rom, S_A, steps: int = 20, q11: float = 2.0) -> dict:
+    """The full-order RTI along a closed-loop transient (:func:`closed_loop_states`, default disturbance q11(0) = 2,
+    ``steps`` control steps from t = 0): CPU ms per step (median, max; the first step, from the zero plan, included
+    in max) of the former path ("reference": scipy expm + Riccati), the fast exact path ("fast": Padé ZOH +
+    condensed QP) and the fast path with stage reuse (:data:`RTI_REUSE_TOLERANCE`), measured interleaved in one
+    run, their ratios, the mean stages linearised per step and the largest plan difference from the reference
+    relative to its peak."""
+    from vfapipe.campaigns.closed_loop import phugoid_initial_condition
+    from vfapipe.control.rti import rti_controller
+
+    weights = MPCWeights.paper()
+    states = closed_loop_states(perturbation, rom, phugoid_initial_condition(perturbation, S_A, q11), steps)
+    variants = {"reference": dict(method="reference"), "fast": dict(method="fast"),
+                "reuse": dict(method="fast", reuse_tolerance=RTI_REUSE_TOLERANCE)}
+    controllers = {name: rti_controller("full", perturbation, rom, weights, H, DT, **options)[0]
+                   for name, options in variants.items()}
+    replayed = replay_ms(controllers, states)
+    reference_plans = replayed["reference"][1]
+    peak = float(np.abs(reference_plans).max())
+    result: dict = {"q11": q11, "steps": int(len(states)), "reuse_tolerance": RTI_REUSE_TOLERANCE}
+    for name, (times, plans) in replayed.items():
+        result[f"full_{name}_step_ms"] = float(np.median(times))
+        result[f"full_{name}_step_max_ms"] = float(times.max())
+        result[f"full_{name}_linearisations_per_step"] = controllers[name].n_linearisations / len(states)
+        result[f"full_{name}_plan_difference"] = float(np.abs(plans - reference_plans).max() / peak)
+    for name in ("fast", "reuse"):
+        result[f"ratio_{name}_to_reference"] = result[f"full_{name}_step_ms"] / result["full_reference_step_ms"]
     return result
 
 
@@ -199,8 +267,9 @@ def main() -> None:
     rom = rom_from_artefact(reduced.artefact, 15)
     results = measure(rom)
     results["rti"] = measure_rti(perturbation, rom, reduced.artefact["S_A"])
-    for key, value in [*results.items(), *results["rti"].items()]:
-        if key != "rti":
+    results["rti"]["transient"] = measure_rti_transient(perturbation, rom, reduced.artefact["S_A"])
+    for key, value in [*results.items(), *results["rti"].items(), *results["rti"]["transient"].items()]:
+        if key not in ("rti", "transient"):
             print(f"{key:32s} {value:10.1f}" if isinstance(value, float) else f"{key:32s} {value}")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

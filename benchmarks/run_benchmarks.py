@@ -283,6 +283,16 @@ def print_report(report: dict) -> None:
         f" eq. (19) {r['relinearise_coupled_ms']:.3f} ms)"
         for r in rom["roms"]))
     print(f"perturbation-model RHS {rom['exact_rhs_ms']:.2f} ms; full-quadratic RHS {rom['full_quadratic_rhs_ms']:.2f} ms")
+    rti = (rom.get("mpc") or {}).get("rti") or {}
+    if rti.get("transient"):
+        tr = rti["transient"]
+        print(f"full-order RTI step along a {tr['steps']}-step transient (median / max CPU ms): former "
+              f"{tr['full_reference_step_ms']:.0f} / {tr['full_reference_step_max_ms']:.0f}, fast "
+              f"{tr['full_fast_step_ms']:.0f} / {tr['full_fast_step_max_ms']:.0f} "
+              f"({tr['ratio_fast_to_reference']:.2f}x of former, plans {tr['full_fast_plan_difference']:.0e}), "
+              f"stage reuse {tr['full_reuse_step_ms']:.0f} / {tr['full_reuse_step_max_ms']:.0f} "
+              f"({tr['ratio_reuse_to_reference']:.2f}x, plans {tr['full_reuse_plan_difference']:.0e}); projected RTI "
+              f"{rti['projected_step_ms']:.0f} ms")
     est = report.get("estimation") or {}
     if est:
         print(f"estimators (15-state ROM, 10 outputs): KF update {est['kf_update_us']:.1f} µs (target 20), EKF update "
@@ -389,6 +399,10 @@ def rom_case(quick: bool) -> dict:
                 from benchmarks.mpc_benchmarks import measure_rti  # the "rti" controller's step [ms]
 
                 record["mpc"]["rti"] = measure_rti(perturbation, rom, result.artefact["S_A"], calls=3 if quick else 10)
+                from benchmarks.mpc_benchmarks import measure_rti_transient  # former / fast / reuse, one run
+
+                record["mpc"]["rti"]["transient"] = measure_rti_transient(perturbation, rom, result.artefact["S_A"],
+                                                                          steps=5 if quick else 20)
                 from benchmarks.estimation_benchmarks import measure as measure_estimation
 
                 record["estimation"] = measure_estimation(rom, calls=100 if quick else 300)

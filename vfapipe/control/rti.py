@@ -97,11 +97,8 @@ class RealTimeIterationMPC:
         return A, B, c, states
 
     def reusable(self, stage: StageModel, x: FloatArray, u: FloatArray, f: FloatArray) -> bool:
-        """True if the linearisation of ``stage`` predicts the vector field f(x, u) (n_x,) at the new nominal point
-        to ``reuse_tolerance`` relative (2-norms): ‖f − f_s − J_s (x − x_s) − G_s (u − u_s)‖ ≤ tol ‖f‖. The
-        exact ZOH step of either linearisation from x then differs by about Δt times that defect."""
-        defect = f - stage.f - stage.J @ (x - stage.x) - stage.G @ (u - stage.u)
-        return bool(np.linalg.norm(defect) <= self.reuse_tolerance * np.linalg.norm(f))
+        """:func:`stage_reusable` with ``reuse_tolerance``."""
+        return stage_reusable(stage, x, u, f, self.reuse_tolerance)
 
     def predict(self, s_T: FloatArray, nominal_inputs: FloatArray, plan: FloatArray) -> FloatArray:
         """Predicted states ξ_{T+1..T+H} (H, n_x) of the model linearised along ``nominal_inputs`` (H, n_u) from
@@ -152,16 +149,25 @@ class RealTimeIterationMPC:
 @dataclass(frozen=True, eq=False)
 class StageModel:
     """One horizon stage of :class:`RealTimeIterationMPC`: the linearisation point x (n_x,), u (n_u,), f(x, u)
-    (n_x,), J (n_x, n_x), G (n_x, n_u) and its exact ZOH step A (n_x, n_x), B (n_x, n_u), c (n_x,)."""
+    (n_x,), J (n_x, n_x), G (n_x, n_u) and its exact ZOH step A (n_x, n_x), B (n_x, n_u), c (n_x,) (None in the
+    records of :class:`ProjectedRTIMPC`, which keeps its projected stage models apart)."""
 
     x: FloatArray
     u: FloatArray
     f: FloatArray
     J: FloatArray
     G: FloatArray
-    A: FloatArray
-    B: FloatArray
-    c: FloatArray
+    A: FloatArray | None
+    B: FloatArray | None
+    c: FloatArray | None
+
+
+def stage_reusable(stage: StageModel, x: FloatArray, u: FloatArray, f: FloatArray, tolerance: float) -> bool:
+    """True if the linearisation of ``stage`` predicts the vector field f(x, u) (n_x,) at a new nominal point to
+    ``tolerance`` relative (2-norms): ‖f − f_s − J_s (x − x_s) − G_s (u − u_s)‖ ≤ tol ‖f‖. The exact ZOH step of
+    either linearisation from x then differs by about Δt times that defect (first order in it)."""
+    defect = f - stage.f - stage.J @ (x - stage.x) - stage.G @ (u - stage.u)
+    return bool(np.linalg.norm(defect) <= tolerance * np.linalg.norm(f))
 
 
 def zoh_with_integral(J: FloatArray, G: FloatArray, dt: float) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -237,7 +243,11 @@ class ProjectedRTIMPC:
         first_iterations: int = 3,
         truncated_outputs: bool = False,
         stride: int = 1,
+        reuse_tolerance: float = 0.0,
     ) -> None:
+        if not reuse_tolerance >= 0.0:
+            raise ValueError(f"reuse_tolerance must be >= 0, got {reuse_tolerance}")
+        self.reuse_tolerance = float(reuse_tolerance)
         if jacobians not in JACOBIAN_SCHEDULES:
             raise ValueError(f"jacobians must be one of {JACOBIAN_SCHEDULES}, got {jacobians!r}")
         if substeps < 1:
@@ -267,6 +277,7 @@ class ProjectedRTIMPC:
         self.last_plan: FloatArray | None = None
         self.last_prediction: FloatArray | None = None
         self._stages: list[tuple[FloatArray, FloatArray]] | None = None  # (A_i, B_i) of the last step
+        self._records: list[StageModel] | None = None  # their linearisation points (``reuse_tolerance`` > 0)
 
     def nominal(self, q_T: FloatArray, nominal_inputs: FloatArray, refinement: int = 1) -> FloatArray:
         """Full-order nominal states x̄_0..x̄_H (H + 1, N) from q_T under ``nominal_inputs`` (H, n_u), with
@@ -276,10 +287,14 @@ class ProjectedRTIMPC:
             self._integrals[n] = zoh_with_integral(self._linear_part, np.zeros((q_T.size, 0)), self.dt / n)[2]
         integral = self._integrals[n]
         states = np.empty((self.horizon + 1, q_T.size))
+        self._nominal_rates = np.empty((self.horizon, q_T.size))  # f(x̄_i, ū_i), the stages' linearisation points
         x = states[0] = q_T
         for i, u in enumerate(nominal_inputs):
-            for _ in range(n):
-                x = x + integral @ self.rhs(x, u)
+            for substep in range(n):
+                rate = self.rhs(x, u)
+                if substep == 0:
+                    self._nominal_rates[i] = rate
+                x = x + integral @ rate
             states[i + 1] = x
         return states
 
@@ -288,6 +303,7 @@ class ProjectedRTIMPC:
         J, G = self.jacobian(x, u)
         self.n_jacobians += 1
         A, B, _ = zoh_with_integral(self.R @ J @ self.R_pinv, self.R @ G, self.dt)
+        self._last_jacobian = (J, G)
         return A, B
 
     def finite_nominal(self, q_T: FloatArray, candidate: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -311,11 +327,29 @@ class ProjectedRTIMPC:
         H = self.horizon
         states = self.nominal(q_T, nominal_inputs) if states is None else states
         previous = self._stages
-        if self.jacobians == "every" or previous is None or fresh:
+        reuse = (self.reuse_tolerance > 0.0 and self.jacobians == "every" and self.stride == 1 and not fresh
+                 and previous is not None and self._records is not None)
+        if reuse:  # stage i keeps the last step's stage i + 1 where its linearisation reproduces f at x̄_i
+            stages, records = [], []
+            for i, (x, u, f) in enumerate(zip(states[:H], nominal_inputs, self._nominal_rates, strict=True)):
+                j = min(i + 1, H - 1)
+                old = self._records[j]
+                if i > 0 and stage_reusable(old, x, u, f, self.reuse_tolerance):
+                    stages.append(previous[j])
+                    records.append(old)
+                else:
+                    stages.append(self.stage(x, u))
+                    records.append(StageModel(x, u, f, *self._last_jacobian, None, None, None))
+            self._records = records
+        elif self.jacobians == "every" or previous is None or fresh:
             stride = 1 if fresh or previous is None else self.stride
             stages = []
+            records = []
             for i, (x, u) in enumerate(zip(states[:H], nominal_inputs, strict=True)):
                 stages.append(self.stage(x, u) if i % stride == 0 else stages[-1])
+                if self.reuse_tolerance > 0.0:
+                    records.append(StageModel(x, u, self._nominal_rates[i], *self._last_jacobian, None, None, None))
+            self._records = records if self.reuse_tolerance > 0.0 and stride == 1 else None
         else:
             stages = [self.stage(states[0], nominal_inputs[0]), *previous[2:H], self.stage(states[H - 1],
                                                                                            nominal_inputs[H - 1])]
@@ -406,7 +440,8 @@ def rti_controller(
     full_state = np.eye(perturbation.size)
     if kind == "projected":
         mpc = ProjectedRTIMPC(perturbation.rhs, lambda q, u: perturbation_jacobian(perturbation, q, u), rom.R,
-                              rom.R_pinv, S_C, weights, H, dt, jacobians=jacobians, stride=stride)
+                              rom.R_pinv, S_C, weights, H, dt, jacobians=jacobians, stride=stride,
+                              reuse_tolerance=reuse_tolerance)
         return mpc, full_state, S_C
     if kind == "full":
         full = FullOrderModel.of(perturbation)
