@@ -145,7 +145,8 @@ def test_stage_reuse_on_a_linear_plant_is_the_linear_mpc():
 def test_stage_reuse_tolerance_bounds_the_plan_change_on_a_quadratic_model():
     """Far from trim on the quadratic model a stage is kept only where its linearisation predicts the vector field
     at the new nominal point to the tolerance; at 1e-3 the plans stay within 1e-2 of the fresh ones' peak over
-    12 steps (measured 2e-3) with 55 linearisations instead of 180, and reset() forgets the stages."""
+    12 steps (measured 2e-3) with 55 linearisations instead of 180; ``max_linearisations`` caps the fresh stages per
+    step; reset() forgets the stages."""
     rom, fresh = _quadratic_rti("fast")
     _, reused = _quadratic_rti("fast", reuse_tolerance=1e-3)
     x = 0.3 * np.random.default_rng(4).standard_normal(N_X)
@@ -157,12 +158,21 @@ def test_stage_reuse_tolerance_bounds_the_plan_change_on_a_quadratic_model():
         A, B, c = affine_zoh(J, G, rom.rhs(x, u) - J @ x - G @ u, DT)
         x = A @ x + B @ u + c
     assert reused.n_linearisations < fresh.n_linearisations
+    _, capped = _quadratic_rti("fast", reuse_tolerance=1e-12)  # every shifted stage fails the test ...
+    capped.max_linearisations = 3  # ... but at most 3 are linearised per step after the first
+    for k in range(4):
+        before = capped.n_linearisations
+        capped.step(x)
+        assert capped.n_linearisations - before == (15 if k == 0 else 3)
     reused.reset()
     assert reused._stages is None
     with pytest.raises(ValueError, match="reuse_tolerance"):
         _quadratic_rti("fast", reuse_tolerance=-1.0)
     with pytest.raises(ValueError, match="method"):
         _quadratic_rti("exact")
+    with pytest.raises(ValueError, match="max_linearisations"):
+        RealTimeIterationMPC(rom.rhs, lambda s, u: (rom.jacobian(s, u), rom.input_matrix(s)), rom.C_r,
+                             MPCWeights.paper(), 15, DT, max_linearisations=0)
 
 
 def test_projected_rti_stage_reuse():

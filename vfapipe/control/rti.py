@@ -47,7 +47,11 @@ class RealTimeIterationMPC:
         dt: float,
         method: RTIMethod = "fast",
         reuse_tolerance: float = 0.0,
+        max_linearisations: int | None = None,
     ) -> None:
+        if max_linearisations is not None and max_linearisations < 1:
+            raise ValueError(f"max_linearisations must be >= 1 or None, got {max_linearisations}")
+        self.max_linearisations = max_linearisations
         if method not in RTI_METHODS:
             raise ValueError(f"method must be one of {RTI_METHODS}, got {method!r}")
         if not reuse_tolerance >= 0.0:
@@ -75,20 +79,25 @@ class RealTimeIterationMPC:
         trajectory from s_T under ``nominal_inputs`` (H, n_u). With ``reuse`` (and ``reuse_tolerance`` > 0) stage
         i ≥ 1 keeps the previous step's stage i + 1 (the last stage: H − 1) where its linearisation reproduces
         the vector field at the new nominal point (:meth:`reusable`); otherwise every stage is linearised afresh.
+        ``max_linearisations`` k (with reuse) bounds the fresh stages per step: once k stages (stage 0 included)
+        are linearised, the later ones keep the previous step's models whatever their defect (a bounded step
+        cost for real time; the far stages go stale first).
         The stage models are left in ``_stage_candidates`` (kept by :meth:`finite_linearisation`)."""
         H, n_x, n_u = self.horizon, s_T.size, nominal_inputs.shape[1]
         A, B, c, states = np.empty((H, n_x, n_x)), np.empty((H, n_x, n_u)), np.empty((H, n_x)), np.empty((H, n_x))
         previous = self._stages if reuse and self.reuse_tolerance > 0.0 else None
+        budget = H if previous is None or self.max_linearisations is None else self.max_linearisations
         stages: list[StageModel] = []
         x = s_T
         for i, u in enumerate(nominal_inputs):
             f = self.rhs(x, u)
             old = None if previous is None or i == 0 else previous[min(i + 1, H - 1)]
-            if old is not None and self.reusable(old, x, u, f):
+            if old is not None and (budget <= 0 or self.reusable(old, x, u, f)):
                 stage = old
             else:
                 J, G = self.jacobian(x, u)
                 self.n_linearisations += 1
+                budget -= 1
                 stage = StageModel(x, u, f, J, G, *self._zoh(J, G, f - J @ x - G @ u, self.dt))
             stages.append(stage)
             A[i], B[i], c[i] = stage.A, stage.B, stage.c
@@ -430,6 +439,7 @@ from trim: its Jacobian there is 20–30 % off; kept for the record)."""
 def rti_controller(
     kind: str, perturbation: PerturbationModel, rom: QuadraticROM, weights: MPCWeights, H: int, dt: float,
     jacobians: JacobianSchedule = "every", stride: int = 1, method: RTIMethod = "fast", reuse_tolerance: float = 0.0,
+    max_linearisations: int | None = None,
 ) -> tuple[RealTimeIterationMPC | ProjectedRTIMPC, FloatArray, FloatArray]:
     """(MPC, feedback map (n_x, N_q), output matrix of its predicted states (10, n_x)) of the "rti" controller
     on the internal model ``kind`` (:data:`RTI_MODELS`); ``rom`` gives the basis ("projected") or the model
@@ -446,7 +456,7 @@ def rti_controller(
     if kind == "full":
         full = FullOrderModel.of(perturbation)
         return RealTimeIterationMPC(full.rhs, lambda q, u: perturbation_jacobian(perturbation, q, u), S_C, weights,
-                                    H, dt, method, reuse_tolerance), full_state, S_C
+                                    H, dt, method, reuse_tolerance, max_linearisations), full_state, S_C
     if kind == "rom":
         return RealTimeIterationMPC(rom.rhs, lambda s, u: (rom.jacobian(s, u), rom.input_matrix(s)), rom.C_r,
                                     weights, H, dt), rom.R, rom.C_r
