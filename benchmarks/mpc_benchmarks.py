@@ -47,6 +47,7 @@ from vfapipe.control.mpc import (  # noqa: E402
     condensed_qp,
     riccati_factor,
 )
+from vfapipe.control.rti import RTI_REUSE_TOLERANCE  # noqa: E402
 from vfapipe.pipeline import rom_from_artefact, stage_reduce  # noqa: E402
 from vfapipe.rom.discrete import DiscreteModelBuilder, relinearised_discrete_model  # noqa: E402
 
@@ -199,7 +200,7 @@ def measure_rti(perturbation, rom, S_A, calls: int = 10) -> dict:
 
 
 def closed_loop_states(perturbation, rom, q0, steps: int) -> np.ndarray:
-    """Perturbation states q_0..q_{steps−1} (steps, N_q) of the exact full-order RTI's closed loop with the full plant
+    """Perturbation states q_0..q_{steps−1} (steps, N_q) of the default full-order RTI's closed loop with the full plant
     from q0 (the states a controller meets in a transient: each step's nominal is the previous plan shifted)."""
     from vfapipe.campaigns.closed_loop import closed_loop
 
@@ -222,37 +223,42 @@ def replay_ms(controllers: dict, states: np.ndarray) -> dict:
     return {name: (np.array(times[name]), np.array(plans[name])) for name in controllers}
 
 
-RTI_REUSE_TOLERANCE = 1e-3
-"""Stage-reuse tolerance of the benchmarked "reuse" variants (:class:`~vfapipe.control.rti.RealTimeIterationMPC`)."""
 
-
-def measure_rti_transient(perturbation, rom, S_A, steps: int = 20, q11: float = 2.0) -> dict:
+def measure_rti_transient(perturbation, rom, S_A, steps: int = 40, q11: float = 2.0) -> dict:
     """The full-order RTI along a closed-loop transient (:func:`closed_loop_states`, default disturbance q11(0) = 2,
     ``steps`` control steps from t = 0): CPU ms per step (median, max; the first step, from the zero plan, included
     in max) of the former path ("reference": scipy expm + Riccati), the fast exact path ("fast": Padé ZOH +
-    condensed QP) and the fast path with stage reuse (:data:`RTI_REUSE_TOLERANCE`), measured interleaved in one
-    run, their ratios, the mean stages linearised per step and the largest plan difference from the reference
-    relative to its peak."""
+    condensed QP) and the fast path with stage reuse (:data:`RTI_REUSE_TOLERANCE`), and the projected RTI without
+    and with stage reuse, measured interleaved in one run: their ratios, the mean stages linearised (Jacobians for
+    the projected RTI) per step and the largest plan difference from the reference (the former path; the projected
+    RTI without reuse) relative to its peak."""
     from vfapipe.campaigns.closed_loop import phugoid_initial_condition
     from vfapipe.control.rti import rti_controller
 
     weights = MPCWeights.paper()
     states = closed_loop_states(perturbation, rom, phugoid_initial_condition(perturbation, S_A, q11), steps)
-    variants = {"reference": dict(method="reference"), "fast": dict(method="fast"),
-                "reuse": dict(method="fast", reuse_tolerance=RTI_REUSE_TOLERANCE)}
-    controllers = {name: rti_controller("full", perturbation, rom, weights, H, DT, **options)[0]
-                   for name, options in variants.items()}
+    variants = {"reference": ("full", dict(method="reference", reuse_tolerance=0.0)),
+                "fast": ("full", dict(method="fast", reuse_tolerance=0.0)),
+                "reuse": ("full", dict(method="fast", reuse_tolerance=RTI_REUSE_TOLERANCE)),
+                "projected": ("projected", dict(reuse_tolerance=0.0)),
+                "projected_reuse": ("projected", dict(reuse_tolerance=RTI_REUSE_TOLERANCE))}
+    controllers = {name: rti_controller(kind, perturbation, rom, weights, H, DT, **options)[0]
+                   for name, (kind, options) in variants.items()}
     replayed = replay_ms(controllers, states)
-    reference_plans = replayed["reference"][1]
-    peak = float(np.abs(reference_plans).max())
     result: dict = {"q11": q11, "steps": int(len(states)), "reuse_tolerance": RTI_REUSE_TOLERANCE}
     for name, (times, plans) in replayed.items():
-        result[f"full_{name}_step_ms"] = float(np.median(times))
-        result[f"full_{name}_step_max_ms"] = float(times.max())
-        result[f"full_{name}_linearisations_per_step"] = controllers[name].n_linearisations / len(states)
-        result[f"full_{name}_plan_difference"] = float(np.abs(plans - reference_plans).max() / peak)
+        prefix = name if name.startswith("projected") else f"full_{name}"
+        reference_plans = replayed["projected" if name.startswith("projected") else "reference"][1]
+        result[f"{prefix}_step_ms"] = float(np.median(times))
+        result[f"{prefix}_step_max_ms"] = float(times.max())
+        mpc = controllers[name]
+        count = mpc.n_jacobians if name.startswith("projected") else mpc.n_linearisations
+        result[f"{prefix}_linearisations_per_step"] = count / len(states)
+        result[f"{prefix}_plan_difference"] = float(np.abs(plans - reference_plans).max()
+                                                    / np.abs(reference_plans).max())
     for name in ("fast", "reuse"):
         result[f"ratio_{name}_to_reference"] = result[f"full_{name}_step_ms"] / result["full_reference_step_ms"]
+    result["ratio_projected_reuse_to_projected"] = result["projected_reuse_step_ms"] / result["projected_step_ms"]
     return result
 
 

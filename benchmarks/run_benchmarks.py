@@ -292,7 +292,8 @@ def print_report(report: dict) -> None:
               f"({tr['ratio_fast_to_reference']:.2f}x of former, plans {tr['full_fast_plan_difference']:.0e}), "
               f"stage reuse {tr['full_reuse_step_ms']:.0f} / {tr['full_reuse_step_max_ms']:.0f} "
               f"({tr['ratio_reuse_to_reference']:.2f}x, plans {tr['full_reuse_plan_difference']:.0e}); projected RTI "
-              f"{rti['projected_step_ms']:.0f} ms")
+              f"{tr['projected_step_ms']:.0f} / {tr['projected_step_max_ms']:.0f}, with stage reuse "
+              f"{tr['projected_reuse_step_ms']:.0f} / {tr['projected_reuse_step_max_ms']:.0f}")
     est = report.get("estimation") or {}
     if est:
         print(f"estimators (15-state ROM, 10 outputs): KF update {est['kf_update_us']:.1f} µs (target 20), EKF update "
@@ -402,7 +403,7 @@ def rom_case(quick: bool) -> dict:
                 from benchmarks.mpc_benchmarks import measure_rti_transient  # former / fast / reuse, one run
 
                 record["mpc"]["rti"]["transient"] = measure_rti_transient(perturbation, rom, result.artefact["S_A"],
-                                                                          steps=5 if quick else 20)
+                                                                          steps=5 if quick else 40)
                 from benchmarks.estimation_benchmarks import measure as measure_estimation
 
                 record["estimation"] = measure_estimation(rom, calls=100 if quick else 300)

@@ -415,6 +415,13 @@ NOMINAL_SCALES = (1.0, 0.5, 0.25, 0.125, 0.0)
 NOMINAL_FALLBACKS = ((1.0, 1), (1.0, 4), (1.0, 16), (0.5, 16), (0.25, 16), (0.125, 16), (0.0, 16))
 """(scaling of the nominal inputs, substep refinement) tried in order by :meth:`ProjectedRTIMPC.finite_nominal`."""
 
+RTI_REUSE_TOLERANCE = 1e-4
+"""Stage-reuse tolerance of the "rti" controller on the full-order model (:func:`rti_controller`; relative defect
+of the vector field, :func:`stage_reusable`). Measured on the flying wing (25-s closed loops with the plant): the
+speed-loss ladder q11(0) = 4, 6, 8, 10 stable with the δs ranges of every-stage linearisation to 0.05°
+(inputs within 5e-4 of their peak at q11(0) = 4), "mpc_failed" at 12, and the 15 Fig. 11 points of
+docs/studies/mpc_error_budget.md §10 classified alike; 4–8 fresh stages per step on average instead of 15."""
+
 RTIMethod = Literal["fast", "reference"]
 RTI_METHODS = get_args(RTIMethod)
 """Implementations of :class:`RealTimeIterationMPC`'s step: "fast" (default: the ZOH exponentials by
@@ -438,25 +445,29 @@ from trim: its Jacobian there is 20–30 % off; kept for the record)."""
 
 def rti_controller(
     kind: str, perturbation: PerturbationModel, rom: QuadraticROM, weights: MPCWeights, H: int, dt: float,
-    jacobians: JacobianSchedule = "every", stride: int = 1, method: RTIMethod = "fast", reuse_tolerance: float = 0.0,
-    max_linearisations: int | None = None,
+    jacobians: JacobianSchedule = "every", stride: int = 1, method: RTIMethod = "fast",
+    reuse_tolerance: float | None = None, max_linearisations: int | None = None,
 ) -> tuple[RealTimeIterationMPC | ProjectedRTIMPC, FloatArray, FloatArray]:
     """(MPC, feedback map (n_x, N_q), output matrix of its predicted states (10, n_x)) of the "rti" controller
     on the internal model ``kind`` (:data:`RTI_MODELS`); ``rom`` gives the basis ("projected") or the model
     ("rom"); ``jacobians`` and ``stride``: the Jacobian schedule of the projected RTI (:data:`JACOBIAN_SCHEDULES`;
     default: a fresh Jacobian at every stage of the current nominal, H per step — the cheaper schedules,
-    "shifted" (2 per step) and stride 3 (5 per step), fail at the Fig. 11 point v2(0) = 2 m/s, M2(0) = 0)."""
+    "shifted" (2 per step) and stride 3 (5 per step), fail at the Fig. 11 point v2(0) = 2 m/s, M2(0) = 0).
+    ``method``, ``reuse_tolerance`` and ``max_linearisations``: those of :class:`RealTimeIterationMPC` ("full");
+    ``reuse_tolerance`` None means :data:`RTI_REUSE_TOLERANCE` for "full" and 0 (no reuse) for "projected",
+    whose closed loops were not re-run with it."""
     S_C = perturbation.outputs_matrix()
     full_state = np.eye(perturbation.size)
     if kind == "projected":
         mpc = ProjectedRTIMPC(perturbation.rhs, lambda q, u: perturbation_jacobian(perturbation, q, u), rom.R,
                               rom.R_pinv, S_C, weights, H, dt, jacobians=jacobians, stride=stride,
-                              reuse_tolerance=reuse_tolerance)
+                              reuse_tolerance=reuse_tolerance or 0.0)
         return mpc, full_state, S_C
     if kind == "full":
         full = FullOrderModel.of(perturbation)
         return RealTimeIterationMPC(full.rhs, lambda q, u: perturbation_jacobian(perturbation, q, u), S_C, weights,
-                                    H, dt, method, reuse_tolerance, max_linearisations), full_state, S_C
+                                    H, dt, method, RTI_REUSE_TOLERANCE if reuse_tolerance is None else reuse_tolerance,
+                                    max_linearisations), full_state, S_C
     if kind == "rom":
         return RealTimeIterationMPC(rom.rhs, lambda s, u: (rom.jacobian(s, u), rom.input_matrix(s)), rom.C_r,
                                     weights, H, dt), rom.R, rom.C_r
