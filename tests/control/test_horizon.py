@@ -206,3 +206,16 @@ def test_projected_rti_stage_reuse():
         A_x, B_x, c_x = affine_zoh(J, G, rom.rhs(x, u) - J @ x - G @ u, DT)
         x = A_x @ x + B_x @ u + c_x
     assert reused.n_jacobians < fresh.n_jacobians
+
+
+def test_an_overflowing_nominal_is_never_reused():
+    """A stage whose new nominal point has a non-finite vector field is linearised afresh (so that the overflow
+    reaches the nominal backtracking, as with every stage fresh); a finite, exactly linear one is kept."""
+    from vfapipe.control.rti import StageModel, stage_reusable
+
+    J, G = np.eye(2), np.ones((2, 1))
+    stage = StageModel(np.zeros(2), np.zeros(1), np.zeros(2), J, G, None, None, None)
+    x, u = np.array([1.0, 2.0]), np.array([0.5])
+    assert stage_reusable(stage, x, u, J @ x + G @ u, 1e-12)
+    assert not stage_reusable(stage, x, u, np.array([np.inf, 1.0]), 1e-4)
+    assert not stage_reusable(stage, x, u, np.array([np.nan, 1.0]), 1e-4)

@@ -786,8 +786,9 @@ class ControlConfig:
     rti_model: Literal["projected", "full", "rom"] = option(
         "Internal model of the 'rti' controller (`--controllers rti`; beyond the seed: an SQP real-time iteration "
         "linearised along its predicted trajectory at every horizon step; docs/studies/mpc_error_budget.md). 'full' "
-        "(default): the exact full-order model (analytic Jacobian and exact ZOH at every horizon stage, 369-state "
-        "Riccati recursion; ~1.1 s per step, a 25-s run 2-3 min on one core): stable on the speed-loss ladder to "
+        "(default): the exact full-order model (analytic Jacobian and exact ZOH at the horizon stages, a stage of "
+        "the previous step kept where its linearisation still reproduces the model there; condensed QP; median "
+        "0.07-0.7 s per step, a 25-s run 0.5-2 min on one core): stable on the speed-loss ladder to "
         "q11(0) = 10 (linear MPC: >= 12) and at the Fig. 11 points where 'projected' fails. 'projected': the "
         "full-order nominal trajectory with its Jacobians projected on the basis of the `rti_basis_size` ROM "
         "(~0.2 s per step): stable on the ladder to 6, but on the Fig. 11 grid no better than the seed's scheme "

@@ -35,6 +35,16 @@ class RealTimeIterationMPC:
     ``jacobian(x, u) -> (J (n_x, n_x), G (n_x, n_u))``; ``C`` (n_y, n_x); Δt ``dt``; horizon ``H``. Same
     interface as :class:`~vfapipe.control.mpc.RelinearisingMPC`: :meth:`step`, :meth:`reset`, ``u_prev``,
     ``last_plan`` (H, n_u), ``last_prediction`` (H, n_x), ``bounds_active`` (always False: no bounds).
+
+    ``method`` (:data:`RTI_METHODS`): "fast" (default) computes the stage ZOH steps by
+    :func:`~vfapipe.control.horizon.affine_zoh_pade` and solves the QP condensed
+    (:func:`~vfapipe.control.horizon.condensed_tv_solve`, the Riccati recursion where that is unsound); "reference"
+    keeps ``scipy.linalg.expm`` and the Riccati recursion at every step. Both give the same plans to round-off
+    (measured along a 25-s closed loop of the flying wing at q11(0) = 4: inputs within 1.2e-12 of their peak).
+    ``reuse_tolerance`` > 0 (default 0: every stage afresh) keeps the previous step's stage i + 1 as stage i where
+    its linearisation reproduces the vector field at the new nominal point to that relative tolerance
+    (:func:`stage_reusable`; stage 0, at the measured state, is always fresh); ``max_linearisations`` bounds the
+    fresh stages per step (:meth:`linearise_along`). ``n_linearisations`` counts the fresh stages.
     """
 
     def __init__(
@@ -174,9 +184,14 @@ class StageModel:
 def stage_reusable(stage: StageModel, x: FloatArray, u: FloatArray, f: FloatArray, tolerance: float) -> bool:
     """True if the linearisation of ``stage`` predicts the vector field f(x, u) (n_x,) at a new nominal point to
     ``tolerance`` relative (2-norms): ‖f − f_s − J_s (x − x_s) − G_s (u − u_s)‖ ≤ tol ‖f‖. The exact ZOH step of
-    either linearisation from x then differs by about Δt times that defect (first order in it)."""
+    either linearisation from x then differs by about Δt times that defect (first order in it). A non-finite f is
+    never reusable: the overflow of a nominal must reach the nominal backtracking
+    (:meth:`RealTimeIterationMPC.finite_linearisation`) as with fresh stages."""
+    scale = float(np.linalg.norm(f))
+    if not np.isfinite(scale):  # a nominal that overflows is linearised afresh (and then backtracked)
+        return False
     defect = f - stage.f - stage.J @ (x - stage.x) - stage.G @ (u - stage.u)
-    return bool(np.linalg.norm(defect) <= tolerance * np.linalg.norm(f))
+    return bool(np.linalg.norm(defect) <= tolerance * scale)
 
 
 def zoh_with_integral(J: FloatArray, G: FloatArray, dt: float) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -439,7 +454,8 @@ RTI_MODELS = ("projected", "full", "rom")
 """Internal models of the "rti" controller (``control.rti_model``): the full-order model along the predicted
 trajectory with its Jacobians projected on the ROM's basis (:class:`ProjectedRTIMPC`, fast); the exact
 full-order model (:class:`RealTimeIterationMPC` on
-:class:`~vfapipe.control.internal_models.FullOrderModel`, ~1 s per step); the quadratic ROM (known to fail far
+:class:`~vfapipe.control.internal_models.FullOrderModel`, with stage reuse: median 0.07–0.7 s per step on the
+flying wing); the quadratic ROM (known to fail far
 from trim: its Jacobian there is 20–30 % off; kept for the record)."""
 
 
