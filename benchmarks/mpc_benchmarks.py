@@ -15,7 +15,7 @@ shared: CPU time excludes descheduled time, and the ratios within one run are re
   rti                the "rti" controller's step on the full plant state (fast projected RTI and exact
                      full-order RTI, ms) and the exact RTI's pieces (:func:`measure_rti`); ``transient``: the
                      exact RTI's former path, fast path and fast path with stage reuse stepped in turn through
-                     the same closed-loop transient, with their ratios (:func:`measure_rti_transient`)
+                     the states of one 25-s closed loop, with their ratios (:func:`measure_rti_transient`)
 With numba installed the default pieces run the compiled kernels (vfapipe.jit); the ``*_numpy_us`` entries are
 the numpy reference implementations of the same pieces (``compiled=False``), measured in the same rounds.
 
@@ -208,14 +208,17 @@ def closed_loop_states(perturbation, rom, q0, steps: int) -> np.ndarray:
     return np.array([perturbation.from_full(y) for y in result.plant_states])[:steps]
 
 
-def replay_ms(controllers: dict, states: np.ndarray) -> dict:
+def replay_ms(controllers: dict, states: np.ndarray, limits: dict | None = None) -> dict:
     """Every controller of ``controllers`` ({name: MPC}) stepped through the same state sequence (steps, n_x) in
-    turn, one step each per state (load drifts affect all alike): {name: (CPU ms per step (steps,), plans
-    (steps, H, n_u))}."""
+    turn, one step each per state (load drifts affect all alike), the controllers named in ``limits`` only through
+    the first ``limits[name]`` states: {name: (CPU ms per step, plans (steps, H, n_u))}."""
+    limits = limits or {}
     times: dict = {name: [] for name in controllers}
     plans: dict = {name: [] for name in controllers}
-    for q in states:
+    for k, q in enumerate(states):
         for name, mpc in controllers.items():
+            if k >= limits.get(name, len(states)):
+                continue
             started = time.thread_time()
             mpc.step(q)
             times[name].append(1e3 * (time.thread_time() - started))
@@ -223,15 +226,17 @@ def replay_ms(controllers: dict, states: np.ndarray) -> dict:
     return {name: (np.array(times[name]), np.array(plans[name])) for name in controllers}
 
 
-
-def measure_rti_transient(perturbation, rom, S_A, steps: int = 40, q11: float = 2.0) -> dict:
-    """The full-order RTI along a closed-loop transient (:func:`closed_loop_states`, default disturbance q11(0) = 2,
-    ``steps`` control steps from t = 0): CPU ms per step (median, max; the first step, from the zero plan, included
-    in max) of the former path ("reference": scipy expm + Riccati), the fast exact path ("fast": Padé ZOH +
-    condensed QP) and the fast path with stage reuse (:data:`RTI_REUSE_TOLERANCE`), and the projected RTI without
-    and with stage reuse, measured interleaved in one run: their ratios, the mean stages linearised (Jacobians for
-    the projected RTI) per step and the largest plan difference from the reference (the former path; the projected
-    RTI without reuse) relative to its peak."""
+def measure_rti_transient(perturbation, rom, S_A, steps: int = 126, q11: float = 2.0,
+                          reference_steps: int = 20) -> dict:
+    """The full-order RTI along one closed loop (:func:`closed_loop_states`, default disturbance q11(0) = 2,
+    ``steps`` control steps from t = 0, default the whole 25-s run): CPU ms per step (median; max, which includes
+    the first step from the zero plan) of the fast exact path ("fast": Padé ZOH + condensed QP, every stage
+    fresh), the fast path with stage reuse (:data:`~vfapipe.control.rti.RTI_REUSE_TOLERANCE`, the default) and the
+    projected RTI without and with stage reuse, all stepped in turn through the same states, and of the former
+    path ("reference": scipy expm + Riccati) through the first ``reference_steps`` of them (its plans equal the
+    fast path's to round-off; ``ratio_fast_to_reference`` compares the two over those steps). Also the mean stages
+    linearised (Jacobians for the projected RTI) per step and the largest plan difference from the fast path (the
+    projected RTI without reuse for the projected ones) relative to its peak."""
     from vfapipe.campaigns.closed_loop import phugoid_initial_condition
     from vfapipe.control.rti import rti_controller
 
@@ -244,20 +249,24 @@ def measure_rti_transient(perturbation, rom, S_A, steps: int = 40, q11: float = 
                 "projected_reuse": ("projected", dict(reuse_tolerance=RTI_REUSE_TOLERANCE))}
     controllers = {name: rti_controller(kind, perturbation, rom, weights, H, DT, **options)[0]
                    for name, (kind, options) in variants.items()}
-    replayed = replay_ms(controllers, states)
-    result: dict = {"q11": q11, "steps": int(len(states)), "reuse_tolerance": RTI_REUSE_TOLERANCE}
+    first = min(reference_steps, len(states))
+    replayed = replay_ms(controllers, states, {"reference": first})
+    result: dict = {"q11": q11, "steps": int(len(states)), "reference_steps": first,
+                    "reuse_tolerance": RTI_REUSE_TOLERANCE}
     for name, (times, plans) in replayed.items():
         prefix = name if name.startswith("projected") else f"full_{name}"
-        reference_plans = replayed["projected" if name.startswith("projected") else "reference"][1]
+        base = replayed["projected" if name.startswith("projected") else "fast"][1][: len(plans)]
         result[f"{prefix}_step_ms"] = float(np.median(times))
         result[f"{prefix}_step_max_ms"] = float(times.max())
         mpc = controllers[name]
         count = mpc.n_jacobians if name.startswith("projected") else mpc.n_linearisations
-        result[f"{prefix}_linearisations_per_step"] = count / len(states)
-        result[f"{prefix}_plan_difference"] = float(np.abs(plans - reference_plans).max()
-                                                    / np.abs(reference_plans).max())
-    for name in ("fast", "reuse"):
-        result[f"ratio_{name}_to_reference"] = result[f"full_{name}_step_ms"] / result["full_reference_step_ms"]
+        result[f"{prefix}_linearisations_per_step"] = count / len(times)
+        result[f"{prefix}_plan_difference"] = float(np.abs(plans - base).max() / np.abs(base).max())
+    fast_first = float(np.median(replayed["fast"][0][:first]))
+    result["full_fast_first_steps_ms"] = fast_first
+    result["ratio_fast_to_reference"] = fast_first / result["full_reference_step_ms"]
+    result["ratio_reuse_to_fast"] = result["full_reuse_step_ms"] / result["full_fast_step_ms"]
+    result["ratio_reuse_to_reference"] = result["ratio_reuse_to_fast"] * result["ratio_fast_to_reference"]
     result["ratio_projected_reuse_to_projected"] = result["projected_reuse_step_ms"] / result["projected_step_ms"]
     return result
 
@@ -276,7 +285,7 @@ def main() -> None:
     results["rti"]["transient"] = measure_rti_transient(perturbation, rom, reduced.artefact["S_A"])
     for key, value in [*results.items(), *results["rti"].items(), *results["rti"]["transient"].items()]:
         if key not in ("rti", "transient"):
-            print(f"{key:32s} {value:10.1f}" if isinstance(value, float) else f"{key:32s} {value}")
+            print(f"{key:32s} {value:10.4g}" if isinstance(value, float) else f"{key:32s} {value}")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(results, indent=2))

@@ -286,10 +286,10 @@ def print_report(report: dict) -> None:
     rti = (rom.get("mpc") or {}).get("rti") or {}
     if rti.get("transient"):
         tr = rti["transient"]
-        print(f"full-order RTI step along a {tr['steps']}-step transient (median / max CPU ms): former "
-              f"{tr['full_reference_step_ms']:.0f} / {tr['full_reference_step_max_ms']:.0f}, fast "
-              f"{tr['full_fast_step_ms']:.0f} / {tr['full_fast_step_max_ms']:.0f} "
-              f"({tr['ratio_fast_to_reference']:.2f}x of former, plans {tr['full_fast_plan_difference']:.0e}), "
+        print(f"full-order RTI step along a {tr['steps']}-step closed loop (median / max CPU ms): former "
+              f"{tr['full_reference_step_ms']:.0f} / {tr['full_reference_step_max_ms']:.0f} (first "
+              f"{tr['reference_steps']} steps), fast {tr['full_fast_step_ms']:.0f} / {tr['full_fast_step_max_ms']:.0f} "
+              f"({tr['ratio_fast_to_reference']:.2f}x of former, plans {tr['full_reference_plan_difference']:.0e}), "
               f"stage reuse {tr['full_reuse_step_ms']:.0f} / {tr['full_reuse_step_max_ms']:.0f} "
               f"({tr['ratio_reuse_to_reference']:.2f}x, plans {tr['full_reuse_plan_difference']:.0e}); projected RTI "
               f"{tr['projected_step_ms']:.0f} / {tr['projected_step_max_ms']:.0f}, with stage reuse "
@@ -402,8 +402,8 @@ def rom_case(quick: bool) -> dict:
                 record["mpc"]["rti"] = measure_rti(perturbation, rom, result.artefact["S_A"], calls=3 if quick else 10)
                 from benchmarks.mpc_benchmarks import measure_rti_transient  # former / fast / reuse, one run
 
-                record["mpc"]["rti"]["transient"] = measure_rti_transient(perturbation, rom, result.artefact["S_A"],
-                                                                          steps=5 if quick else 40)
+                record["mpc"]["rti"]["transient"] = measure_rti_transient(
+                    perturbation, rom, result.artefact["S_A"], steps=5 if quick else 126, reference_steps=5 if quick else 20)
                 from benchmarks.estimation_benchmarks import measure as measure_estimation
 
                 record["estimation"] = measure_estimation(rom, calls=100 if quick else 300)
