@@ -91,7 +91,8 @@ class RealTimeIterationMPC:
         the vector field at the new nominal point (:meth:`reusable`); otherwise every stage is linearised afresh.
         ``max_linearisations`` k (with reuse) bounds the fresh stages per step: once k stages (stage 0 included)
         are linearised, the later ones keep the previous step's models whatever their defect (a bounded step
-        cost for real time; the far stages go stale first).
+        cost for real time; the far stages go stale first). Measured on the flying wing with k = 6: the ladder runs
+        at q11(0) = 4 and 10 no longer settle (every-stage and uncapped reuse: stable), so it is off by default.
         The stage models are left in ``_stage_candidates`` (kept by :meth:`finite_linearisation`)."""
         H, n_x, n_u = self.horizon, s_T.size, nominal_inputs.shape[1]
         A, B, c, states = np.empty((H, n_x, n_x)), np.empty((H, n_x, n_u)), np.empty((H, n_x)), np.empty((H, n_x))
