@@ -13,7 +13,9 @@ shared: CPU time excludes descheduled time, and the ratios within one run are re
   constrained step   linear MPC step with input bounds active (OSQP on the sparse QP, its set-up reused)
   *_consecutive_us   the nonlinear step alone in a tight loop (warm caches), compiled and numpy
   rti                the "rti" controller's step on the full plant state (fast projected RTI and exact
-                     full-order RTI, ms) and the exact RTI's pieces (:func:`measure_rti`)
+                     full-order RTI, ms) and the exact RTI's pieces (:func:`measure_rti`); ``transient``: the
+                     exact RTI's former path, fast path and fast path with stage reuse stepped in turn through
+                     the states of one 25-s closed loop, with their ratios (:func:`measure_rti_transient`)
 With numba installed the default pieces run the compiled kernels (vfapipe.jit); the ``*_numpy_us`` entries are
 the numpy reference implementations of the same pieces (``compiled=False``), measured in the same rounds.
 
@@ -45,6 +47,7 @@ from vfapipe.control.mpc import (  # noqa: E402
     condensed_qp,
     riccati_factor,
 )
+from vfapipe.control.rti import RTI_REUSE_TOLERANCE  # noqa: E402
 from vfapipe.pipeline import rom_from_artefact, stage_reduce  # noqa: E402
 from vfapipe.rom.discrete import DiscreteModelBuilder, relinearised_discrete_model  # noqa: E402
 
@@ -161,9 +164,11 @@ def measure_rti(perturbation, rom, S_A, calls: int = 10) -> dict:
     "full", the exact full-order RTI) on the full plant state of the default disturbance q11(0) = 2, CPU-time
     medians [ms] (repeated steps from the same state: after the first, the projected RTI's "shifted" schedule
     evaluates its 2 Jacobians per step), the first step (3 SQP iterations for "projected") and the pieces of
-    the exact RTI's step: full-order Jacobian, right-hand side, augmented expm of size N + 7, the (N + 6)-state
-    time-varying Riccati recursion."""
+    the exact RTI's step: full-order Jacobian, right-hand side, augmented exponential of size N + 7 (scipy's expm,
+    the reference, and the top-row Padé of :func:`~vfapipe.control.horizon.expm_pade13`, interleaved), the
+    (N + 6)-state time-varying Riccati recursion and the condensed QP that replaces it (interleaved; both solved)."""
     from vfapipe.campaigns.closed_loop import phugoid_initial_condition
+    from vfapipe.control.horizon import affine_zoh_pade, condensed_tv_solve
     from vfapipe.control.internal_models import affine_zoh, perturbation_jacobian
     from vfapipe.control.rti import rti_controller
 
@@ -177,14 +182,92 @@ def measure_rti(perturbation, rom, S_A, calls: int = 10) -> dict:
         result[f"{kind}_step_ms"] = cpu_ms(lambda mpc=mpc: mpc.step(q), n)[0]
     J, G = perturbation_jacobian(perturbation, q, u)
     r = perturbation.rhs(q, u) - J @ q
-    A, B, _ = affine_zoh(J, G, r, DT)
+    A, B, c = affine_zoh(J, G, r, DT)
     result["jacobian_ms"] = cpu_ms(lambda: perturbation_jacobian(perturbation, q, u), calls)[0]
     result["rhs_ms"] = cpu_ms(lambda: perturbation.rhs(q, u), calls)[0]
-    result["full_zoh_ms"] = cpu_ms(lambda: affine_zoh(J, G, r, DT), 3)[0]
+    zoh = {"full_zoh_ms": lambda: affine_zoh(J, G, r, DT), "full_zoh_pade_ms": lambda: affine_zoh_pade(J, G, r, DT)}
+    result.update({name: value / 1e3 for name, value in interleaved_medians_us(zoh, 3).items()})
     S_C = perturbation.outputs_matrix()
-    result["full_riccati_ms"] = cpu_ms(lambda: riccati_factor(np.stack([A] * H), np.stack([B] * H), S_C, weights, H), 2)[0]
+    A_h, B_h, c_h = np.stack([A] * H), np.stack([B] * H), np.stack([c] * H)
+    condensed = CondensedSolver(S_C, weights, H, compiled=False)
+    qp = {"full_riccati_ms": lambda: riccati_factor(A_h, B_h, S_C, weights, H).solve(q, None, None, u, c_h),
+          "full_condensed_ms": lambda: condensed_tv_solve(A_h, B_h, c_h, condensed, q, None, None, u)}
+    result.update({name: value / 1e3 for name, value in interleaved_medians_us(qp, 3).items()})
+    result["full_condensed_accepted"] = qp["full_condensed_ms"]() is not None
     result["n_states_full"], result["n_states_basis"] = int(perturbation.size), int(rom.n_states)
     result["speedup_projected_vs_full"] = result["full_step_ms"] / result["projected_step_ms"]
+    return result
+
+
+def closed_loop_states(perturbation, rom, q0, steps: int) -> np.ndarray:
+    """Perturbation states q_0..q_{steps−1} (steps, N_q) of the default full-order RTI's closed loop with the full plant
+    from q0 (the states a controller meets in a transient: each step's nominal is the previous plan shifted)."""
+    from vfapipe.campaigns.closed_loop import closed_loop
+
+    result = closed_loop(perturbation, rom, q0, "rti", duration=DT * (steps - 1), rti_model="full")
+    return np.array([perturbation.from_full(y) for y in result.plant_states])[:steps]
+
+
+def replay_ms(controllers: dict, states: np.ndarray, limits: dict | None = None) -> dict:
+    """Every controller of ``controllers`` ({name: MPC}) stepped through the same state sequence (steps, n_x) in
+    turn, one step each per state (load drifts affect all alike), the controllers named in ``limits`` only through
+    the first ``limits[name]`` states: {name: (CPU ms per step, plans (steps, H, n_u))}."""
+    limits = limits or {}
+    times: dict = {name: [] for name in controllers}
+    plans: dict = {name: [] for name in controllers}
+    for k, q in enumerate(states):
+        for name, mpc in controllers.items():
+            if k >= limits.get(name, len(states)):
+                continue
+            started = time.thread_time()
+            mpc.step(q)
+            times[name].append(1e3 * (time.thread_time() - started))
+            plans[name].append(mpc.last_plan.copy())
+    return {name: (np.array(times[name]), np.array(plans[name])) for name in controllers}
+
+
+def measure_rti_transient(perturbation, rom, S_A, steps: int = 126, q11: float = 2.0,
+                          reference_steps: int = 20) -> dict:
+    """The full-order RTI along one closed loop (:func:`closed_loop_states`, default disturbance q11(0) = 2,
+    ``steps`` control steps from t = 0, default the whole 25-s run): CPU ms per step (median; max, which includes
+    the first step from the zero plan) of the fast exact path ("fast": Padé ZOH + condensed QP, every stage
+    fresh), the fast path with stage reuse (:data:`~vfapipe.control.rti.RTI_REUSE_TOLERANCE`, the default) and the
+    projected RTI without and with stage reuse, all stepped in turn through the same states, and of the former
+    path ("reference": scipy expm + Riccati) through the first ``reference_steps`` of them (its plans equal the
+    fast path's to round-off; ``ratio_fast_to_reference`` compares the two over those steps). Also the mean stages
+    linearised (Jacobians for the projected RTI) per step and the largest plan difference from the fast path (the
+    projected RTI without reuse for the projected ones) relative to its peak."""
+    from vfapipe.campaigns.closed_loop import phugoid_initial_condition
+    from vfapipe.control.rti import rti_controller
+
+    weights = MPCWeights.paper()
+    states = closed_loop_states(perturbation, rom, phugoid_initial_condition(perturbation, S_A, q11), steps)
+    variants = {"reference": ("full", dict(method="reference", reuse_tolerance=0.0)),
+                "fast": ("full", dict(method="fast", reuse_tolerance=0.0)),
+                "reuse": ("full", dict(method="fast", reuse_tolerance=RTI_REUSE_TOLERANCE)),
+                "projected": ("projected", dict(reuse_tolerance=0.0)),
+                "projected_reuse": ("projected", dict(reuse_tolerance=RTI_REUSE_TOLERANCE))}
+    controllers = {name: rti_controller(kind, perturbation, rom, weights, H, DT, **options)[0]
+                   for name, (kind, options) in variants.items()}
+    first = min(reference_steps, len(states))
+    replayed = replay_ms(controllers, states, {"reference": first})
+    result: dict = {"q11": q11, "steps": int(len(states)), "reference_steps": first,
+                    "reuse_tolerance": RTI_REUSE_TOLERANCE}
+    for name, (times, plans) in replayed.items():
+        prefix = name if name.startswith("projected") else f"full_{name}"
+        base = replayed["projected" if name.startswith("projected") else "fast"][1][: len(plans)]
+        result[f"{prefix}_step_ms"] = float(np.median(times))
+        result[f"{prefix}_step_max_ms"] = float(times.max())
+        mpc = controllers[name]
+        count = mpc.n_jacobians if name.startswith("projected") else mpc.n_linearisations
+        result[f"{prefix}_linearisations_per_step"] = count / len(times)
+        result[f"{prefix}_plan_difference"] = float(np.abs(plans - base).max() / np.abs(base).max())
+    fast_first = float(np.median(replayed["fast"][0][:first]))
+    result["full_fast_first_steps_ms"] = fast_first
+    result["ratio_fast_to_reference"] = fast_first / result["full_reference_step_ms"]
+    result["ratio_reuse_to_fast"] = result["full_reuse_step_ms"] / result["full_fast_step_ms"]
+    result["ratio_reuse_to_reference"] = result["ratio_reuse_to_fast"] * result["ratio_fast_to_reference"]
+    result["ratio_projected_reuse_to_projected"] = result["projected_reuse_step_ms"] / result["projected_step_ms"]
     return result
 
 
@@ -199,9 +282,10 @@ def main() -> None:
     rom = rom_from_artefact(reduced.artefact, 15)
     results = measure(rom)
     results["rti"] = measure_rti(perturbation, rom, reduced.artefact["S_A"])
-    for key, value in [*results.items(), *results["rti"].items()]:
-        if key != "rti":
-            print(f"{key:32s} {value:10.1f}" if isinstance(value, float) else f"{key:32s} {value}")
+    results["rti"]["transient"] = measure_rti_transient(perturbation, rom, reduced.artefact["S_A"])
+    for key, value in [*results.items(), *results["rti"].items(), *results["rti"]["transient"].items()]:
+        if key not in ("rti", "transient"):
+            print(f"{key:32s} {value:10.4g}" if isinstance(value, float) else f"{key:32s} {value}")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(results, indent=2))

@@ -13,14 +13,16 @@ one Gauss–Newton/SQP iteration per step, as the real-time iteration of acados-
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Literal, get_args
 
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
+from vfapipe.control.horizon import affine_zoh_pade, condensed_tv_solve
 from vfapipe.control.internal_models import FullOrderModel, affine_zoh, perturbation_jacobian
-from vfapipe.control.mpc import MPCWeights, riccati_factor
+from vfapipe.control.mpc import CondensedSolver, MPCWeights, riccati_factor
 from vfapipe.rom.quadratic import QuadraticROM
 from vfapipe.trim.perturbation import PerturbationModel
 
@@ -33,6 +35,16 @@ class RealTimeIterationMPC:
     ``jacobian(x, u) -> (J (n_x, n_x), G (n_x, n_u))``; ``C`` (n_y, n_x); Δt ``dt``; horizon ``H``. Same
     interface as :class:`~vfapipe.control.mpc.RelinearisingMPC`: :meth:`step`, :meth:`reset`, ``u_prev``,
     ``last_plan`` (H, n_u), ``last_prediction`` (H, n_x), ``bounds_active`` (always False: no bounds).
+
+    ``method`` (:data:`RTI_METHODS`): "fast" (default) computes the stage ZOH steps by
+    :func:`~vfapipe.control.horizon.affine_zoh_pade` and solves the QP condensed
+    (:func:`~vfapipe.control.horizon.condensed_tv_solve`, the Riccati recursion where that is unsound); "reference"
+    keeps ``scipy.linalg.expm`` and the Riccati recursion at every step. Both give the same plans to round-off
+    (measured along a 25-s closed loop of the flying wing at q11(0) = 4: inputs within 1.2e-12 of their peak).
+    ``reuse_tolerance`` > 0 (default 0: every stage afresh) keeps the previous step's stage i + 1 as stage i where
+    its linearisation reproduces the vector field at the new nominal point to that relative tolerance
+    (:func:`stage_reusable`; stage 0, at the measured state, is always fresh); ``max_linearisations`` bounds the
+    fresh stages per step (:meth:`linearise_along`). ``n_linearisations`` counts the fresh stages.
     """
 
     def __init__(
@@ -43,11 +55,25 @@ class RealTimeIterationMPC:
         weights: MPCWeights,
         H: int,
         dt: float,
+        method: RTIMethod = "fast",
+        reuse_tolerance: float = 0.0,
+        max_linearisations: int | None = None,
     ) -> None:
+        if max_linearisations is not None and max_linearisations < 1:
+            raise ValueError(f"max_linearisations must be >= 1 or None, got {max_linearisations}")
+        self.max_linearisations = max_linearisations
+        if method not in RTI_METHODS:
+            raise ValueError(f"method must be one of {RTI_METHODS}, got {method!r}")
+        if not reuse_tolerance >= 0.0:
+            raise ValueError(f"reuse_tolerance must be >= 0, got {reuse_tolerance}")
         self.rhs, self.jacobian = rhs, jacobian
         self.C = np.asarray(C, dtype=float)
         self.weights, self.horizon, self.dt = weights, H, dt
+        self.method, self.reuse_tolerance = method, float(reuse_tolerance)
+        self._zoh = affine_zoh_pade if method == "fast" else affine_zoh
+        self._condensed = CondensedSolver(self.C, weights, H, compiled=False) if method == "fast" else None
         self.bounds_active = False
+        self.n_linearisations = 0  # stages linearised afresh (Jacobian + ZOH) so far (cost accounting)
         self.reset()
 
     def reset(self) -> None:
@@ -55,18 +81,44 @@ class RealTimeIterationMPC:
         self.last_plan: FloatArray | None = None
         self.last_prediction: FloatArray | None = None
         self.nominal_scale = 1.0
+        self._stages: list[StageModel] | None = None  # the last step's stage models (for reuse)
 
-    def linearise_along(self, s_T: FloatArray, nominal_inputs: FloatArray) -> tuple[FloatArray, ...]:
+    def linearise_along(self, s_T: FloatArray, nominal_inputs: FloatArray,
+                        reuse: bool = False) -> tuple[FloatArray, ...]:
         """(A (H, n_x, n_x), B (H, n_x, n_u), c (H, n_x), nominal states x̄_1..x̄_H (H, n_x)) along the nominal
-        trajectory from s_T under ``nominal_inputs`` (H, n_u)."""
+        trajectory from s_T under ``nominal_inputs`` (H, n_u). With ``reuse`` (and ``reuse_tolerance`` > 0) stage
+        i ≥ 1 keeps the previous step's stage i + 1 (the last stage: H − 1) where its linearisation reproduces
+        the vector field at the new nominal point (:meth:`reusable`); otherwise every stage is linearised afresh.
+        ``max_linearisations`` k (with reuse) bounds the fresh stages per step: once k stages (stage 0 included)
+        are linearised, the later ones keep the previous step's models whatever their defect (a bounded step
+        cost for real time; the far stages go stale first). Measured on the flying wing with k = 6: the ladder runs
+        at q11(0) = 4 and 10 no longer settle (every-stage and uncapped reuse: stable), so it is off by default.
+        The stage models are left in ``_stage_candidates`` (kept by :meth:`finite_linearisation`)."""
         H, n_x, n_u = self.horizon, s_T.size, nominal_inputs.shape[1]
         A, B, c, states = np.empty((H, n_x, n_x)), np.empty((H, n_x, n_u)), np.empty((H, n_x)), np.empty((H, n_x))
+        previous = self._stages if reuse and self.reuse_tolerance > 0.0 else None
+        budget = H if previous is None or self.max_linearisations is None else self.max_linearisations
+        stages: list[StageModel] = []
         x = s_T
         for i, u in enumerate(nominal_inputs):
-            J, G = self.jacobian(x, u)
-            A[i], B[i], c[i] = affine_zoh(J, G, self.rhs(x, u) - J @ x - G @ u, self.dt)
+            f = self.rhs(x, u)
+            old = None if previous is None or i == 0 else previous[min(i + 1, H - 1)]
+            if old is not None and (budget <= 0 or self.reusable(old, x, u, f)):
+                stage = old
+            else:
+                J, G = self.jacobian(x, u)
+                self.n_linearisations += 1
+                budget -= 1
+                stage = StageModel(x, u, f, J, G, *self._zoh(J, G, f - J @ x - G @ u, self.dt))
+            stages.append(stage)
+            A[i], B[i], c[i] = stage.A, stage.B, stage.c
             x = states[i] = A[i] @ x + B[i] @ u + c[i]
+        self._stage_candidates = stages
         return A, B, c, states
+
+    def reusable(self, stage: StageModel, x: FloatArray, u: FloatArray, f: FloatArray) -> bool:
+        """:func:`stage_reusable` with ``reuse_tolerance``."""
+        return stage_reusable(stage, x, u, f, self.reuse_tolerance)
 
     def predict(self, s_T: FloatArray, nominal_inputs: FloatArray, plan: FloatArray) -> FloatArray:
         """Predicted states ξ_{T+1..T+H} (H, n_x) of the model linearised along ``nominal_inputs`` (H, n_u) from
@@ -85,9 +137,10 @@ class RealTimeIterationMPC:
         the zero-input nominal is not finite."""
         for alpha in NOMINAL_SCALES:
             with np.errstate(all="ignore"):
-                A, B, c, _ = self.linearise_along(s_T, alpha * candidate)
+                A, B, c, _ = self.linearise_along(s_T, alpha * candidate, reuse=True)
             if np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(c)):
                 self.nominal_scale = alpha
+                self._stages = self._stage_candidates
                 return A, B, c
             if not np.any(candidate):
                 break
@@ -103,10 +156,43 @@ class RealTimeIterationMPC:
         else:
             nominal = np.vstack([self.last_plan[1:], self.last_plan[-1:]])
         A, B, c = self.finite_linearisation(s_T, nominal)
-        factor = riccati_factor(A, B, self.C, self.weights, self.horizon)
-        self.last_plan, self.last_prediction = factor.solve(s_T, Y_ref, U_ref, self.u_prev, c)
+        solved = None
+        if self._condensed is not None:
+            solved = condensed_tv_solve(A, B, c, self._condensed, s_T, Y_ref, U_ref, self.u_prev)
+        if solved is None:
+            solved = riccati_factor(A, B, self.C, self.weights, self.horizon).solve(s_T, Y_ref, U_ref, self.u_prev, c)
+        self.last_plan, self.last_prediction = solved
         self.u_prev = self.last_plan[0].copy()
         return self.u_prev.copy()
+
+
+@dataclass(frozen=True, eq=False)
+class StageModel:
+    """One horizon stage of :class:`RealTimeIterationMPC`: the linearisation point x (n_x,), u (n_u,), f(x, u)
+    (n_x,), J (n_x, n_x), G (n_x, n_u) and its exact ZOH step A (n_x, n_x), B (n_x, n_u), c (n_x,) (None in the
+    records of :class:`ProjectedRTIMPC`, which keeps its projected stage models apart)."""
+
+    x: FloatArray
+    u: FloatArray
+    f: FloatArray
+    J: FloatArray
+    G: FloatArray
+    A: FloatArray | None
+    B: FloatArray | None
+    c: FloatArray | None
+
+
+def stage_reusable(stage: StageModel, x: FloatArray, u: FloatArray, f: FloatArray, tolerance: float) -> bool:
+    """True if the linearisation of ``stage`` predicts the vector field f(x, u) (n_x,) at a new nominal point to
+    ``tolerance`` relative (2-norms): ‖f − f_s − J_s (x − x_s) − G_s (u − u_s)‖ ≤ tol ‖f‖. The exact ZOH step of
+    either linearisation from x then differs by about Δt times that defect (first order in it). A non-finite f is
+    never reusable: the overflow of a nominal must reach the nominal backtracking
+    (:meth:`RealTimeIterationMPC.finite_linearisation`) as with fresh stages."""
+    scale = float(np.linalg.norm(f))
+    if not np.isfinite(scale):  # a nominal that overflows is linearised afresh (and then backtracked)
+        return False
+    defect = f - stage.f - stage.J @ (x - stage.x) - stage.G @ (u - stage.u)
+    return bool(np.linalg.norm(defect) <= tolerance * scale)
 
 
 def zoh_with_integral(J: FloatArray, G: FloatArray, dt: float) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -182,7 +268,11 @@ class ProjectedRTIMPC:
         first_iterations: int = 3,
         truncated_outputs: bool = False,
         stride: int = 1,
+        reuse_tolerance: float = 0.0,
     ) -> None:
+        if not reuse_tolerance >= 0.0:
+            raise ValueError(f"reuse_tolerance must be >= 0, got {reuse_tolerance}")
+        self.reuse_tolerance = float(reuse_tolerance)
         if jacobians not in JACOBIAN_SCHEDULES:
             raise ValueError(f"jacobians must be one of {JACOBIAN_SCHEDULES}, got {jacobians!r}")
         if substeps < 1:
@@ -212,6 +302,7 @@ class ProjectedRTIMPC:
         self.last_plan: FloatArray | None = None
         self.last_prediction: FloatArray | None = None
         self._stages: list[tuple[FloatArray, FloatArray]] | None = None  # (A_i, B_i) of the last step
+        self._records: list[StageModel] | None = None  # their linearisation points (``reuse_tolerance`` > 0)
 
     def nominal(self, q_T: FloatArray, nominal_inputs: FloatArray, refinement: int = 1) -> FloatArray:
         """Full-order nominal states x̄_0..x̄_H (H + 1, N) from q_T under ``nominal_inputs`` (H, n_u), with
@@ -221,10 +312,14 @@ class ProjectedRTIMPC:
             self._integrals[n] = zoh_with_integral(self._linear_part, np.zeros((q_T.size, 0)), self.dt / n)[2]
         integral = self._integrals[n]
         states = np.empty((self.horizon + 1, q_T.size))
+        self._nominal_rates = np.empty((self.horizon, q_T.size))  # f(x̄_i, ū_i), the stages' linearisation points
         x = states[0] = q_T
         for i, u in enumerate(nominal_inputs):
-            for _ in range(n):
-                x = x + integral @ self.rhs(x, u)
+            for substep in range(n):
+                rate = self.rhs(x, u)
+                if substep == 0:
+                    self._nominal_rates[i] = rate
+                x = x + integral @ rate
             states[i + 1] = x
         return states
 
@@ -233,6 +328,7 @@ class ProjectedRTIMPC:
         J, G = self.jacobian(x, u)
         self.n_jacobians += 1
         A, B, _ = zoh_with_integral(self.R @ J @ self.R_pinv, self.R @ G, self.dt)
+        self._last_jacobian = (J, G)
         return A, B
 
     def finite_nominal(self, q_T: FloatArray, candidate: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -256,11 +352,29 @@ class ProjectedRTIMPC:
         H = self.horizon
         states = self.nominal(q_T, nominal_inputs) if states is None else states
         previous = self._stages
-        if self.jacobians == "every" or previous is None or fresh:
+        reuse = (self.reuse_tolerance > 0.0 and self.jacobians == "every" and self.stride == 1 and not fresh
+                 and previous is not None and self._records is not None)
+        if reuse:  # stage i keeps the last step's stage i + 1 where its linearisation reproduces f at x̄_i
+            stages, records = [], []
+            for i, (x, u, f) in enumerate(zip(states[:H], nominal_inputs, self._nominal_rates, strict=True)):
+                j = min(i + 1, H - 1)
+                old = self._records[j]
+                if i > 0 and stage_reusable(old, x, u, f, self.reuse_tolerance):
+                    stages.append(previous[j])
+                    records.append(old)
+                else:
+                    stages.append(self.stage(x, u))
+                    records.append(StageModel(x, u, f, *self._last_jacobian, None, None, None))
+            self._records = records
+        elif self.jacobians == "every" or previous is None or fresh:
             stride = 1 if fresh or previous is None else self.stride
             stages = []
+            records = []
             for i, (x, u) in enumerate(zip(states[:H], nominal_inputs, strict=True)):
                 stages.append(self.stage(x, u) if i % stride == 0 else stages[-1])
+                if self.reuse_tolerance > 0.0:
+                    records.append(StageModel(x, u, self._nominal_rates[i], *self._last_jacobian, None, None, None))
+            self._records = records if self.reuse_tolerance > 0.0 and stride == 1 else None
         else:
             stages = [self.stage(states[0], nominal_inputs[0]), *previous[2:H], self.stage(states[H - 1],
                                                                                            nominal_inputs[H - 1])]
@@ -317,6 +431,20 @@ NOMINAL_SCALES = (1.0, 0.5, 0.25, 0.125, 0.0)
 NOMINAL_FALLBACKS = ((1.0, 1), (1.0, 4), (1.0, 16), (0.5, 16), (0.25, 16), (0.125, 16), (0.0, 16))
 """(scaling of the nominal inputs, substep refinement) tried in order by :meth:`ProjectedRTIMPC.finite_nominal`."""
 
+RTI_REUSE_TOLERANCE = 1e-4
+"""Stage-reuse tolerance of the "rti" controller on the full-order model (:func:`rti_controller`; relative defect
+of the vector field, :func:`stage_reusable`). Measured on the flying wing (25-s closed loops with the plant): the
+speed-loss ladder q11(0) = 4, 6, 8, 10 stable with the δs ranges of every-stage linearisation to 0.05°
+(inputs within 5e-4 of their peak at q11(0) = 4), "mpc_failed" at 12, and the 15 Fig. 11 points of
+docs/studies/mpc_error_budget.md §10 classified alike; 4–8 fresh stages per step on average instead of 15."""
+
+RTIMethod = Literal["fast", "reference"]
+RTI_METHODS = get_args(RTIMethod)
+"""Implementations of :class:`RealTimeIterationMPC`'s step: "fast" (default: the ZOH exponentials by
+:func:`~vfapipe.control.horizon.expm_pade13` and the QP condensed, :func:`~vfapipe.control.horizon.condensed_tv_solve`,
+the Riccati recursion where that is unsound) and "reference" (``scipy.linalg.expm`` and the Riccati recursion at
+every step); the same plans to round-off (tests)."""
+
 JacobianSchedule = Literal["shifted", "every"]
 JACOBIAN_SCHEDULES = get_args(JacobianSchedule)
 """Jacobian schedules of :class:`ProjectedRTIMPC`: two per control step (stages 0 and H − 1, the others shifted
@@ -327,29 +455,36 @@ RTI_MODELS = ("projected", "full", "rom")
 """Internal models of the "rti" controller (``control.rti_model``): the full-order model along the predicted
 trajectory with its Jacobians projected on the ROM's basis (:class:`ProjectedRTIMPC`, fast); the exact
 full-order model (:class:`RealTimeIterationMPC` on
-:class:`~vfapipe.control.internal_models.FullOrderModel`, ~1 s per step); the quadratic ROM (known to fail far
+:class:`~vfapipe.control.internal_models.FullOrderModel`, with stage reuse: median 0.07–0.7 s per step on the
+flying wing); the quadratic ROM (known to fail far
 from trim: its Jacobian there is 20–30 % off; kept for the record)."""
 
 
 def rti_controller(
     kind: str, perturbation: PerturbationModel, rom: QuadraticROM, weights: MPCWeights, H: int, dt: float,
-    jacobians: JacobianSchedule = "every", stride: int = 1,
+    jacobians: JacobianSchedule = "every", stride: int = 1, method: RTIMethod = "fast",
+    reuse_tolerance: float | None = None, max_linearisations: int | None = None,
 ) -> tuple[RealTimeIterationMPC | ProjectedRTIMPC, FloatArray, FloatArray]:
     """(MPC, feedback map (n_x, N_q), output matrix of its predicted states (10, n_x)) of the "rti" controller
     on the internal model ``kind`` (:data:`RTI_MODELS`); ``rom`` gives the basis ("projected") or the model
     ("rom"); ``jacobians`` and ``stride``: the Jacobian schedule of the projected RTI (:data:`JACOBIAN_SCHEDULES`;
     default: a fresh Jacobian at every stage of the current nominal, H per step — the cheaper schedules,
-    "shifted" (2 per step) and stride 3 (5 per step), fail at the Fig. 11 point v2(0) = 2 m/s, M2(0) = 0)."""
+    "shifted" (2 per step) and stride 3 (5 per step), fail at the Fig. 11 point v2(0) = 2 m/s, M2(0) = 0).
+    ``method``, ``reuse_tolerance`` and ``max_linearisations``: those of :class:`RealTimeIterationMPC` ("full");
+    ``reuse_tolerance`` None means :data:`RTI_REUSE_TOLERANCE` for "full" and 0 (no reuse) for "projected",
+    whose closed loops were not re-run with it."""
     S_C = perturbation.outputs_matrix()
     full_state = np.eye(perturbation.size)
     if kind == "projected":
         mpc = ProjectedRTIMPC(perturbation.rhs, lambda q, u: perturbation_jacobian(perturbation, q, u), rom.R,
-                              rom.R_pinv, S_C, weights, H, dt, jacobians=jacobians, stride=stride)
+                              rom.R_pinv, S_C, weights, H, dt, jacobians=jacobians, stride=stride,
+                              reuse_tolerance=reuse_tolerance or 0.0)
         return mpc, full_state, S_C
     if kind == "full":
         full = FullOrderModel.of(perturbation)
         return RealTimeIterationMPC(full.rhs, lambda q, u: perturbation_jacobian(perturbation, q, u), S_C, weights,
-                                    H, dt), full_state, S_C
+                                    H, dt, method, RTI_REUSE_TOLERANCE if reuse_tolerance is None else reuse_tolerance,
+                                    max_linearisations), full_state, S_C
     if kind == "rom":
         return RealTimeIterationMPC(rom.rhs, lambda s, u: (rom.jacobian(s, u), rom.input_matrix(s)), rom.C_r,
                                     weights, H, dt), rom.R, rom.C_r
