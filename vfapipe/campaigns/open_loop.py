@@ -38,7 +38,8 @@ def plant_jacobian(system: AeroelasticSystem, flaps: np.ndarray, thrust: np.ndar
 
 
 _TRIM_LINEARISATIONS: dict[int, tuple[weakref.ref, bytes, Linearisation]] = {}
-"""Per process: id(system) -> (the system, the trim it was taken at, its Linearisation at trim)."""
+"""Per process: id(system) -> (a weak reference to the system, the trim it was taken at, its Linearisation at
+trim); an entry goes with its system."""
 
 
 def plant_linearisation(system: AeroelasticSystem, trim: TrimState, refresh: bool = True) -> Linearisation:
@@ -58,9 +59,12 @@ def plant_linearisation(system: AeroelasticSystem, trim: TrimState, refresh: boo
         key = b"".join(np.ascontiguousarray(a, dtype=float).tobytes() for a in (trim.state, trim.flaps, trim.thrust))
         cached = _TRIM_LINEARISATIONS.get(id(system))
         if cached is None or cached[0]() is not system or cached[1] != key:
-            base = Linearisation(plant_jacobian(system, trim.flaps, trim.thrust), error_groups=groups)
+            held = weakref.ref(system)  # the cache must not keep the system alive
+            flaps, thrust = np.array(trim.flaps, dtype=float), np.array(trim.thrust, dtype=float)
+            base = Linearisation(lambda y: held().jacobian(y, flaps, thrust), error_groups=groups)
             base.ensure(np.asarray(trim.state, dtype=float))
             _TRIM_LINEARISATIONS[id(system)] = cached = (weakref.ref(system), key, base)
+            weakref.finalize(system, _TRIM_LINEARISATIONS.pop, id(system), None)  # drop J and its matrices with it
         linearisation = cached[2].shared()
     if not refresh:
         linearisation.refresh_levels = linearisation.refresh_level = None
