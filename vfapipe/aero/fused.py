@@ -318,8 +318,9 @@ class FusedRhs:
         flaps = np.asarray(flaps, dtype=float).reshape(-1)
         if self.flap.size and self.flap.max() >= flaps.size:
             raise ValueError(f"strip flap index {self.flap.max()} but only {flaps.size} flap deflections")
+        still_air = self._strip_vectors(None)
         inputs = (np.append(flaps, 0.0)[self.flap], np.ascontiguousarray(thrust, dtype=float).reshape(-1),
-                  float(load_factor), *self._kernel_arguments)
+                  float(load_factor), *self._kernel_arguments, still_air, still_air, 0)
         kernel = fused_kernel.fused_rhs
         return lambda y: kernel(np.ascontiguousarray(y, dtype=float), *inputs)
 
