@@ -47,7 +47,7 @@ test-blas: $(STAMP)
 	done; done
 
 paper: $(STAMP)
-	@echo '== vfa paper: every stage of $(CONFIG) in order through the cache, then REPORT.md (closed-loop campaigns and tracking flights: tens of minutes on 2 cores, resumable)'
+	@echo '== vfa paper: every stage of $(CONFIG) in order through the cache, then REPORT.md (about 5 min on 2 cores, resumable)'
 	$(BIN)/vfa paper --config $(CONFIG) --out $(OUT) $(PAPER_OPTS)
 	@echo '== seed Fig. 8 with the state-input coupling kept (reduction.control_coupling, docs/studies/rom_error_budget.md)'
 	$(BIN)/vfa reduce --config $(CONFIG) --out $(OUT)_coupled --set reduction.control_coupling=true
