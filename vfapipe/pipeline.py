@@ -484,10 +484,16 @@ def _closed_loop_campaign(
         output_feedback_artefact,
         run_points,
     )
-    from vfapipe.campaigns.output_feedback import check_output_feedback, output_units, uses_turbulence_noise
+    from vfapipe.campaigns.output_feedback import (
+        check_feedback_controllers,
+        check_output_feedback,
+        output_units,
+        uses_turbulence_noise,
+    )
     from vfapipe.control.interface import controller_sources
 
     check_control(cfg, amplitudes)
+    check_feedback_controllers(cfg.control, controllers)
     if "rti" in controllers:
         check_rti(cfg)
     structural_model, _, perturbation, rom_result = stage_reduce(cfg, out_dir, force=False, log=log)
@@ -614,12 +620,17 @@ def stage_gust(
     number of runs computed now)."""
     from vfapipe.campaigns.gust import check_gusts, gust_artefact, gust_points, run_gust_points
     from vfapipe.campaigns.mpc_campaigns import check_control, check_rti
-    from vfapipe.campaigns.output_feedback import check_output_feedback, output_units
+    from vfapipe.campaigns.output_feedback import (
+        check_feedback_controllers,
+        check_output_feedback,
+        output_units,
+    )
     from vfapipe.control.interface import controller_sources
     from vfapipe.io.artefacts import read_content_digest
 
     check_control(cfg, "q11_amplitudes")
     check_gusts(cfg.gusts, cfg.control)
+    check_feedback_controllers(cfg.control, controllers)
     rom_sizes = [spec.size for spec in cfg.reduction.roms]
     if cfg.gusts.rom_size is not None and cfg.gusts.rom_size not in rom_sizes:
         raise ConfigError("gusts.rom_size", f"no ROM of size {cfg.gusts.rom_size} in reduction.roms",

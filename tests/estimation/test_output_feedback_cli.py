@@ -164,3 +164,12 @@ def test_report_has_the_output_feedback_section_generated_from_the_artefacts(est
         moment = row["incremental_root_moment_kNm"]
         assert (f"| linear | 1-cos H 6 m, 1 m/s | 2 of 2 | {fmt(moment['estimated']['mean'])} ± "
                 f"{fmt(moment['estimated']['std'])} / {fmt(moment['state_feedback'])} |") in text
+
+
+@pytest.mark.parametrize("command", ["gust", "disturbance"])
+def test_estimated_feedback_with_the_rti_is_refused_before_any_stage(tmp_path, command):
+    """The refusal needs no model: nothing is computed (the output directory stays empty)."""
+    result = runner.invoke(app, [command, "--config", CONFIG, "--out", str(tmp_path), "--set",
+                                 "control.feedback=estimated", "--controllers", "rti"])
+    assert result.exit_code == 2 and "control.feedback" in result.output and "Traceback" not in result.output
+    assert not any(tmp_path.iterdir())

@@ -121,8 +121,13 @@ def check_output_feedback(control: ControlConfig, sensors: SensorsConfig, output
     runs on the ROM's state (not 'rti', whose internal model has its own state)."""
     if control.feedback != "estimated":
         return
+    check_feedback_controllers(control, controllers)
     sensor_set(sensors, output_names, output_units, control.dt_s)
-    if "rti" in controllers:
+
+
+def check_feedback_controllers(control: ControlConfig, controllers: Sequence[str]) -> None:
+    """The controller part of :func:`check_output_feedback`, which needs no model (checked before any stage)."""
+    if control.feedback == "estimated" and "rti" in controllers:
         raise ConfigError("control.feedback", "estimated feedback is not available for the 'rti' controller",
                           "use --controllers nonlinear,linear or control.feedback=state")
 
