@@ -778,10 +778,11 @@ def stage_tracking(
     if any(point.controller == "6dof" for point in points):
         upstream["six_dof/rom.h5"] = stage_six_dof(cfg, out_dir, log=log)[2].artefact.path
     digests = [f"{POINT_PREFIX}digest_{name}={read_content_digest(path)}" for name, path in upstream.items()]
+    sources = controller_sources([p.controller for p in points])  # a user controller's code
     provenance = Provenance.make(
         "track",
         {"control": config_section_dict(cfg, "control", "tracking"), "points": [p.tokens() for p in points],
-         "controller_sources": controller_sources([p.controller for p in points])},
+         "controller_sources": sources},
         upstream,
         stage_code("track"),
     )
@@ -790,7 +791,6 @@ def stage_tracking(
     def compute():
         sweep_dir = out_dir / "sweeps" / "tracking"
         point_overrides = [[*overrides, *digests, *point.tokens()] for point in points]
-        sources = controller_sources([p.controller for p in points])  # a user controller's code
         keys = [flight_key(cfg, [*digests, *point.tokens(), sources.get(point.controller, "")], stage_code("track"))
                 for point in points]  # what the flight depends on
         cached = [sweep_dir / f"{key}.json" for key in keys]

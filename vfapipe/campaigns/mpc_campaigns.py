@@ -62,8 +62,8 @@ CONTROLLERS = builtin_controllers("disturbance")
 LINEAR_SYSTEM = "linear_system"
 """Label of the reference run: linear plant (S_A, S_B) under the linear MPC (seed Figs. 9–10 normalisation)."""
 POINT_PREFIX = "@"
-RUN_COUNT_OVERRIDE = "control.monte_carlo_runs="
-"""The override left out of the point keys (:func:`run_points`): every seed's run is cached on its own."""
+POINT_UNRELATED_SECTIONS = ("name", "description", "paper")
+"""Config sections no closed-loop run depends on (:func:`closed_loop_point_key`)."""
 NOISY_SETTLED_FRACTION = 0.1
 """``settled_fraction`` of :func:`~vfapipe.campaigns.closed_loop.is_stable` for runs on estimated states: sensor
 noise keeps |v2| at the noise level (~0.02 m/s with the default sensors), so a run whose last-quarter peak |v2|
@@ -439,23 +439,21 @@ def run_points(
     build_case=...)``; ``label`` names the campaign in the log line.
 
     The point overrides are ``[*overrides, @rom=<rom.h5 content digest>, *point.tokens()]`` (plus
-    ``@source=<digest>`` of a user controller's module file; the point key leaves out a
-    ``--set control.monte_carlo_runs=N``: a point's run does not depend on the number of seeds, so more seeds
-    reuse the runs of the first ones); ``force`` discards
-    the cached records of these points first; ``build_case`` rebuilds the case in the workers; ``code``: the
-    campaign's code version in the point keys (default: every source).
+    ``@source=<digest>`` of a user controller's module file); the point keys are :func:`closed_loop_point_key`;
+    ``force`` discards the cached records of these points first; ``build_case`` rebuilds the case in the workers;
+    ``code``: the campaign's code version in the point keys (default: every source).
     """
     from vfapipe.control.interface import controller_sources
     from vfapipe.io.artefacts import read_content_digest
-    from vfapipe.trim.sweep import point_key, run_sweep
+    from vfapipe.trim.sweep import run_sweep
 
     rom_token = f"{POINT_PREFIX}rom={read_content_digest(out_dir / 'rom.h5')}"
     sources = controller_sources(sorted({point.controller for point in points}))  # a user controller's code
-    point_overrides = [[*overrides, rom_token, *point.tokens(),
-                        *([f"{POINT_PREFIX}source={sources[point.controller]}"] if point.controller in sources else [])]
-                       for point in points]
-    keys = [point_key(str(config_path), [item for item in p if not item.startswith(RUN_COUNT_OVERRIDE)], code)
-            for p in point_overrides]
+    point_tokens = [[rom_token, *point.tokens(),
+                     *([f"{POINT_PREFIX}source={sources[point.controller]}"] if point.controller in sources else [])]
+                    for point in points]
+    point_overrides = [[*overrides, *tokens] for tokens in point_tokens]
+    keys = closed_loop_point_keys(config_path, overrides, point_tokens, code)
     cached_files = [sweep_dir / f"{key}.json" for key in keys]
     if force:
         for path in cached_files:
@@ -465,6 +463,23 @@ def run_points(
     worker = functools.partial(point_worker or closed_loop_point, out_dir=str(out_dir), build_case=build_case)
     records = run_sweep(worker, config_path, point_overrides, sweep_dir, n_jobs, backend=backend, keys=keys)
     return records, len(points) - n_cached
+
+
+def closed_loop_point_keys(config_path: str | Path, overrides: Sequence[str], point_tokens: Sequence[Sequence[str]],
+                           code: str | None = None) -> list[str]:
+    """Cache keys (16 hex) of closed-loop runs: the loaded config (with ``overrides``) without
+    :data:`POINT_UNRELATED_SECTIONS` and without `control.monte_carlo_runs` (a run does not depend on the number
+    of seeds, so more seeds reuse the runs of the first ones), each run's tokens (point, upstream digests) and the
+    code version (``code``, default every source)."""
+    from vfapipe.config.loader import config_section_dict, load_config
+    from vfapipe.io.hashing import code_version, stable_hash
+
+    sections = config_section_dict(load_config(config_path, list(overrides)))
+    for name in POINT_UNRELATED_SECTIONS:
+        sections.pop(name, None)
+    sections["control"] = {k: v for k, v in sections["control"].items() if k != "monte_carlo_runs"}
+    code = code or code_version()
+    return [stable_hash({"sections": sections, "tokens": list(tokens), "code": code})[:16] for tokens in point_tokens]
 
 
 # ---------------------------------------------------------------------------------------------- assembly
