@@ -13,7 +13,8 @@ coordinates as one error group, no refresh in the closed loop, the kernel's inpu
 
     python benchmarks/plant_benchmarks.py [--quick] [--no-sample] [--out results/plant_benchmarks.json]
 
-``--quick``: the RHS timings of the 50-mode flying wing only (seconds; no closed-loop run).
+``--quick``: the RHS timings of the 50-mode flying wing only (seconds; no closed-loop run); ``--rhs-only``: those
+of the 120-mode flying wing (the default model; no closed-loop run).
 
 ``run_benchmarks.py`` reports the same dictionary under the key ``plant``.
 """
@@ -117,20 +118,21 @@ def output_difference(outputs: np.ndarray, reference: np.ndarray) -> dict | None
     return {**symmetric, "antisymmetric_over_symmetric_peak": float(difference[5:].max() / peak[:5].max())}
 
 
-def quick_report() -> dict:
-    """``--quick``: the two RHS at trim and at a perturbed state of the 50-mode flying wing (no closed loop)."""
+def quick_report(n_modes: int = 50, rounds: int = 3, calls: int = 50) -> dict:
+    """``--quick``: the two RHS at trim and at a perturbed state of the 50-mode flying wing (no closed loop);
+    ``--rhs-only``: the same at 120 modes with the rounds of the full report."""
     from vfapipe.aero.model import build_aeroelastic_system
     from vfapipe.structure.model import build_structural_model
     from vfapipe.trim.solver import solve_trim
 
-    cfg = load_config(FLYING_WING, ["modes.n_modes=50"])
+    cfg = load_config(FLYING_WING, [f"modes.n_modes={n_modes}"])
     model = build_structural_model(cfg)
     system = build_aeroelastic_system(cfg, model)
     trim = solve_trim(cfg, system, model.mass_properties.mass).trim
     perturbed = trim.state.copy()
     perturbed[system.structure.layout.q1] += 2.0 * np.random.default_rng(0).normal(size=model.modes.n_modes)
     return {"rhs": rhs_times(system, {"trim": trim.state, "far_from_trim": perturbed}, trim.flaps, trim.thrust,
-                             rounds=3, calls=50), "point": None, "closed_loop": None}
+                             rounds=rounds, calls=calls), "point": None, "closed_loop": None}
 
 
 def _timed_runs(case, points, before: bool) -> list[tuple[float, object]]:
@@ -153,13 +155,15 @@ def _comparison(case, point, before, now) -> dict:
             "max_output_difference_over_peak": output_difference(new.outputs, old.outputs)}
 
 
-def plant_report(quick: bool = False, sample: bool = True) -> dict:
+def plant_report(quick: bool = False, sample: bool = True, rhs_only: bool = False) -> dict:
     from vfapipe.campaigns.closed_loop import is_stable
     from vfapipe.campaigns.mpc_campaigns import ClosedLoopPoint, case_from_artefact
     from vfapipe.pipeline import rom_from_artefact, stage_reduce
 
     if quick:
         return quick_report()
+    if rhs_only:
+        return quick_report(120, rounds=5, calls=200)
     cfg = load_config(FLYING_WING, [])
     with tempfile.TemporaryDirectory() as tmp:
         _, _, perturbation, result = stage_reduce(cfg, Path(tmp), log=lambda m: None)
@@ -200,10 +204,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--no-sample", action="store_true", help="skip the sample of the Fig. 11 grid")
+    parser.add_argument("--rhs-only", action="store_true", help="the RHS timings at 120 modes only")
     parser.add_argument("--out", type=Path)
     args = parser.parse_args(argv)
     with threadpool_limits(1):
-        report = plant_report(args.quick, sample=not args.no_sample)
+        report = plant_report(args.quick, sample=not args.no_sample, rhs_only=args.rhs_only)
     text = json.dumps(report, indent=2)
     print(text)
     if args.out:

@@ -147,17 +147,46 @@ def strip_load_coefficients(system: AeroelasticSystem) -> FloatArray:
     return C
 
 
+NODAL_IDENTITY_TOL = 1e-14
+"""Largest residual max |ψ1 − M_n φ1| over max |ψ1| (all modes and nodes) for which the nodal form is taken: the
+lumped mass of :mod:`vfapipe.structure.fe` gives ~3e-15 (round-off of the modal products)."""
+
+
+def nodal_mass_blocks(velocity: FloatArray, momentum: FloatArray) -> FloatArray | None:
+    """M_n (Nn, 6, 6) with ψ1_n = M_n φ1_n for every mode, from φ1, ψ1 (N, Nn, 6) (node frames) by least squares
+    per node, or None where the residual exceeds :data:`NODAL_IDENTITY_TOL` of max |ψ1| (a consistent mass couples
+    the nodes). By linearity the identity then holds for any q1 (h = M_n x1 to round-off)."""
+    phi, psi = velocity.transpose(1, 0, 2), momentum.transpose(1, 0, 2)  # (Nn, N, 6)
+    blocks_t = np.linalg.pinv(phi, rcond=1e-13) @ psi  # M_nᵀ (Nn, 6, 6)
+    scale = np.abs(psi).max(initial=0.0)
+    if scale == 0.0 or np.abs(phi @ blocks_t - psi).max() > NODAL_IDENTITY_TOL * scale:
+        return None
+    return np.ascontiguousarray(blocks_t.transpose(0, 2, 1))
+
+
+def strips_at_midpoints(system: AeroelasticSystem) -> bool:
+    """Whether the strip mode shapes are those of their elements' midpoints, φ1_s = φ̄1_e(s) (the strip
+    velocities and loads then follow from x̄1 and the element loads)."""
+    basis = system.structure.basis
+    mid = basis.velocity_mid.reshape(basis.n_modes, -1, 6)[:, system.strips.element]
+    return bool(np.array_equal(system.phi1_strip, mid))
+
+
 @dataclass(frozen=True, eq=False)
 class FusedRhs:
     """Precomputed matrices of the fused RHS of a free aircraft in still air (module docstring).
 
-    ``q1_in`` (N, 18 P + 3 Ns) = [φ1 | ψ1 at the nodes | φ̄1 at the elements, per point | φ̄1·t, φ̄1·n, φ̄1·a at
-    the strips];
-    ``q2_in`` (N_el, 12 P) = [φ2 | ψ2] per element; ``q1_out`` (N, K_out) the projections of the load vector (module
-    docstring); ``q2_out`` (N_el, 6 P) = Δs φ2. The nodal and element blocks are interleaved point by point
-    (P = Nn points, element rows padded with one zero row) so that the three quadratic terms come from one
-    gather on (P, 30) rows. Strip loads: :attr:`strip_coefficients` of the products of _PAIRS; the
-    pointer-jumping ancestors of the strain integration ``jumps`` (one (Nn,) index array per step).
+    Nodal form (``mass_blocks`` not None, the default where its identities hold, :meth:`from_system`):
+    ``q1_in`` (N, 12 P + Nk) = [φ1 at the nodes | φ̄1 at the elements, per point | H_p], and ``q1_out`` is the same
+    array (dq1 = q1_in · loads); ``mass_blocks`` (Nn, 6, 6) the nodal mass M_n in the node frames (h = M_n x1);
+    ``strip_load_vectors`` (Ns, 4, 6) = span (t; 0), (n; 0), (0; a), (0; t × n) of each strip.
+    Dense form (``mass_blocks`` None): ``q1_in`` (N, 18 P + 3 Ns) = [φ1 | ψ1 at the nodes | φ̄1 at the elements,
+    per point | φ̄1·t, φ̄1·n, φ̄1·a at the strips], ``q1_out`` (N, 15 P + 4 Ns + Nk) the projections of the load
+    vector (module docstring).
+    Both: ``q2_in`` (N_el, 12 P) = [φ2 | ψ2] per element; ``q2_out`` (N_el, 6 P) = Δs φ2. The nodal and element
+    blocks are interleaved point by point (P = Nn points, element rows padded with one zero row) so that the three
+    quadratic terms come from one gather on (P, 30) rows. Strip loads: :attr:`strip_coefficients` of the products
+    of _PAIRS; the pointer-jumping ancestors of the strain integration ``jumps`` (one (Nn,) index array per step).
     """
 
     n_nodes: int
@@ -189,9 +218,21 @@ class FusedRhs:
     strip_tangent: FloatArray  # (Ns, 3) t, local element frame
     strip_normal: FloatArray  # (Ns, 3) n
     direct: float  # 1 − Σ A_k, the unlagged share of the motion upwash
+    mass_blocks: FloatArray | None = None  # (Nn, 6, 6) M_n: the nodal form (None: dense)
+    strip_pitch_axis: FloatArray | None = None  # (Ns, 3) a (nodal form)
+    strip_load_vectors: FloatArray | None = None  # (Ns, 4, 6) (nodal form)
+    point_length: FloatArray | None = None  # (P,) Δs per point, 0 on the padding row (nodal form)
+
+    @property
+    def nodal(self) -> bool:
+        """Whether the nodal form is used (class docstring)."""
+        return self.mass_blocks is not None
 
     @classmethod
-    def from_system(cls, system: AeroelasticSystem) -> FusedRhs:
+    def from_system(cls, system: AeroelasticSystem, nodal: bool = True) -> FusedRhs:
+        """The fused RHS of ``system``: the nodal form where the momentum modes are nodal (lumped mass,
+        :func:`nodal_mass_blocks`) and the strips sit at their elements' midpoints (:func:`strips_at_midpoints`)
+        and ``nodal``, else the dense form (same results to round-off)."""
         structure, strips = system.structure, system.strips
         basis, topology = structure.basis, structure.topology
         n_modes, n_nodes, n_elements = basis.n_modes, topology.n_nodes, topology.n_elements
@@ -213,9 +254,27 @@ class FusedRhs:
         velocity_mid = basis.velocity_mid.reshape(n_modes, n_elements, 6)
         force = basis.force.reshape(basis.n_elastic, n_elements, 6)
         strain = basis.strain.reshape(basis.n_elastic, n_elements, 6)
-        q1_out = np.concatenate(
-            [per_point(-velocity, -velocity_mid * ds), structure.momentum_translational,
-             *(block * strips.span for block in (*along, across)), system.thrust_forces], axis=1)
+        momentum = basis.momentum.reshape(n_modes, n_nodes, 6)
+        mass_blocks = nodal_mass_blocks(velocity, momentum) if nodal and strips_at_midpoints(system) else None
+        nodal_form: dict = {}
+        if mass_blocks is not None:
+            q1_in = np.ascontiguousarray(np.concatenate([per_point(velocity, velocity_mid), system.thrust_forces],
+                                                        axis=1))
+            q1_out = q1_in
+            across_axis = np.cross(strips.tangent, strips.normal)
+            vectors = np.zeros((strips.n_strips, 4, 6))
+            vectors[:, 0, :3], vectors[:, 1, :3] = strips.tangent, strips.normal
+            vectors[:, 2, 3:], vectors[:, 3, 3:] = strips.pitch_axis, across_axis
+            point_length = np.zeros(n_nodes)
+            point_length[:n_elements] = basis.element_length
+            nodal_form = dict(mass_blocks=mass_blocks, strip_pitch_axis=np.ascontiguousarray(strips.pitch_axis),
+                              strip_load_vectors=vectors * strips.span[:, None, None], point_length=point_length)
+        else:
+            q1_in = np.ascontiguousarray(np.concatenate([per_point(velocity, momentum, velocity_mid), *along],
+                                                        axis=1))
+            q1_out = np.ascontiguousarray(np.concatenate(
+                [per_point(-velocity, -velocity_mid * ds), structure.momentum_translational,
+                 *(block * strips.span for block in (*along, across)), system.thrust_forces], axis=1))
         ancestor = np.zeros(n_nodes, dtype=np.intp)
         ancestor[topology.elem_child] = topology.elem_parent
         jumps = []
@@ -225,10 +284,8 @@ class FusedRhs:
         amplitude, beta = strips.lag_amplitude, strips.lag_decay
         return cls(
             n_nodes=n_nodes, n_elements=n_elements, n_strips=strips.n_strips, n_rigid=basis.n_rigid,
-            omega_elastic=basis.omega[basis.n_rigid:].copy(),
-            q1_in=np.ascontiguousarray(np.concatenate(
-                [per_point(velocity, basis.momentum.reshape(n_modes, n_nodes, 6), velocity_mid), *along], axis=1)),
-            q2_in=per_point(force, strain), q1_out=np.ascontiguousarray(q1_out), q2_out=per_point(force * ds),
+            omega_elastic=basis.omega[basis.n_rigid:].copy(), q1_in=q1_in,
+            q2_in=per_point(force, strain), q1_out=q1_out, q2_out=per_point(force * ds),
             elem_child=topology.elem_child, frame_jump=topology.frame_jump, elem_length=topology.elem_length,
             jumps=tuple(jumps), gravity=structure.gravity_vector.copy(), size=system.size,
             lag_start=system.lag.start, n_lag=strips.n_lag, lag_weight=amplitude * beta, lag_decay=beta.copy(),
@@ -237,7 +294,7 @@ class FusedRhs:
             mass_inverse=system.q1_mass_inverse,
             strip_element=strips.element.astype(np.intp), strip_parent=topology.elem_parent[strips.element].astype(np.intp),
             strip_tangent=np.ascontiguousarray(strips.tangent), strip_normal=np.ascontiguousarray(strips.normal),
-            direct=float(1.0 - strips.lag_amplitude.sum()),
+            direct=float(1.0 - strips.lag_amplitude.sum()), **nodal_form,
         )
 
     def gravity_local(self, kappa: FloatArray, T0: FloatArray) -> FloatArray:
@@ -336,7 +393,16 @@ class FusedRhs:
                 _PAIR_I.astype(np.intp), _PAIR_J.astype(np.intp), _COMBINE, _A.astype(np.intp), _B.astype(np.intp),
                 _C.astype(np.intp), _D.astype(np.intp), mass_inverse, self.mass_inverse is not None,
                 FORWARD_COMPONENT, self.strip_element, self.strip_parent, self.strip_tangent, self.strip_normal,
-                self.direct)
+                self.direct, *self._nodal_arguments)
+
+    @property
+    def _nodal_arguments(self) -> tuple:
+        """(nodal, mass_blocks, strip_pitch_axis, strip_load_vectors, point_length) of the kernel (placeholders
+        of the same types in the dense form)."""
+        if self.mass_blocks is None:
+            return False, np.zeros((1, 6, 6)), np.zeros((1, 3)), np.zeros((1, 4, 6)), np.zeros(1)
+        return (True, self.mass_blocks, self.strip_pitch_axis, np.ascontiguousarray(self.strip_load_vectors),
+                self.point_length)
 
     def numpy_rhs(self, y: FloatArray, flaps: FloatArray, thrust: FloatArray, load_factor: float = 1.0,
                   gust: FloatArray | None = None, gust_lagged: FloatArray | None = None) -> FloatArray:
@@ -344,10 +410,16 @@ class FusedRhs:
         n_modes, n_el = self.q1_in.shape[0], self.q2_in.shape[0]
         q1, q2 = y[:n_modes], y[n_modes:n_modes + n_el]
         quat_start = n_modes + n_el
-        n_points, ns = self.n_nodes, self.n_strips
+        n_points, ns, nodal = self.n_nodes, self.n_strips, self.mass_blocks is not None
         x = q1 @ self.q1_in
-        rows = np.concatenate([x[:18 * n_points].reshape(n_points, 18), (q2 @ self.q2_in).reshape(n_points, 12)],
-                              axis=1)  # W = [x1 | p | x̄1 | x2 | ε] per point
+        rows = np.empty((n_points, 30))  # W = [x1 | p | x̄1 | x2 | ε] per point
+        rows[:, 18:] = (q2 @ self.q2_in).reshape(n_points, 12)
+        if nodal:  # h = M_n x1
+            rows[:, _X1:_X1 + 6], rows[:, _X1_MID:_X1_MID + 6] = (x[:12 * n_points].reshape(n_points, 2, 6)
+                                                                   .transpose(1, 0, 2))
+            rows[:, _P:_P + 6] = np.einsum("nij,nj->ni", self.mass_blocks, rows[:, _X1:_X1 + 6])
+        else:
+            rows[:, :18] = x[:18 * n_points].reshape(n_points, 18)
 
         # structural quadratic terms (seed eq. (2)): [L1(x1) p | L2(x2) ε | L1ᵀ(x̄1) ε] per point
         quadratic = (rows[:, _A] * rows[:, _B] - rows[:, _C] * rows[:, _D]) @ _COMBINE
@@ -363,7 +435,13 @@ class FusedRhs:
         reduced = rows[0, _X1 + FORWARD_COMPONENT] * self.inverse_semichord  # V∞ / b (Ns,)
         lam = y[self.lag_start:self.lag_start + self.n_lag * ns].reshape(ns, self.n_lag)
         X = np.empty((6, ns))
-        X[:3] = x[18 * n_points:].reshape(3, ns)
+        if nodal:  # the strips at their elements' midpoints: (v_t, v_n, ω_a) from x̄1
+            mid = rows[self.strip_element, _X1_MID:_X1_MID + 6]
+            X[_VT] = np.einsum("sk,sk->s", mid[:, :3], self.strip_tangent)
+            X[_VN] = np.einsum("sk,sk->s", mid[:, :3], self.strip_normal)
+            X[_OM] = np.einsum("sk,sk->s", mid[:, 3:], self.strip_pitch_axis)
+        else:
+            X[:3] = x[18 * n_points:].reshape(3, ns)
         X[_ELL] = reduced * (lam @ self.lag_weight)
         shift = None
         if gust is not None or gust_lagged is not None:  # u = v − g; Küssner: ℓ and the motion upwash shifted
@@ -375,7 +453,14 @@ class FusedRhs:
         X[_DVT:] = np.append(flaps, 0.0)[self.flap] * X[:2]
         strip = np.einsum("kps,ps->ks", self.strip_coefficients, X[_PAIR_I] * X[_PAIR_J])
 
-        loads = np.concatenate([quadratic[:, :12].reshape(-1), gravity.reshape(-1), strip.reshape(-1), thrust])
+        if nodal:  # nodal loads −L1(x1) h + M_nᵀ (T_nᵀ g; 0), element loads −Δs L2(x2) ε + span (f; m) of its strips
+            loads = np.zeros((n_points, 2, 6))
+            loads[:, 0] = np.einsum("nij,ni->nj", self.mass_blocks[:, :3], gravity) - quadratic[:, :6]
+            loads[:, 1] = -self.point_length[:, None] * quadratic[:, 6:12]
+            np.add.at(loads[:, 1], self.strip_element, np.einsum("ks,skj->sj", strip, self.strip_load_vectors))
+            loads = np.concatenate([loads.reshape(-1), thrust])
+        else:
+            loads = np.concatenate([quadratic[:, :12].reshape(-1), gravity.reshape(-1), strip.reshape(-1), thrust])
         dq1 = self.q1_out @ loads
         dq1[self.n_rigid:] += self.omega_elastic * q2
         if self.mass_inverse is not None:

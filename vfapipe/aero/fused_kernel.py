@@ -22,7 +22,8 @@ def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, 
               elem_child, frame_jump, elem_length, jumps, gravity, size, lag_start, n_lag, lag_weight, lag_decay,
               inverse_semichord, three_quarter_arm, strip_coefficients, pair_i, pair_j, combine, col_a, col_b,
               col_c, col_d, mass_inverse, has_mass_inverse, forward, strip_element, strip_parent, strip_tangent,
-              strip_normal, direct, gust, gust_lagged, gust_mode):  # pragma: no cover - compiled
+              strip_normal, direct, nodal, mass_blocks, strip_pitch_axis, strip_load_vectors, point_length, gust,
+              gust_lagged, gust_mode):  # pragma: no cover - compiled
     """dy/dt (size,) of :meth:`FusedRhs.__call__ <vfapipe.aero.fused.FusedRhs.__call__>` (same arguments as its
     attributes; ``strip_flap`` (Ns,) the flap deflection of each strip, ``jumps`` (n_jumps, Nn), ``combine`` (27,
     18) and ``col_*`` (27,) the gather of the quadratic terms, ``pair_*`` (10,) the strip products; ``gust``,
@@ -40,8 +41,18 @@ def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, 
     z = np.dot(q2, q2_in)
     rows = np.empty((n_points, 30))
     for p in range(n_points):
-        for k in range(18):
-            rows[p, k] = x[18 * p + k]
+        if nodal:  # x1, h = M_n x1, x̄1
+            for k in range(6):
+                rows[p, k] = x[12 * p + k]
+                rows[p, 12 + k] = x[12 * p + 6 + k]
+            for i in range(6):
+                acc = 0.0
+                for j in range(6):
+                    acc += mass_blocks[p, i, j] * x[12 * p + j]
+                rows[p, 6 + i] = acc
+        else:
+            for k in range(18):
+                rows[p, k] = x[18 * p + k]
         for k in range(12):
             rows[p, 18 + k] = z[12 * p + k]
     # [L1(x1) p | L2(x2) ε | L1ᵀ(x̄1) ε] per point
@@ -124,9 +135,16 @@ def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, 
     base = 18 * n_points
     for s_ in range(ns):
         reduced[s_] = rows[0, forward] * inverse_semichord[s_]
-        X[0, s_] = x[base + s_]
-        X[1, s_] = x[base + ns + s_]
-        X[2, s_] = x[base + 2 * ns + s_]
+        if nodal:  # the strip at its element's midpoint: (v_t, v_n, ω_a) from x̄1
+            e = strip_element[s_]
+            X[0, s_] = rows[e, 12] * strip_tangent[s_, 0] + rows[e, 13] * strip_tangent[s_, 1] + rows[e, 14] * strip_tangent[s_, 2]
+            X[1, s_] = rows[e, 12] * strip_normal[s_, 0] + rows[e, 13] * strip_normal[s_, 1] + rows[e, 14] * strip_normal[s_, 2]
+            X[2, s_] = (rows[e, 15] * strip_pitch_axis[s_, 0] + rows[e, 16] * strip_pitch_axis[s_, 1]
+                        + rows[e, 17] * strip_pitch_axis[s_, 2])
+        else:
+            X[0, s_] = x[base + s_]
+            X[1, s_] = x[base + ns + s_]
+            X[2, s_] = x[base + 2 * ns + s_]
         acc = 0.0
         for k in range(n_lag):
             acc += y[lag_start + s_ * n_lag + k] * lag_weight[k]
@@ -145,24 +163,47 @@ def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, 
         X[4, s_] = strip_flap[s_] * X[0, s_]
         X[5, s_] = strip_flap[s_] * X[1, s_]
     n_thrust = thrust.shape[0]
-    loads = np.empty(12 * n_points + 3 * n_points + 4 * ns + n_thrust)
-    for p in range(n_points):
-        for k in range(12):
-            loads[12 * p + k] = quadratic[p, k]
-    offset = 12 * n_points
-    for n in range(n_points):
-        for j in range(3):
-            loads[offset + 3 * n + j] = load_factor * (g0[0] * relative[n, 0, j] + g0[1] * relative[n, 1, j]
-                                                       + g0[2] * relative[n, 2, j])
-    offset += 3 * n_points
     n_pairs = pair_i.shape[0]
+    strip = np.empty((4, ns))
     for k in range(4):
         for s_ in range(ns):
             acc = 0.0
             for p in range(n_pairs):
                 acc += strip_coefficients[k, p, s_] * X[pair_i[p], s_] * X[pair_j[p], s_]
-            loads[offset + k * ns + s_] = acc
-    offset += 4 * ns
+            strip[k, s_] = acc
+    if nodal:  # nodal loads −L1(x1) h + M_nᵀ (T_nᵀ g; 0), element loads −Δs L2(x2) ε + span (f; m) of its strips
+        loads = np.empty(12 * n_points + n_thrust)
+        for n in range(n_points):
+            g1 = load_factor * (g0[0] * relative[n, 0, 0] + g0[1] * relative[n, 1, 0] + g0[2] * relative[n, 2, 0])
+            g2 = load_factor * (g0[0] * relative[n, 0, 1] + g0[1] * relative[n, 1, 1] + g0[2] * relative[n, 2, 1])
+            g3 = load_factor * (g0[0] * relative[n, 0, 2] + g0[1] * relative[n, 1, 2] + g0[2] * relative[n, 2, 2])
+            for j in range(6):
+                loads[12 * n + j] = (mass_blocks[n, 0, j] * g1 + mass_blocks[n, 1, j] * g2 + mass_blocks[n, 2, j] * g3
+                                     - quadratic[n, j])
+                loads[12 * n + 6 + j] = -point_length[n] * quadratic[n, 6 + j]
+        for s_ in range(ns):
+            base_index = 12 * strip_element[s_] + 6
+            for j in range(6):
+                loads[base_index + j] += (strip[0, s_] * strip_load_vectors[s_, 0, j]
+                                          + strip[1, s_] * strip_load_vectors[s_, 1, j]
+                                          + strip[2, s_] * strip_load_vectors[s_, 2, j]
+                                          + strip[3, s_] * strip_load_vectors[s_, 3, j])
+        offset = 12 * n_points
+    else:
+        loads = np.empty(12 * n_points + 3 * n_points + 4 * ns + n_thrust)
+        for p in range(n_points):
+            for k in range(12):
+                loads[12 * p + k] = quadratic[p, k]
+        offset = 12 * n_points
+        for n in range(n_points):
+            for j in range(3):
+                loads[offset + 3 * n + j] = load_factor * (g0[0] * relative[n, 0, j] + g0[1] * relative[n, 1, j]
+                                                           + g0[2] * relative[n, 2, j])
+        offset += 3 * n_points
+        for k in range(4):
+            for s_ in range(ns):
+                loads[offset + k * ns + s_] = strip[k, s_]
+        offset += 4 * ns
     for k in range(n_thrust):
         loads[offset + k] = thrust[k]
     dq1 = np.dot(q1_out, loads)
