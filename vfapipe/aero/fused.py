@@ -164,6 +164,25 @@ def nodal_mass_blocks(velocity: FloatArray, momentum: FloatArray) -> FloatArray 
     return np.ascontiguousarray(blocks_t.transpose(0, 2, 1))
 
 
+def midpoint_rotations(velocity: FloatArray, velocity_mid: FloatArray, parent: IntArray, child: IntArray,
+                       frame_jump: FloatArray) -> FloatArray | None:
+    """(½ R_p, ½ R_c) (Ne, 2, 3, 3) with φ̄1_e = ½ (R_p φ1_p + R_c φ1_c) (translational and rotational parts alike)
+    for every mode: the midpoint average rotated into the element frame, R_p = C_eᵀ C_p (``frame_jump``ᵀ) and
+    R_c = C_eᵀ C_c fitted by least squares to φ̄1 − ½ R_p φ1_p from φ1 (N, Nn, 6), φ̄1 (N, Ne, 6); None where the
+    residual exceeds :data:`NODAL_IDENTITY_TOL` of max |φ̄1|."""
+    def stacked(vectors: FloatArray) -> FloatArray:  # (N, K, 6) -> (K, 2 N, 3): translations over rotations
+        return np.concatenate([vectors[..., :3], vectors[..., 3:]], axis=0).transpose(1, 0, 2)
+
+    parent_half = 0.5 * frame_jump.transpose(0, 2, 1)  # ½ R_p (Ne, 3, 3)
+    rest = stacked(velocity_mid) - stacked(velocity[:, parent]) @ parent_half.transpose(0, 2, 1)
+    ends = stacked(velocity[:, child])
+    child_half_t = np.linalg.pinv(ends, rcond=1e-13) @ rest  # ½ R_cᵀ (Ne, 3, 3)
+    scale = np.abs(velocity_mid).max(initial=0.0)
+    if scale == 0.0 or np.abs(ends @ child_half_t - rest).max() > NODAL_IDENTITY_TOL * scale:
+        return None
+    return np.ascontiguousarray(np.stack([parent_half, child_half_t.transpose(0, 2, 1)], axis=1))
+
+
 def strips_at_midpoints(system: AeroelasticSystem) -> bool:
     """Whether the strip mode shapes are those of their elements' midpoints, φ1_s = φ̄1_e(s) (the strip
     velocities and loads then follow from x̄1 and the element loads)."""
@@ -218,10 +237,12 @@ class FusedRhs:
     strip_tangent: FloatArray  # (Ns, 3) t, local element frame
     strip_normal: FloatArray  # (Ns, 3) n
     direct: float  # 1 − Σ A_k, the unlagged share of the motion upwash
+    elem_parent: IntArray  # (Ne,) parent node of each element
+    element_order: IntArray  # (Ne,) the elements, each after the element of its parent node
     mass_blocks: FloatArray | None = None  # (Nn, 6, 6) M_n: the nodal form (None: dense)
+    end_rotations: FloatArray | None = None  # (Ne, 2, 3, 3) (½ R_p, ½ R_c) of the midpoints (nodal form)
     strip_pitch_axis: FloatArray | None = None  # (Ns, 3) a (nodal form)
     strip_load_vectors: FloatArray | None = None  # (Ns, 4, 6) (nodal form)
-    point_length: FloatArray | None = None  # (P,) Δs per point, 0 on the padding row (nodal form)
 
     @property
     def nodal(self) -> bool:
@@ -255,20 +276,21 @@ class FusedRhs:
         force = basis.force.reshape(basis.n_elastic, n_elements, 6)
         strain = basis.strain.reshape(basis.n_elastic, n_elements, 6)
         momentum = basis.momentum.reshape(n_modes, n_nodes, 6)
-        mass_blocks = nodal_mass_blocks(velocity, momentum) if nodal and strips_at_midpoints(system) else None
+        mass_blocks = end_rotations = None
+        if nodal and strips_at_midpoints(system):
+            mass_blocks = nodal_mass_blocks(velocity, momentum)
+            end_rotations = midpoint_rotations(velocity, velocity_mid, topology.elem_parent, topology.elem_child,
+                                               topology.frame_jump)
         nodal_form: dict = {}
-        if mass_blocks is not None:
-            q1_in = np.ascontiguousarray(np.concatenate([per_point(velocity, velocity_mid), system.thrust_forces],
-                                                        axis=1))
+        if mass_blocks is not None and end_rotations is not None:
+            q1_in = np.ascontiguousarray(np.concatenate([basis.velocity, system.thrust_forces], axis=1))
             q1_out = q1_in
-            across_axis = np.cross(strips.tangent, strips.normal)
             vectors = np.zeros((strips.n_strips, 4, 6))
             vectors[:, 0, :3], vectors[:, 1, :3] = strips.tangent, strips.normal
-            vectors[:, 2, 3:], vectors[:, 3, 3:] = strips.pitch_axis, across_axis
-            point_length = np.zeros(n_nodes)
-            point_length[:n_elements] = basis.element_length
-            nodal_form = dict(mass_blocks=mass_blocks, strip_pitch_axis=np.ascontiguousarray(strips.pitch_axis),
-                              strip_load_vectors=vectors * strips.span[:, None, None], point_length=point_length)
+            vectors[:, 2, 3:], vectors[:, 3, 3:] = strips.pitch_axis, np.cross(strips.tangent, strips.normal)
+            nodal_form = dict(mass_blocks=mass_blocks, end_rotations=end_rotations,
+                              strip_pitch_axis=np.ascontiguousarray(strips.pitch_axis),
+                              strip_load_vectors=vectors * strips.span[:, None, None])
         else:
             q1_in = np.ascontiguousarray(np.concatenate([per_point(velocity, momentum, velocity_mid), *along],
                                                         axis=1))
@@ -294,7 +316,9 @@ class FusedRhs:
             mass_inverse=system.q1_mass_inverse,
             strip_element=strips.element.astype(np.intp), strip_parent=topology.elem_parent[strips.element].astype(np.intp),
             strip_tangent=np.ascontiguousarray(strips.tangent), strip_normal=np.ascontiguousarray(strips.normal),
-            direct=float(1.0 - strips.lag_amplitude.sum()), **nodal_form,
+            direct=float(1.0 - strips.lag_amplitude.sum()), elem_parent=topology.elem_parent.astype(np.intp),
+            element_order=np.concatenate([np.zeros(0, dtype=np.intp), *topology.levels]).astype(np.intp),
+            **nodal_form,
         )
 
     def gravity_local(self, kappa: FloatArray, T0: FloatArray) -> FloatArray:
@@ -384,25 +408,19 @@ class FusedRhs:
     @functools.cached_property
     def _kernel_arguments(self) -> tuple:
         """The constant arguments of :func:`~vfapipe.aero.fused_kernel.fused_rhs` after the inputs."""
-        jumps = np.array(self.jumps, dtype=np.intp).reshape(len(self.jumps), self.n_nodes)
         mass_inverse = np.eye(1) if self.mass_inverse is None else np.ascontiguousarray(self.mass_inverse)
+        if self.nodal:
+            nodal = (True, self.mass_blocks, self.end_rotations, self.strip_pitch_axis,
+                     np.ascontiguousarray(self.strip_load_vectors))
+        else:  # placeholders of the same types
+            nodal = (False, np.zeros((1, 6, 6)), np.zeros((1, 2, 3, 3)), np.zeros((1, 3)), np.zeros((1, 4, 6)))
         return (self.q1_in, self.q2_in, self.q1_out, self.q2_out, self.n_rigid, self.omega_elastic,
-                self.elem_child.astype(np.intp), np.ascontiguousarray(self.frame_jump), self.elem_length, jumps,
-                self.gravity, self.size, self.lag_start, self.n_lag, self.lag_weight, self.lag_decay,
-                self.inverse_semichord, self.three_quarter_arm, np.ascontiguousarray(self.strip_coefficients),
-                _PAIR_I.astype(np.intp), _PAIR_J.astype(np.intp), _COMBINE, _A.astype(np.intp), _B.astype(np.intp),
-                _C.astype(np.intp), _D.astype(np.intp), mass_inverse, self.mass_inverse is not None,
-                FORWARD_COMPONENT, self.strip_element, self.strip_parent, self.strip_tangent, self.strip_normal,
-                self.direct, *self._nodal_arguments)
-
-    @property
-    def _nodal_arguments(self) -> tuple:
-        """(nodal, mass_blocks, strip_pitch_axis, strip_load_vectors, point_length) of the kernel (placeholders
-        of the same types in the dense form)."""
-        if self.mass_blocks is None:
-            return False, np.zeros((1, 6, 6)), np.zeros((1, 3)), np.zeros((1, 4, 6)), np.zeros(1)
-        return (True, self.mass_blocks, self.strip_pitch_axis, np.ascontiguousarray(self.strip_load_vectors),
-                self.point_length)
+                self.elem_child.astype(np.intp), np.ascontiguousarray(self.frame_jump), self.elem_length,
+                self.element_order, self.gravity, self.size, self.lag_start, self.n_lag, self.lag_weight,
+                self.lag_decay, self.inverse_semichord, self.three_quarter_arm,
+                np.ascontiguousarray(self.strip_coefficients), _PAIR_I.astype(np.intp), _PAIR_J.astype(np.intp),
+                mass_inverse, self.mass_inverse is not None, FORWARD_COMPONENT, self.strip_element, self.strip_parent,
+                self.strip_tangent, self.strip_normal, self.direct, *nodal[:3], self.elem_parent, *nodal[3:])
 
     def numpy_rhs(self, y: FloatArray, flaps: FloatArray, thrust: FloatArray, load_factor: float = 1.0,
                   gust: FloatArray | None = None, gust_lagged: FloatArray | None = None) -> FloatArray:
@@ -414,10 +432,14 @@ class FusedRhs:
         x = q1 @ self.q1_in
         rows = np.empty((n_points, 30))  # W = [x1 | p | x̄1 | x2 | ε] per point
         rows[:, 18:] = (q2 @ self.q2_in).reshape(n_points, 12)
-        if nodal:  # h = M_n x1
-            rows[:, _X1:_X1 + 6], rows[:, _X1_MID:_X1_MID + 6] = (x[:12 * n_points].reshape(n_points, 2, 6)
-                                                                   .transpose(1, 0, 2))
-            rows[:, _P:_P + 6] = np.einsum("nij,nj->ni", self.mass_blocks, rows[:, _X1:_X1 + 6])
+        if nodal:  # h = M_n x1, x̄1 = ½ (R_p x1_p + R_c x1_c)
+            x1 = x[:6 * n_points].reshape(n_points, 6)
+            rows[:, _X1:_X1 + 6] = x1
+            rows[:, _P:_P + 6] = np.einsum("nij,nj->ni", self.mass_blocks, x1)
+            rows[:, _X1_MID:_X1_MID + 6] = 0.0
+            ends = np.stack([x1[self.elem_parent], x1[self.elem_child]], axis=1).reshape(-1, 2, 2, 3)
+            rows[: self.n_elements, _X1_MID:_X1_MID + 6] = np.einsum("epij,epkj->eki", self.end_rotations,
+                                                                     ends).reshape(-1, 6)
         else:
             rows[:, :18] = x[:18 * n_points].reshape(n_points, 18)
 
@@ -453,12 +475,15 @@ class FusedRhs:
         X[_DVT:] = np.append(flaps, 0.0)[self.flap] * X[:2]
         strip = np.einsum("kps,ps->ks", self.strip_coefficients, X[_PAIR_I] * X[_PAIR_J])
 
-        if nodal:  # nodal loads −L1(x1) h + M_nᵀ (T_nᵀ g; 0), element loads −Δs L2(x2) ε + span (f; m) of its strips
-            loads = np.zeros((n_points, 2, 6))
-            loads[:, 0] = np.einsum("nij,ni->nj", self.mass_blocks[:, :3], gravity) - quadratic[:, :6]
-            loads[:, 1] = -self.point_length[:, None] * quadratic[:, 6:12]
-            np.add.at(loads[:, 1], self.strip_element, np.einsum("ks,skj->sj", strip, self.strip_load_vectors))
-            loads = np.concatenate([loads.reshape(-1), thrust])
+        if nodal:  # nodal loads: −L1(x1) h + M_nᵀ (T_nᵀ g; 0) + the element loads L_e = −Δs L2(x2) ε + span (f; m)
+            # of its strips, shared by the end nodes as ½ R_pᵀ L_e, ½ R_cᵀ L_e (the transpose of x̄1)
+            element = -self.elem_length[:, None] * quadratic[: self.n_elements, 6:12]
+            np.add.at(element, self.strip_element, np.einsum("ks,skj->sj", strip, self.strip_load_vectors))
+            shared = np.einsum("epji,ekj->epki", self.end_rotations, element.reshape(-1, 2, 3)).reshape(-1, 2, 6)
+            nodal_loads = np.einsum("nij,ni->nj", self.mass_blocks[:, :3], gravity) - quadratic[:, :6]
+            nodal_loads[self.elem_child] += shared[:, 1]
+            np.add.at(nodal_loads, self.elem_parent, shared[:, 0])
+            loads = np.concatenate([nodal_loads.reshape(-1), thrust])
         else:
             loads = np.concatenate([quadratic[:, :12].reshape(-1), gravity.reshape(-1), strip.reshape(-1), thrust])
         dq1 = self.q1_out @ loads

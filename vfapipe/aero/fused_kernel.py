@@ -19,16 +19,18 @@ __all__ = ["ENABLED", "fused_rhs"]
 
 @kernel
 def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, n_rigid, omega_elastic,
-              elem_child, frame_jump, elem_length, jumps, gravity, size, lag_start, n_lag, lag_weight, lag_decay,
-              inverse_semichord, three_quarter_arm, strip_coefficients, pair_i, pair_j, combine, col_a, col_b,
-              col_c, col_d, mass_inverse, has_mass_inverse, forward, strip_element, strip_parent, strip_tangent,
-              strip_normal, direct, nodal, mass_blocks, strip_pitch_axis, strip_load_vectors, point_length, gust,
-              gust_lagged, gust_mode):  # pragma: no cover - compiled
+              elem_child, frame_jump, elem_length, element_order, gravity, size, lag_start, n_lag, lag_weight,
+              lag_decay, inverse_semichord, three_quarter_arm, strip_coefficients, pair_i, pair_j, mass_inverse,
+              has_mass_inverse, forward, strip_element, strip_parent, strip_tangent, strip_normal, direct, nodal,
+              mass_blocks, end_rotations, elem_parent, strip_pitch_axis, strip_load_vectors, gust, gust_lagged,
+              gust_mode):  # pragma: no cover - compiled
     """dy/dt (size,) of :meth:`FusedRhs.__call__ <vfapipe.aero.fused.FusedRhs.__call__>` (same arguments as its
-    attributes; ``strip_flap`` (Ns,) the flap deflection of each strip, ``jumps`` (n_jumps, Nn), ``combine`` (27,
-    18) and ``col_*`` (27,) the gather of the quadratic terms, ``pair_*`` (10,) the strip products; ``gust``,
-    ``gust_lagged`` (Ns, 3) inertial, ``gust_mode`` 0 still air, 1 motion-lag route, 2 Küssner route, the terms
-    of :meth:`FusedRhs.gust_terms <vfapipe.aero.fused.FusedRhs.gust_terms>`)."""
+    attributes; ``strip_flap`` (Ns,) the flap deflection of each strip, ``element_order`` (Ne,) the elements with
+    every parent before its children (the node frames composed root-ward in one pass), ``pair_*`` (10,) the strip
+    products, ``nodal`` the nodal form (``mass_blocks``, ``end_rotations``, ``elem_parent``, ``strip_pitch_axis``,
+    ``strip_load_vectors``; placeholders in the dense form); ``gust``, ``gust_lagged`` (Ns, 3) inertial,
+    ``gust_mode`` 0 still air, 1 motion-lag route, 2 Küssner route, the terms of
+    :meth:`FusedRhs.gust_terms <vfapipe.aero.fused.FusedRhs.gust_terms>`)."""
     n_modes = q1_in.shape[0]
     n_el = q2_in.shape[0]
     n_points = q2_in.shape[1] // 12
@@ -39,42 +41,53 @@ def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, 
     quat_start = n_modes + n_el
     x = np.dot(q1, q1_in)
     z = np.dot(q2, q2_in)
-    rows = np.empty((n_points, 30))
+    # per point: x1 = (v; w), h = (P; H), x̄1 at the element, x2 = (f; m), ε = (γ; κ) (element rows padded)
+    x1 = np.empty((n_points, 6))
+    h = np.empty((n_points, 6))
+    xm = np.zeros((n_points, 6))
     for p in range(n_points):
-        if nodal:  # x1, h = M_n x1, x̄1
-            for k in range(6):
-                rows[p, k] = x[12 * p + k]
-                rows[p, 12 + k] = x[12 * p + 6 + k]
+        for k in range(6):
+            if nodal:
+                x1[p, k] = x[6 * p + k]
+            else:
+                x1[p, k] = x[18 * p + k]
+                h[p, k] = x[18 * p + 6 + k]
+                xm[p, k] = x[18 * p + 12 + k]
+    if nodal:  # h = M_n x1, x̄1 = ½ (R_p x1_p + R_c x1_c)
+        for p in range(n_points):
             for i in range(6):
                 acc = 0.0
                 for j in range(6):
-                    acc += mass_blocks[p, i, j] * x[12 * p + j]
-                rows[p, 6 + i] = acc
-        else:
-            for k in range(18):
-                rows[p, k] = x[18 * p + k]
-        for k in range(12):
-            rows[p, 18 + k] = z[12 * p + k]
-    # [L1(x1) p | L2(x2) ε | L1ᵀ(x̄1) ε] per point
-    # the nonzeros of ``combine`` (one per product) gathered once, in the same order
-    n_nonzero = 0
-    for c in range(27):
-        for o in range(18):
-            if combine[c, o] != 0.0:
-                n_nonzero += 1
-    nz_c, nz_o, nz_w = np.empty(n_nonzero, np.intp), np.empty(n_nonzero, np.intp), np.empty(n_nonzero)
-    n_nonzero = 0
-    for c in range(27):
-        for o in range(18):
-            if combine[c, o] != 0.0:
-                nz_c[n_nonzero], nz_o[n_nonzero], nz_w[n_nonzero] = c, o, combine[c, o]
-                n_nonzero += 1
-    quadratic = np.zeros((n_points, 18))
+                    acc += mass_blocks[p, i, j] * x1[p, j]
+                h[p, i] = acc
+        for e in range(n_elements):
+            a_ = elem_parent[e]
+            c_ = elem_child[e]
+            for half in range(2):
+                o = 3 * half
+                for i in range(3):
+                    xm[e, o + i] = (end_rotations[e, 0, i, 0] * x1[a_, o] + end_rotations[e, 0, i, 1] * x1[a_, o + 1]
+                                    + end_rotations[e, 0, i, 2] * x1[a_, o + 2]
+                                    + end_rotations[e, 1, i, 0] * x1[c_, o] + end_rotations[e, 1, i, 1] * x1[c_, o + 1]
+                                    + end_rotations[e, 1, i, 2] * x1[c_, o + 2])
+    # [L1(x1) h | L2(x2) ε | L1ᵀ(x̄1) ε] per point: (w × P; v × P + w × H), (f × κ; f × γ + m × κ),
+    # (−w̄ × γ − v̄ × κ; −w̄ × κ)
+    quadratic = np.empty((n_points, 18))
     for p in range(n_points):
-        for k in range(n_nonzero):
-            c = nz_c[k]
-            v = rows[p, col_a[c]] * rows[p, col_b[c]] - rows[p, col_c[c]] * rows[p, col_d[c]]
-            quadratic[p, nz_o[k]] += nz_w[k] * v
+        for i in range(3):
+            i1 = (i + 1) % 3
+            i2 = (i + 2) % 3
+            v1, v2, w1, w2 = x1[p, i1], x1[p, i2], x1[p, 3 + i1], x1[p, 3 + i2]
+            P1, P2, H1, H2 = h[p, i1], h[p, i2], h[p, 3 + i1], h[p, 3 + i2]
+            f1, f2, m1, m2 = z[12 * p + i1], z[12 * p + i2], z[12 * p + 3 + i1], z[12 * p + 3 + i2]
+            g1, g2, k1, k2 = z[12 * p + 6 + i1], z[12 * p + 6 + i2], z[12 * p + 9 + i1], z[12 * p + 9 + i2]
+            vm1, vm2, wm1, wm2 = xm[p, i1], xm[p, i2], xm[p, 3 + i1], xm[p, 3 + i2]
+            quadratic[p, i] = w1 * P2 - w2 * P1
+            quadratic[p, 3 + i] = (v1 * P2 - v2 * P1) + (w1 * H2 - w2 * H1)
+            quadratic[p, 6 + i] = f1 * k2 - f2 * k1
+            quadratic[p, 9 + i] = (f1 * g2 - f2 * g1) + (m1 * k2 - m2 * k1)
+            quadratic[p, 12 + i] = -(wm1 * g2 - wm2 * g1) - (vm1 * k2 - vm2 * k1)
+            quadratic[p, 15 + i] = -(wm1 * k2 - wm2 * k1)
     # reference frame T0 from the (normalised) quaternion
     z0, z1, z2, z3 = y[quat_start], y[quat_start + 1], y[quat_start + 2], y[quat_start + 3]
     norm = np.sqrt(z0 * z0 + z1 * z1 + z2 * z2 + z3 * z3)
@@ -89,15 +102,17 @@ def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, 
     T0[2, 0] = 2 * (u1 * u3 - u0 * u2)
     T0[2, 1] = 2 * (u2 * u3 + u0 * u1)
     T0[2, 2] = u0 * u0 - u1 * u1 - u2 * u2 + u3 * u3
-    # gravity in the deformed node frames: relative rotations F_n composed root-ward by pointer jumping
-    relative = np.zeros((n_points, 3, 3))
+    # node rotations F_n = F_p J_e exp(Δs κ_e), parents first (the product of the pointer jumping in one pass)
+    relative = np.empty((n_points, 3, 3))
     for i in range(3):
-        relative[0, i, i] = 1.0
+        for j in range(3):
+            relative[0, i, j] = 1.0 if i == j else 0.0
     rot = np.empty((3, 3))
-    for e in range(n_elements):
-        t0 = elem_length[e] * rows[e, 27]
-        t1 = elem_length[e] * rows[e, 28]
-        t2 = elem_length[e] * rows[e, 29]
+    jump = np.empty((3, 3))
+    for e in element_order:
+        t0 = elem_length[e] * z[12 * e + 9]
+        t1 = elem_length[e] * z[12 * e + 10]
+        t2 = elem_length[e] * z[12 * e + 11]
         angle = max(np.sqrt(t0 * t0 + t1 * t1 + t2 * t2), 1e-150)
         a = np.sin(angle) / angle
         s = np.sin(0.5 * angle) / angle
@@ -112,20 +127,16 @@ def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, 
         rot[2, 0] = b * t2 * t0 - a * t1
         rot[2, 1] = b * t2 * t1 + a * t0
         rot[2, 2] = c + b * t2 * t2
+        for i in range(3):
+            for j in range(3):
+                jump[i, j] = (frame_jump[e, i, 0] * rot[0, j] + frame_jump[e, i, 1] * rot[1, j]
+                              + frame_jump[e, i, 2] * rot[2, j])
+        parent = elem_parent[e]
         node = elem_child[e]
         for i in range(3):
             for j in range(3):
-                relative[node, i, j] = (frame_jump[e, i, 0] * rot[0, j] + frame_jump[e, i, 1] * rot[1, j]
-                                        + frame_jump[e, i, 2] * rot[2, j])
-    composed = np.empty_like(relative)
-    for step in range(jumps.shape[0]):
-        for n in range(n_points):
-            m = jumps[step, n]
-            for i in range(3):
-                for j in range(3):
-                    composed[n, i, j] = (relative[m, i, 0] * relative[n, 0, j] + relative[m, i, 1] * relative[n, 1, j]
-                                         + relative[m, i, 2] * relative[n, 2, j])
-        relative, composed = composed, relative
+                relative[node, i, j] = (relative[parent, i, 0] * jump[0, j] + relative[parent, i, 1] * jump[1, j]
+                                        + relative[parent, i, 2] * jump[2, j])
     g0 = np.empty(3)
     for i in range(3):
         g0[i] = T0[0, i] * gravity[0] + T0[1, i] * gravity[1] + T0[2, i] * gravity[2]
@@ -134,13 +145,13 @@ def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, 
     X = np.empty((6, ns))
     base = 18 * n_points
     for s_ in range(ns):
-        reduced[s_] = rows[0, forward] * inverse_semichord[s_]
+        reduced[s_] = x1[0, forward] * inverse_semichord[s_]
         if nodal:  # the strip at its element's midpoint: (v_t, v_n, ω_a) from x̄1
             e = strip_element[s_]
-            X[0, s_] = rows[e, 12] * strip_tangent[s_, 0] + rows[e, 13] * strip_tangent[s_, 1] + rows[e, 14] * strip_tangent[s_, 2]
-            X[1, s_] = rows[e, 12] * strip_normal[s_, 0] + rows[e, 13] * strip_normal[s_, 1] + rows[e, 14] * strip_normal[s_, 2]
-            X[2, s_] = (rows[e, 15] * strip_pitch_axis[s_, 0] + rows[e, 16] * strip_pitch_axis[s_, 1]
-                        + rows[e, 17] * strip_pitch_axis[s_, 2])
+            X[0, s_] = xm[e, 0] * strip_tangent[s_, 0] + xm[e, 1] * strip_tangent[s_, 1] + xm[e, 2] * strip_tangent[s_, 2]
+            X[1, s_] = xm[e, 0] * strip_normal[s_, 0] + xm[e, 1] * strip_normal[s_, 1] + xm[e, 2] * strip_normal[s_, 2]
+            X[2, s_] = (xm[e, 3] * strip_pitch_axis[s_, 0] + xm[e, 4] * strip_pitch_axis[s_, 1]
+                        + xm[e, 5] * strip_pitch_axis[s_, 2])
         else:
             X[0, s_] = x[base + s_]
             X[1, s_] = x[base + ns + s_]
@@ -150,15 +161,14 @@ def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, 
             acc += y[lag_start + s_ * n_lag + k] * lag_weight[k]
         X[3, s_] = reduced[s_] * acc
     if gust_mode > 0:  # gust: T_sᵀ g = exp(½Δs κ_e)ᵀ J_eᵀ F_pᵀ T0ᵀ g, u = v − g, Küssner shifts of ℓ and w
-        shift = _gust_terms(T0, relative, rows, frame_jump, elem_length, strip_element, strip_parent, strip_tangent,
+        shift = _gust_terms(T0, relative, z, frame_jump, elem_length, strip_element, strip_parent, strip_tangent,
                             strip_normal, direct, gust, gust_lagged, gust_mode)
-    else:
-        shift = np.zeros((4, 1))  # unused in still air
-    if gust_mode > 0:
         for s_ in range(ns):
             X[0, s_] -= shift[0, s_]
             X[1, s_] -= shift[1, s_]
             X[3, s_] += shift[2, s_]
+    else:
+        shift = np.zeros((4, 1))  # unused in still air
     for s_ in range(ns):
         X[4, s_] = strip_flap[s_] * X[0, s_]
         X[5, s_] = strip_flap[s_] * X[1, s_]
@@ -171,24 +181,36 @@ def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, 
             for p in range(n_pairs):
                 acc += strip_coefficients[k, p, s_] * X[pair_i[p], s_] * X[pair_j[p], s_]
             strip[k, s_] = acc
-    if nodal:  # nodal loads −L1(x1) h + M_nᵀ (T_nᵀ g; 0), element loads −Δs L2(x2) ε + span (f; m) of its strips
-        loads = np.empty(12 * n_points + n_thrust)
+    if nodal:  # nodal loads −L1(x1) h + M_nᵀ (T_nᵀ g; 0) + ½ R_pᵀ L_e, ½ R_cᵀ L_e of the element loads
+        loads = np.empty(6 * n_points + n_thrust)  # L_e = −Δs L2(x2) ε + span (f; m) of its strips
         for n in range(n_points):
-            g1 = load_factor * (g0[0] * relative[n, 0, 0] + g0[1] * relative[n, 1, 0] + g0[2] * relative[n, 2, 0])
-            g2 = load_factor * (g0[0] * relative[n, 0, 1] + g0[1] * relative[n, 1, 1] + g0[2] * relative[n, 2, 1])
-            g3 = load_factor * (g0[0] * relative[n, 0, 2] + g0[1] * relative[n, 1, 2] + g0[2] * relative[n, 2, 2])
+            ga = load_factor * (g0[0] * relative[n, 0, 0] + g0[1] * relative[n, 1, 0] + g0[2] * relative[n, 2, 0])
+            gb = load_factor * (g0[0] * relative[n, 0, 1] + g0[1] * relative[n, 1, 1] + g0[2] * relative[n, 2, 1])
+            gc = load_factor * (g0[0] * relative[n, 0, 2] + g0[1] * relative[n, 1, 2] + g0[2] * relative[n, 2, 2])
             for j in range(6):
-                loads[12 * n + j] = (mass_blocks[n, 0, j] * g1 + mass_blocks[n, 1, j] * g2 + mass_blocks[n, 2, j] * g3
-                                     - quadratic[n, j])
-                loads[12 * n + 6 + j] = -point_length[n] * quadratic[n, 6 + j]
+                loads[6 * n + j] = (mass_blocks[n, 0, j] * ga + mass_blocks[n, 1, j] * gb + mass_blocks[n, 2, j] * gc
+                                    - quadratic[n, j])
+        element = np.empty((n_elements, 6))
+        for e in range(n_elements):
+            for j in range(6):
+                element[e, j] = -elem_length[e] * quadratic[e, 6 + j]
         for s_ in range(ns):
-            base_index = 12 * strip_element[s_] + 6
+            e = strip_element[s_]
             for j in range(6):
-                loads[base_index + j] += (strip[0, s_] * strip_load_vectors[s_, 0, j]
-                                          + strip[1, s_] * strip_load_vectors[s_, 1, j]
-                                          + strip[2, s_] * strip_load_vectors[s_, 2, j]
-                                          + strip[3, s_] * strip_load_vectors[s_, 3, j])
-        offset = 12 * n_points
+                element[e, j] += (strip[0, s_] * strip_load_vectors[s_, 0, j]
+                                  + strip[1, s_] * strip_load_vectors[s_, 1, j]
+                                  + strip[2, s_] * strip_load_vectors[s_, 2, j]
+                                  + strip[3, s_] * strip_load_vectors[s_, 3, j])
+        for e in range(n_elements):
+            for end in range(2):
+                node = elem_parent[e] if end == 0 else elem_child[e]
+                for half in range(2):
+                    o = 3 * half
+                    for j in range(3):
+                        loads[6 * node + o + j] += (end_rotations[e, end, 0, j] * element[e, o]
+                                                    + end_rotations[e, end, 1, j] * element[e, o + 1]
+                                                    + end_rotations[e, end, 2, j] * element[e, o + 2])
+        offset = 6 * n_points
     else:
         loads = np.empty(12 * n_points + 3 * n_points + 4 * ns + n_thrust)
         for p in range(n_points):
@@ -220,13 +242,13 @@ def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, 
     dq2 = np.dot(q2_out, eps_terms)
     for i in range(n_el):
         out[n_modes + i] = dq2[i] - omega_elastic[i] * q1[n_rigid + i]
-    w1, w2, w3 = rows[0, 3], rows[0, 4], rows[0, 5]
+    w1, w2, w3 = x1[0, 3], x1[0, 4], x1[0, 5]
     out[quat_start] = -0.5 * (w1 * z1 + w2 * z2 + w3 * z3)
     out[quat_start + 1] = 0.5 * (z0 * w1 + z2 * w3 - z3 * w2)
     out[quat_start + 2] = 0.5 * (z0 * w2 + z3 * w1 - z1 * w3)
     out[quat_start + 3] = 0.5 * (z0 * w3 + z1 * w2 - z2 * w1)
     for i in range(3):
-        out[quat_start + 4 + i] = T0[i, 0] * rows[0, 0] + T0[i, 1] * rows[0, 1] + T0[i, 2] * rows[0, 2]
+        out[quat_start + 4 + i] = T0[i, 0] * x1[0, 0] + T0[i, 1] * x1[0, 1] + T0[i, 2] * x1[0, 2]
     for s_ in range(ns):
         upwash = three_quarter_arm[s_] * X[2, s_] - X[1, s_]
         if gust_mode == 2:
@@ -238,10 +260,10 @@ def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, 
 
 
 @kernel
-def _gust_terms(T0, relative, rows, frame_jump, elem_length, strip_element, strip_parent, strip_tangent, strip_normal,
+def _gust_terms(T0, relative, z, frame_jump, elem_length, strip_element, strip_parent, strip_tangent, strip_normal,
                 direct, gust, gust_lagged, gust_mode):  # pragma: no cover - compiled
     """G (4, Ns) of :meth:`FusedRhs.gust_terms <vfapipe.aero.fused.FusedRhs.gust_terms>` from the composed node
-    rotations ``relative`` (Nn, 3, 3) and the curvatures in ``rows`` (columns 27:30)."""
+    rotations ``relative`` (Nn, 3, 3) and the curvatures in ``z`` = q2 · q2_in (entries 12 e + 9 : 12 e + 12)."""
     ns = strip_element.shape[0]
     shift = np.zeros((4, ns))
     g0 = np.empty(3)
@@ -251,9 +273,9 @@ def _gust_terms(T0, relative, rows, frame_jump, elem_length, strip_element, stri
     for s_ in range(ns):
         e = strip_element[s_]
         p = strip_parent[s_]
-        t0 = 0.5 * elem_length[e] * rows[e, 27]
-        t1 = 0.5 * elem_length[e] * rows[e, 28]
-        t2 = 0.5 * elem_length[e] * rows[e, 29]
+        t0 = 0.5 * elem_length[e] * z[12 * e + 9]
+        t1 = 0.5 * elem_length[e] * z[12 * e + 10]
+        t2 = 0.5 * elem_length[e] * z[12 * e + 11]
         angle = max(np.sqrt(t0 * t0 + t1 * t1 + t2 * t2), 1e-150)
         a = np.sin(angle) / angle
         h = np.sin(0.5 * angle) / angle
