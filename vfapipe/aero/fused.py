@@ -191,6 +191,15 @@ def strips_at_midpoints(system: AeroelasticSystem) -> bool:
     return bool(np.array_equal(system.phi1_strip, mid))
 
 
+@functools.cache
+def _compiled_kernel() -> Callable[..., FloatArray] | None:
+    """:func:`~vfapipe.aero.fused_kernel.fused_rhs`, or None when numba is disabled or missing (imported on first
+    use: numba loads only when a fused RHS is evaluated)."""
+    from vfapipe.aero import fused_kernel
+
+    return fused_kernel.fused_rhs if fused_kernel.ENABLED else None
+
+
 @dataclass(frozen=True, eq=False)
 class FusedRhs:
     """Precomputed matrices of the fused RHS of a free aircraft in still air (module docstring).
@@ -365,24 +374,37 @@ class FusedRhs:
         gust (Ns, 3) or (3,) [m/s] and its Küssner-lagged part (None: still air / motion-lag route): the compiled
         kernel (:mod:`vfapipe.aero.fused_kernel`) when numba is enabled (:data:`vfapipe.jit.ENABLED`), else
         :meth:`numpy_rhs`."""
-        from vfapipe.aero import fused_kernel
-
-        if not fused_kernel.ENABLED:
+        kernel = _compiled_kernel()
+        if kernel is None:
             return self.numpy_rhs(y, flaps, thrust, load_factor, gust, gust_lagged)
-        flaps = np.asarray(flaps, dtype=float).reshape(-1)
-        if self.flap.size and self.flap.max() >= flaps.size:
-            raise ValueError(f"strip flap index {self.flap.max()} but only {flaps.size} flap deflections")
+        flaps = self._checked_flaps(flaps)
         mode = 0 if gust is None and gust_lagged is None else (1 if gust_lagged is None else 2)
-        return fused_kernel.fused_rhs(
-            np.ascontiguousarray(y, dtype=float), np.append(flaps, 0.0)[self.flap],
-            np.ascontiguousarray(thrust, dtype=float).reshape(-1), float(load_factor), *self._kernel_arguments,
-            self._strip_vectors(gust), self._strip_vectors(gust_lagged), mode)
+        return kernel(np.ascontiguousarray(y, dtype=float), flaps, np.ascontiguousarray(thrust, dtype=float).reshape(-1),
+                      float(load_factor), *self._kernel_arguments, self._strip_vectors(gust),
+                      self._strip_vectors(gust_lagged), mode)
+
+    def _checked_flaps(self, flaps: FloatArray) -> FloatArray:
+        """flaps (N_flap,) as a float array, with a ValueError when a strip's flap index is out of range."""
+        flaps = np.asarray(flaps, dtype=float).reshape(-1)
+        if self._largest_flap >= flaps.size:
+            raise ValueError(f"strip flap index {self._largest_flap} but only {flaps.size} flap deflections")
+        return flaps
+
+    @functools.cached_property
+    def _largest_flap(self) -> int:
+        return int(self.flap.max()) if self.flap.size else -1
+
+    @functools.cached_property
+    def _still_air(self) -> FloatArray:
+        still_air = np.zeros((self.n_strips, 3))
+        still_air.flags.writeable = False
+        return still_air
 
     def _strip_vectors(self, vectors: FloatArray | None) -> FloatArray:
         """(Ns, 3) C-contiguous float array of per-strip or common (3,) vectors (zeros for None; the input itself when
         it already is one)."""
         if vectors is None:
-            return np.zeros((self.n_strips, 3))
+            return self._still_air
         if (isinstance(vectors, np.ndarray) and vectors.shape == (self.n_strips, 3) and vectors.dtype == np.float64
                 and vectors.flags.c_contiguous):
             return vectors
@@ -392,17 +414,11 @@ class FusedRhs:
               ) -> Callable[[FloatArray], FloatArray]:
         """y (size,) -> :meth:`__call__` (y, flaps, thrust, load_factor) with the inputs prepared once (the plant
         over one ZOH interval): the compiled kernel called directly, without the per-call conversions."""
-        from vfapipe.aero import fused_kernel
-
-        if not fused_kernel.ENABLED:
+        kernel = _compiled_kernel()
+        if kernel is None:
             return lambda y: self.numpy_rhs(y, flaps, thrust, load_factor)
-        flaps = np.asarray(flaps, dtype=float).reshape(-1)
-        if self.flap.size and self.flap.max() >= flaps.size:
-            raise ValueError(f"strip flap index {self.flap.max()} but only {flaps.size} flap deflections")
-        still_air = self._strip_vectors(None)
-        inputs = (np.append(flaps, 0.0)[self.flap], np.ascontiguousarray(thrust, dtype=float).reshape(-1),
-                  float(load_factor), *self._kernel_arguments, still_air, still_air, 0)
-        kernel = fused_kernel.fused_rhs
+        inputs = (self._checked_flaps(flaps).copy(), np.ascontiguousarray(thrust, dtype=float).reshape(-1),
+                  float(load_factor), *self._kernel_arguments, self._still_air, self._still_air, 0)
         return lambda y: kernel(np.ascontiguousarray(y, dtype=float), *inputs)
 
     @functools.cached_property
@@ -414,7 +430,7 @@ class FusedRhs:
                      np.ascontiguousarray(self.strip_load_vectors))
         else:  # placeholders of the same types
             nodal = (False, np.zeros((1, 6, 6)), np.zeros((1, 2, 3, 3)), np.zeros((1, 3)), np.zeros((1, 4, 6)))
-        return (self.q1_in, self.q2_in, self.q1_out, self.q2_out, self.n_rigid, self.omega_elastic,
+        return (self.flap, self.q1_in, self.q2_in, self.q1_out, self.q2_out, self.n_rigid, self.omega_elastic,
                 self.elem_child.astype(np.intp), np.ascontiguousarray(self.frame_jump), self.elem_length,
                 self.element_order, self.gravity, self.size, self.lag_start, self.n_lag, self.lag_weight,
                 self.lag_decay, self.inverse_semichord, self.three_quarter_arm,

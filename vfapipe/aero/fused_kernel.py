@@ -18,14 +18,15 @@ __all__ = ["ENABLED", "fused_rhs"]
 
 
 @kernel
-def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, n_rigid, omega_elastic,
+def fused_rhs(y, flaps, thrust, load_factor, strip_flap, q1_in, q2_in, q1_out, q2_out, n_rigid, omega_elastic,
               elem_child, frame_jump, elem_length, element_order, gravity, size, lag_start, n_lag, lag_weight,
               lag_decay, inverse_semichord, three_quarter_arm, strip_coefficients, pair_i, pair_j, mass_inverse,
               has_mass_inverse, forward, strip_element, strip_parent, strip_tangent, strip_normal, direct, nodal,
               mass_blocks, end_rotations, elem_parent, strip_pitch_axis, strip_load_vectors, gust, gust_lagged,
               gust_mode):  # pragma: no cover - compiled
     """dy/dt (size,) of :meth:`FusedRhs.__call__ <vfapipe.aero.fused.FusedRhs.__call__>` (same arguments as its
-    attributes; ``strip_flap`` (Ns,) the flap deflection of each strip, ``element_order`` (Ne,) the elements with
+    attributes; ``flaps`` (N_flap,) the flap deflections, ``strip_flap`` (Ns,) the flap of each strip (−1 none),
+    ``element_order`` (Ne,) the elements with
     every parent before its children (the node frames composed root-ward in one pass), ``pair_*`` (10,) the strip
     products, ``nodal`` the nodal form (``mass_blocks``, ``end_rotations``, ``elem_parent``, ``strip_pitch_axis``,
     ``strip_load_vectors``; placeholders in the dense form); ``gust``, ``gust_lagged`` (Ns, 3) inertial,
@@ -170,17 +171,18 @@ def fused_rhs(y, strip_flap, thrust, load_factor, q1_in, q2_in, q1_out, q2_out, 
     else:
         shift = np.zeros((4, 1))  # unused in still air
     for s_ in range(ns):
-        X[4, s_] = strip_flap[s_] * X[0, s_]
-        X[5, s_] = strip_flap[s_] * X[1, s_]
+        delta = flaps[strip_flap[s_]] if strip_flap[s_] >= 0 else 0.0
+        X[4, s_] = delta * X[0, s_]
+        X[5, s_] = delta * X[1, s_]
     n_thrust = thrust.shape[0]
     n_pairs = pair_i.shape[0]
-    strip = np.empty((4, ns))
+    strip = np.zeros((4, ns))
     for k in range(4):
-        for s_ in range(ns):
-            acc = 0.0
-            for p in range(n_pairs):
-                acc += strip_coefficients[k, p, s_] * X[pair_i[p], s_] * X[pair_j[p], s_]
-            strip[k, s_] = acc
+        for p in range(n_pairs):
+            a_ = pair_i[p]
+            b_ = pair_j[p]
+            for s_ in range(ns):
+                strip[k, s_] += strip_coefficients[k, p, s_] * (X[a_, s_] * X[b_, s_])
     if nodal:  # nodal loads −L1(x1) h + M_nᵀ (T_nᵀ g; 0) + ½ R_pᵀ L_e, ½ R_cᵀ L_e of the element loads
         loads = np.empty(6 * n_points + n_thrust)  # L_e = −Δs L2(x2) ε + span (f; m) of its strips
         for n in range(n_points):
