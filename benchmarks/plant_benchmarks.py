@@ -60,22 +60,32 @@ def _per_call(func, calls: int) -> float:
 
 def rhs_times(system, states: dict[str, np.ndarray], flaps, thrust, rounds: int = 5, calls: int = 200) -> dict:
     """Median per-call time [µs] of the fused RHS (through ``system.rhs``; ``bound``: as the closed loop calls it,
-    :meth:`~vfapipe.aero.fused.FusedRhs.bound`), its numpy reference and the term-by-term RHS at each state,
+    :meth:`~vfapipe.aero.fused.FusedRhs.bound`; ``bound_dense``: the same with the dense operands, the fall-back
+    of the nodal form, vfapipe/aero/fused.py), its numpy reference and the term-by-term RHS at each state,
     interleaved round by round, and the largest relative difference between them."""
+    from vfapipe.aero.fused import FusedRhs
+
     out = {}
     system.rhs(next(iter(states.values())), flaps, thrust)  # builds the fused RHS (and compiles its kernel)
+    dense = FusedRhs.from_system(system, nodal=False)
     for name, y in states.items():
-        fused, terms, numpy_fused, bound = [], [], [], []
-        interval = system.fused.bound(flaps, thrust)
+        fused, terms, numpy_fused, bound, bound_dense = [], [], [], [], []
+        interval, dense_interval = system.fused.bound(flaps, thrust), dense.bound(flaps, thrust)
         for _ in range(rounds):
             fused.append(_per_call(lambda y=y: system.rhs(y, flaps, thrust), calls))
             bound.append(_per_call(lambda y=y, f=interval: f(y), calls))
+            bound_dense.append(_per_call(lambda y=y, f=dense_interval: f(y), calls))
             terms.append(_per_call(lambda y=y: system.rhs_terms(y, flaps, thrust), calls))
             numpy_fused.append(_per_call(lambda y=y: system.fused.numpy_rhs(y, flaps, thrust), calls))
         reference = system.rhs_terms(y, flaps, thrust)
         numpy_value = system.fused.numpy_rhs(y, flaps, thrust)
         out[name] = {"fused_us": 1e6 * float(np.median(fused)), "terms_us": 1e6 * float(np.median(terms)),
                      "bound_us": 1e6 * float(np.median(bound)),
+                     "nodal_form": bool(system.fused.nodal),
+                     "bound_dense_us": 1e6 * float(np.median(bound_dense)),
+                     "dense_over_nodal": float(np.median(bound_dense) / np.median(bound)),
+                     "nodal_vs_dense_max_rel_difference": float(
+                         np.abs(interval(y) - dense_interval(y)).max() / np.abs(dense_interval(y)).max()),
                      "fused_numpy_us": 1e6 * float(np.median(numpy_fused)),
                      "ratio": float(np.median(terms) / np.median(fused)),
                      "compiled_ratio": float(np.median(numpy_fused) / np.median(fused)),

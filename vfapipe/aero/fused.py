@@ -5,21 +5,35 @@ seed eqs. (2), (4), (5), (9), (10)).
 (:func:`~vfapipe.structure.couplings.nonlinear_terms`, :func:`~vfapipe.structure.kinematics.integrate_shape`,
 :func:`~vfapipe.aero.strips.aero_state_derivative_and_loads`), each with its own modal projections. Every modal
 quantity the RHS needs is linear in q1 or q2, and every generalised force is a modal projection of nodal or
-strip loads, so the plant's RHS is
+strip loads. With a lumped mass the momentum is nodal, h_n = M_n x1_n (ψ1 = M_n φ1 node by node), the element
+midpoint velocity is the average of its end nodes' rotated into the element frame, x̄1_e = ½ (R_p x1_p + R_c x1_c),
+and each strip sits at its element's midpoint, so that q1 enters through the nodal velocities alone (nodal form,
+P = Nn points):
 
-    x = q1 · [φ1 | ψ1 | φ̄1 | φ̄1·t | φ̄1·n | φ̄1·a]        one product (N,) × (N, K_in)
-    z = q2 · [φ2 | ψ2]                                 one product
-    dq1 = Ω q2 + [−Δs φ̄1 | −φ1 | ψ1,trans | Δs φ̄1·t | Δs φ̄1·n | Δs φ̄1·a | Δs φ̄1·(t×n) | H_p] · loads
+    x1 = q1 · φ1                                        one product (N,) × (N, 6 Nn + Nk), [φ1 | H_p]
+    h_n = M_n x1_n,  x̄1_e = ½ (R_p x1_p + R_c x1_c),  (v_t, v_n, ω_a)_s = (t·v̄, n·v̄, a·ω̄) of the strip's element
+    z = q2 · [φ2 | ψ2]                                 one product (N_el,) × (N_el, 12 P): x2, ε per element
+    dq1 = Ω q2 + [φ1 | H_p] · (nodal loads; thrusts)     the same (N, 6 Nn + Nk) array
     dq2 = −Ω q1 + Δs φ2 · L1ᵀ(x̄1) ε
 
-with the load vector (−L2(x2) ε, −L1(x1) p, T_nᵀ g, the strip load coefficients, the thrusts) built from
-elementwise operations on (points, 3) arrays. The strip loads are exact in this form: the circulatory and
-non-circulatory forces lie in the (t, n) plane of the strip and the moments along a and t × n
-(:func:`~vfapipe.aero.strips.strip_loads`), so their projections on φ̄1 are those of their coefficients on the
-projected mode shapes. The node frames enter only through gravity, T_nᵀ g = F_nᵀ (T0ᵀ g), so only the rotations of
-the strain integration are composed (pointer jumping as :func:`~vfapipe.structure.kinematics.integrate_shape`,
-positions are not needed). The result equals the term-by-term RHS to rounding (tests/aero/test_fused_rhs.py);
-clamped wings and static point loads keep the term-by-term path.
+with the nodal load −L1(x1) h + M_nᵀ (T_nᵀ g; 0) plus the shares ½ R_pᵀ L_e, ½ R_cᵀ L_e of the element loads
+L_e = −Δs L2(x2) ε + span (f_t t + f_n n; m_a a + m_⊥ t × n) of its strips (the transpose of the midpoint map),
+all built from elementwise operations on (points, 6) arrays. The blocks M_n, R_p, R_c are derived at setup from the
+basis (least squares per node and element, :func:`nodal_mass_blocks`, :func:`midpoint_rotations`) and the form is
+taken only where they reproduce ψ1 and φ̄1 of every mode to round-off; otherwise (a consistent mass, strips off the
+midpoints) the dense form multiplies the modal quantities out:
+
+    x = q1 · [φ1 | ψ1 | φ̄1 | φ̄1·t | φ̄1·n | φ̄1·a]        one product (N,) × (N, 18 P + 3 Ns)
+    dq1 = Ω q2 + [−φ1 | −Δs φ̄1 | ψ1,trans | span φ̄1·t | span φ̄1·n | span φ̄1·a | span φ̄1·(t×n) | H_p] · loads
+
+with the load vector (L1(x1) p, L2(x2) ε, T_nᵀ g, the strip load coefficients, the thrusts). The two forms give the
+same results to round-off (tests/aero/test_fused_nodal.py); the nodal one reads a third of the operand bytes. The
+strip loads are exact in both: the circulatory and non-circulatory forces lie in the (t, n) plane of the strip and
+the moments along a and t × n (:func:`~vfapipe.aero.strips.strip_loads`), so their projections on φ̄1 are those of
+their coefficients on the projected mode shapes. The node frames enter only through gravity, T_nᵀ g = F_nᵀ (T0ᵀ g),
+so only the rotations of the strain integration are composed (pointer jumping as
+:func:`~vfapipe.structure.kinematics.integrate_shape`, positions are not needed). The result equals the term-by-term
+RHS to rounding (tests/aero/test_fused_rhs.py); clamped wings and static point loads keep the term-by-term path.
 
 A gust (docs/theory_gusts.md) enters through four numbers per strip, :meth:`FusedRhs.gust_terms`: the inertial gust
 g is rotated into the deformed strip frame, T_sᵀ g = exp(½Δs κ_e)ᵀ J_eᵀ F_pᵀ T0ᵀ g (the element-midpoint frame from
@@ -152,12 +166,22 @@ NODAL_IDENTITY_TOL = 1e-14
 lumped mass of :mod:`vfapipe.structure.fe` gives ~3e-15 (round-off of the modal products)."""
 
 
+def least_squares_blocks(a: FloatArray, b: FloatArray) -> FloatArray:
+    """X (K, m, n) minimising |a_k X_k − b_k| for stacks a (K, r, m), b (K, r, n): the pseudo-inverse solution
+    refined once with the residual in extended precision (the SVD solve alone leaves errors ~100 ulp of X, which the
+    nodal blocks would carry into every RHS; refined, X is the exact block to a few ulp)."""
+    inverse = np.linalg.pinv(a, rcond=1e-13)
+    x = inverse @ b
+    residual = b.astype(np.longdouble) - a.astype(np.longdouble) @ x.astype(np.longdouble)
+    return x + inverse @ residual.astype(np.float64)
+
+
 def nodal_mass_blocks(velocity: FloatArray, momentum: FloatArray) -> FloatArray | None:
     """M_n (Nn, 6, 6) with ψ1_n = M_n φ1_n for every mode, from φ1, ψ1 (N, Nn, 6) (node frames) by least squares
     per node, or None where the residual exceeds :data:`NODAL_IDENTITY_TOL` of max |ψ1| (a consistent mass couples
     the nodes). By linearity the identity then holds for any q1 (h = M_n x1 to round-off)."""
     phi, psi = velocity.transpose(1, 0, 2), momentum.transpose(1, 0, 2)  # (Nn, N, 6)
-    blocks_t = np.linalg.pinv(phi, rcond=1e-13) @ psi  # M_nᵀ (Nn, 6, 6)
+    blocks_t = least_squares_blocks(phi, psi)  # M_nᵀ (Nn, 6, 6)
     scale = np.abs(psi).max(initial=0.0)
     if scale == 0.0 or np.abs(phi @ blocks_t - psi).max() > NODAL_IDENTITY_TOL * scale:
         return None
@@ -176,7 +200,7 @@ def midpoint_rotations(velocity: FloatArray, velocity_mid: FloatArray, parent: I
     parent_half = 0.5 * frame_jump.transpose(0, 2, 1)  # ½ R_p (Ne, 3, 3)
     rest = stacked(velocity_mid) - stacked(velocity[:, parent]) @ parent_half.transpose(0, 2, 1)
     ends = stacked(velocity[:, child])
-    child_half_t = np.linalg.pinv(ends, rcond=1e-13) @ rest  # ½ R_cᵀ (Ne, 3, 3)
+    child_half_t = least_squares_blocks(ends, rest)  # ½ R_cᵀ (Ne, 3, 3)
     scale = np.abs(velocity_mid).max(initial=0.0)
     if scale == 0.0 or np.abs(ends @ child_half_t - rest).max() > NODAL_IDENTITY_TOL * scale:
         return None
@@ -205,9 +229,10 @@ class FusedRhs:
     """Precomputed matrices of the fused RHS of a free aircraft in still air (module docstring).
 
     Nodal form (``mass_blocks`` not None, the default where its identities hold, :meth:`from_system`):
-    ``q1_in`` (N, 12 P + Nk) = [φ1 at the nodes | φ̄1 at the elements, per point | H_p], and ``q1_out`` is the same
-    array (dq1 = q1_in · loads); ``mass_blocks`` (Nn, 6, 6) the nodal mass M_n in the node frames (h = M_n x1);
-    ``strip_load_vectors`` (Ns, 4, 6) = span (t; 0), (n; 0), (0; a), (0; t × n) of each strip.
+    ``q1_in`` (N, 6 Nn + Nk) = [φ1 at the nodes | H_p], and ``q1_out`` is the same array (dq1 = q1_in · loads);
+    ``mass_blocks`` (Nn, 6, 6) the nodal mass M_n in the node frames (h = M_n x1); ``end_rotations`` (Ne, 2, 3, 3)
+    = (½ R_p, ½ R_c) (x̄1 = ½ (R_p x1_p + R_c x1_c) for (v; ω) alike); ``strip_load_vectors`` (Ns, 4, 6) = span
+    (t; 0), (n; 0), (0; a), (0; t × n) of each strip.
     Dense form (``mass_blocks`` None): ``q1_in`` (N, 18 P + 3 Ns) = [φ1 | ψ1 at the nodes | φ̄1 at the elements,
     per point | φ̄1·t, φ̄1·n, φ̄1·a at the strips], ``q1_out`` (N, 15 P + 4 Ns + Nk) the projections of the load
     vector (module docstring).

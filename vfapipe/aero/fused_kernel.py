@@ -2,10 +2,12 @@
 
 :class:`~vfapipe.aero.fused.FusedRhs` evaluates the plant's RHS as ~60 numpy operations on arrays of a few
 thousand entries: at 120 modes most of its time is call overhead. :func:`fused_rhs` does the same arithmetic in
-one call — the three modal products by BLAS (``np.dot``), the pointwise quadratic terms, the Rodrigues rotations,
-the pointer-jumping composition of the node frames and the strip loads in loops — so that only the products are
-left. The numpy path stays the reference (``VFAPIPE_JIT=0`` selects it; tests/aero/test_fused_kernel.py: equal to
-1e-13 of each block's scale).
+one call — the four modal products by BLAS (``np.dot``), the nodal masses and midpoint rotations of the nodal form,
+the pointwise quadratic terms, the Rodrigues rotations, the root-ward composition of the node frames (one pass over
+the elements, parents first: the product the numpy path forms by pointer jumping) and the strip loads in loops — so
+that the products, bound by reading their operands, dominate. The numpy path stays the reference
+(``VFAPIPE_JIT=0`` selects it; tests/aero/test_fused_kernel.py, tests/aero/test_fused_nodal.py: equal to 1e-13 of
+each block's scale).
 """
 
 from __future__ import annotations
