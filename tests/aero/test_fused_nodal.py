@@ -17,6 +17,7 @@ from tests.helpers import shipped
 from vfapipe.aero.fused import FusedRhs, midpoint_rotations, nodal_mass_blocks, strips_at_midpoints
 from vfapipe.aero.model import build_aeroelastic_system
 from vfapipe.config.loader import load_config
+from vfapipe.structure.fe import nodal_mass_blocks as fe_nodal_mass_blocks
 from vfapipe.structure.model import build_structural_model
 
 TOLERANCE = 1e-13  # of each block's scale; the two forms are the same sums in another order (measured ≤ 5e-16)
@@ -74,25 +75,21 @@ def test_nodal_form_equals_the_dense_form(case, added_mass, tmp_path_factory) ->
 
 @pytest.mark.parametrize("case", ["flying_wing", "free_wing"])
 def test_nodal_blocks_are_the_lumped_masses_and_the_element_frame_rotations(case, tmp_path_factory) -> None:
-    """The blocks fitted from the basis are physical: M_n symmetric with Σ_n m_n = the aircraft's mass (the
-    translational diagonal of each block is the node's mass), R_p = J_eᵀ (the frame jump) and R_c a rotation."""
+    """The blocks fitted from the basis are the structure's own: M_n = the FE model's lumped 6 × 6 node masses
+    (vfapipe.structure.fe.nodal_mass_blocks, rotated into the node frames) to a few ulp, Σ_n m_n = the aircraft's
+    mass, R_p = J_eᵀ (the frame jump) and R_c = C_eᵀ C_c = I (the node frame is that of the incoming element)."""
     cfg, model = _model(case, tmp_path_factory)
     system = build_aeroelastic_system(cfg, model)
     fused = FusedRhs.from_system(system)
-    blocks = fused.mass_blocks
-    scale = np.abs(blocks).max()
-    np.testing.assert_allclose(blocks, blocks.transpose(0, 2, 1), rtol=0, atol=1e-12 * scale)
-    node_mass = blocks[:, 0, 0]
-    np.testing.assert_allclose(blocks[:, [1, 2], [1, 2]], np.repeat(node_mass[:, None], 2, axis=1), rtol=0,
-                               atol=1e-12 * scale)
-    np.testing.assert_allclose(node_mass.sum(), model.mass_properties.mass, rtol=1e-12)
+    frames = np.zeros((model.mesh.n_nodes, 6, 6))
+    frames[:, :3, :3] = frames[:, 3:, 3:] = model.mesh.node_frame
+    exact = frames.transpose(0, 2, 1) @ fe_nodal_mass_blocks(model.mesh) @ frames
+    np.testing.assert_allclose(fused.mass_blocks, exact, rtol=0, atol=1e-14 * np.abs(exact).max())
+    np.testing.assert_allclose(fused.mass_blocks[:, 0, 0].sum(), model.mass_properties.mass, rtol=1e-13)
     parent_half, child_half = fused.end_rotations[:, 0], fused.end_rotations[:, 1]
     np.testing.assert_allclose(2.0 * parent_half, system.structure.topology.frame_jump.transpose(0, 2, 1), rtol=0,
                                atol=1e-15)
-    rotation = 2.0 * child_half
-    np.testing.assert_allclose(rotation @ rotation.transpose(0, 2, 1), np.broadcast_to(np.eye(3), rotation.shape),
-                               rtol=0, atol=1e-12)
-    np.testing.assert_allclose(np.linalg.det(rotation), 1.0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(2.0 * child_half, np.broadcast_to(np.eye(3), child_half.shape), rtol=0, atol=1e-14)
 
 
 def test_a_non_nodal_momentum_falls_back_to_the_dense_form(tmp_path_factory) -> None:
