@@ -207,6 +207,60 @@ def midpoint_rotations(velocity: FloatArray, velocity_mid: FloatArray, parent: I
     return np.ascontiguousarray(np.stack([parent_half, child_half_t.transpose(0, 2, 1)], axis=1))
 
 
+def resultant_maps(velocity: FloatArray, force: FloatArray, omega_elastic: FloatArray, parent: IntArray,
+                   child: IntArray) -> tuple[FloatArray, FloatArray, IntArray] | None:
+    """(A, B, parent element) with φ̂2_e = A_e φ1_c + Σ_{e' leaving c} B_e' φ̂2_e' for every elastic mode, φ̂2 = φ2 / (−ω)
+    (Ne, 6) the resultant at the midpoint of element e of the modal momenta outboard of it (the equilibrium force
+    modes, THEORY §2.3), c the child node of e: A (Ne, 6, 6) carries the child node's momentum to the element, B
+    (Ne, 6, 6) an element's resultant to its parent element (zero where that is none), parent element (Ne,) (−1 at
+    the root). From φ1 (N_el, Nn, 6), φ2 (N_el, Ne, 6) of the elastic modes by least squares per element; None where
+    the residual exceeds :data:`NODAL_IDENTITY_TOL` of max |φ̂2| (or without elastic modes)."""
+    n_elastic, n_elements = force.shape[0], force.shape[1]
+    if n_elastic == 0:
+        return None
+    ending = np.full(velocity.shape[1], -1, dtype=np.intp)
+    ending[child] = np.arange(n_elements)
+    parent_element = ending[parent]  # (Ne,) the element ending at each element's parent node, −1 at the root
+    hat = force / (-omega_elastic[:, None, None])
+    order = np.argsort(parent_element, kind="stable")
+    counts = np.bincount(parent_element[parent_element >= 0], minlength=n_elements)
+    slot = np.zeros(n_elements, dtype=np.intp)  # rank of each element among its parent element's children
+    sorted_parents = parent_element[order]
+    starts = np.searchsorted(sorted_parents, sorted_parents)
+    slot[order] = np.arange(n_elements) - starts
+    width = 6 + 6 * int(counts.max(initial=0))
+    inputs = np.zeros((n_elements, n_elastic, width))
+    inputs[:, :, :6] = velocity[:, child].transpose(1, 0, 2)
+    inner = np.flatnonzero(parent_element >= 0)
+    for k in range(6):  # setup only: each child element's resultant in its slot of the parent element's inputs
+        inputs[parent_element[inner], :, 6 + 6 * slot[inner] + k] = hat[:, inner, k].T
+    outputs = hat.transpose(1, 0, 2)
+    maps_t = least_squares_blocks(inputs, outputs)  # (Ne, width, 6)
+    scale = np.abs(hat).max(initial=0.0)
+    if scale == 0.0 or np.abs(inputs @ maps_t - outputs).max() > NODAL_IDENTITY_TOL * scale:
+        return None
+    node_map = np.ascontiguousarray(maps_t[:, :6].transpose(0, 2, 1))
+    transfer = np.zeros((n_elements, 6, 6))
+    rows = 6 + 6 * slot[inner]
+    for k in range(6):  # setup only
+        transfer[inner, :, k] = maps_t[parent_element[inner], rows + k, :]
+    return node_map, transfer, parent_element
+
+
+def resultant_matrix(node_map: FloatArray, transfer: FloatArray, parent_element: IntArray, child: IntArray,
+                     order: IntArray, n_nodes: int) -> FloatArray:
+    """G (6 Ne, 6 Nn): the element resultants x̂2 = G x̂1 of the nodal vectors x̂1 by the recursion of
+    :func:`resultant_maps` (tips first), as one matrix (the numpy path)."""
+    n_elements = node_map.shape[0]
+    G = np.zeros((n_elements, 6, n_nodes, 6))
+    G[np.arange(n_elements), :, child, :] = node_map
+    G = G.reshape(n_elements, 6, 6 * n_nodes)
+    for e in order[::-1]:  # setup only
+        if parent_element[e] >= 0:
+            G[parent_element[e]] += transfer[e] @ G[e]
+    return G.reshape(6 * n_elements, 6 * n_nodes)
+
+
 def strips_at_midpoints(system: AeroelasticSystem) -> bool:
     """Whether the strip mode shapes are those of their elements' midpoints, φ1_s = φ̄1_e(s) (the strip
     velocities and loads then follow from x̄1 and the element loads)."""
@@ -275,6 +329,10 @@ class FusedRhs:
     element_order: IntArray  # (Ne,) the elements, each after the element of its parent node
     mass_blocks: FloatArray | None = None  # (Nn, 6, 6) M_n: the nodal form (None: dense)
     end_rotations: FloatArray | None = None  # (Ne, 2, 3, 3) (½ R_p, ½ R_c) of the midpoints (nodal form)
+    resultant_node_map: FloatArray | None = None  # (Ne, 6, 6) A of resultant_maps (resultant form)
+    resultant_transfer: FloatArray | None = None  # (Ne, 6, 6) B (resultant form)
+    parent_element: IntArray | None = None  # (Ne,) (resultant form)
+    resultant_matrix: FloatArray | None = None  # (6 Ne, 6 Nn) G (resultant form, numpy path)
     strip_pitch_axis: FloatArray | None = None  # (Ns, 3) a (nodal form)
     strip_load_vectors: FloatArray | None = None  # (Ns, 4, 6) (nodal form)
 
@@ -284,7 +342,7 @@ class FusedRhs:
         return self.mass_blocks is not None
 
     @classmethod
-    def from_system(cls, system: AeroelasticSystem, nodal: bool = True) -> FusedRhs:
+    def from_system(cls, system: AeroelasticSystem, nodal: bool = True, resultants: bool = True) -> FusedRhs:
         """The fused RHS of ``system``: the nodal form where the momentum modes are nodal (lumped mass,
         :func:`nodal_mass_blocks`) and the strips sit at their elements' midpoints (:func:`strips_at_midpoints`)
         and ``nodal``, else the dense form (same results to round-off)."""
@@ -316,13 +374,21 @@ class FusedRhs:
             end_rotations = midpoint_rotations(velocity, velocity_mid, topology.elem_parent, topology.elem_child,
                                                topology.frame_jump)
         nodal_form: dict = {}
+        q2_in, q2_out = per_point(force, strain), per_point(force * ds)
         if mass_blocks is not None and end_rotations is not None:
             q1_in = np.ascontiguousarray(np.concatenate([basis.velocity, system.thrust_forces], axis=1))
             q1_out = q1_in
             vectors = np.zeros((strips.n_strips, 4, 6))
             vectors[:, 0, :3], vectors[:, 1, :3] = strips.tangent, strips.normal
             vectors[:, 2, 3:], vectors[:, 3, 3:] = strips.pitch_axis, np.cross(strips.tangent, strips.normal)
-            nodal_form = dict(mass_blocks=mass_blocks, end_rotations=end_rotations,
+            maps = resultant_maps(velocity[basis.n_rigid:], force, basis.omega[basis.n_rigid:], topology.elem_parent,
+                                  topology.elem_child) if resultants else None
+            if maps is not None:
+                order = np.concatenate([np.zeros(0, dtype=np.intp), *topology.levels]).astype(np.intp)
+                nodal_form.update(resultant_node_map=maps[0], resultant_transfer=maps[1], parent_element=maps[2],
+                                  resultant_matrix=resultant_matrix(*maps, topology.elem_child, order, n_nodes))
+                q2_in, q2_out = per_point(strain), np.zeros((basis.n_elastic, 0))
+            nodal_form.update(mass_blocks=mass_blocks, end_rotations=end_rotations,
                               strip_pitch_axis=np.ascontiguousarray(strips.pitch_axis),
                               strip_load_vectors=vectors * strips.span[:, None, None])
         else:
@@ -341,7 +407,7 @@ class FusedRhs:
         return cls(
             n_nodes=n_nodes, n_elements=n_elements, n_strips=strips.n_strips, n_rigid=basis.n_rigid,
             omega_elastic=basis.omega[basis.n_rigid:].copy(), q1_in=q1_in,
-            q2_in=per_point(force, strain), q1_out=q1_out, q2_out=per_point(force * ds),
+            q2_in=q2_in, q1_out=q1_out, q2_out=q2_out,
             elem_child=topology.elem_child, frame_jump=topology.frame_jump, elem_length=topology.elem_length,
             jumps=tuple(jumps), gravity=structure.gravity_vector.copy(), size=system.size,
             lag_start=system.lag.start, n_lag=strips.n_lag, lag_weight=amplitude * beta, lag_decay=beta.copy(),
@@ -455,13 +521,18 @@ class FusedRhs:
                      np.ascontiguousarray(self.strip_load_vectors))
         else:  # placeholders of the same types
             nodal = (False, np.zeros((1, 6, 6)), np.zeros((1, 2, 3, 3)), np.zeros((1, 3)), np.zeros((1, 4, 6)))
+        if self.resultant_matrix is not None:
+            resultants = (True, self.resultant_node_map, self.resultant_transfer, self.parent_element)
+        else:  # placeholders of the same types
+            resultants = (False, np.zeros((1, 6, 6)), np.zeros((1, 6, 6)), np.zeros(1, dtype=np.intp))
         return (self.flap, self.q1_in, self.q2_in, self.q1_out, self.q2_out, self.n_rigid, self.omega_elastic,
                 self.elem_child.astype(np.intp), np.ascontiguousarray(self.frame_jump), self.elem_length,
                 self.element_order, self.gravity, self.size, self.lag_start, self.n_lag, self.lag_weight,
                 self.lag_decay, self.inverse_semichord, self.three_quarter_arm,
                 np.ascontiguousarray(self.strip_coefficients), _PAIR_I.astype(np.intp), _PAIR_J.astype(np.intp),
                 mass_inverse, self.mass_inverse is not None, FORWARD_COMPONENT, self.strip_element, self.strip_parent,
-                self.strip_tangent, self.strip_normal, self.direct, *nodal[:3], self.elem_parent, *nodal[3:])
+                self.strip_tangent, self.strip_normal, self.direct, *nodal[:3], self.elem_parent, *nodal[3:],
+                *resultants)
 
     def numpy_rhs(self, y: FloatArray, flaps: FloatArray, thrust: FloatArray, load_factor: float = 1.0,
                   gust: FloatArray | None = None, gust_lagged: FloatArray | None = None) -> FloatArray:
@@ -471,8 +542,16 @@ class FusedRhs:
         quat_start = n_modes + n_el
         n_points, ns, nodal = self.n_nodes, self.n_strips, self.mass_blocks is not None
         x = q1 @ self.q1_in
-        rows = np.empty((n_points, 30))  # W = [x1 | p | x̄1 | x2 | ε] per point
-        rows[:, 18:] = (q2 @ self.q2_in).reshape(n_points, 12)
+        rows = np.zeros((n_points, 30))  # W = [x1 | p | x̄1 | x2 | ε] per point
+        resultants = self.resultant_matrix is not None
+        if resultants:  # x2 = G x̂1, x̂1 = q̂ · φ1, q̂ = −Ω q2 (the force modes as resultants of the momenta)
+            q_hat = np.zeros(n_modes)
+            q_hat[self.n_rigid:] = -self.omega_elastic * q2
+            rows[: self.n_elements, _X2:_X2 + 6] = (self.resultant_matrix @ (q_hat @ self.q1_in)[:6 * n_points]
+                                                    ).reshape(-1, 6)
+            rows[:, _EPS:_EPS + 6] = (q2 @ self.q2_in).reshape(n_points, 6)
+        else:
+            rows[:, 18:] = (q2 @ self.q2_in).reshape(n_points, 12)
         if nodal:  # h = M_n x1, x̄1 = ½ (R_p x1_p + R_c x1_c)
             x1 = x[:6 * n_points].reshape(n_points, 6)
             rows[:, _X1:_X1 + 6] = x1
@@ -534,7 +613,13 @@ class FusedRhs:
 
         out = np.empty(self.size)
         out[:n_modes] = dq1
-        out[n_modes:quat_start] = self.q2_out @ quadratic[:, 12:].reshape(-1) - self.omega_elastic * q1[self.n_rigid:]
+        if resultants:  # Δs φ2 · w = −Ω φ1 · Gᵀ (Δs w)
+            adjoint = (self.elem_length[:, None] * quadratic[: self.n_elements, 12:]).reshape(-1) @ self.resultant_matrix
+            projected = self.q1_in[self.n_rigid:, :6 * n_points] @ adjoint
+            out[n_modes:quat_start] = -self.omega_elastic * projected - self.omega_elastic * q1[self.n_rigid:]
+        else:
+            out[n_modes:quat_start] = (self.q2_out @ quadratic[:, 12:].reshape(-1)
+                                       - self.omega_elastic * q1[self.n_rigid:])
         z0, z1, z2, z3 = y[quat_start:quat_start + 4].tolist()
         w1, w2, w3 = rows[0, _X1 + 3:_X1 + 6].tolist()
         out[quat_start:quat_start + 4] = (-0.5 * (w1 * z1 + w2 * z2 + w3 * z3),

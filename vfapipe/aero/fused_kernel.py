@@ -24,26 +24,60 @@ def fused_rhs(y, flaps, thrust, load_factor, strip_flap, q1_in, q2_in, q1_out, q
               elem_child, frame_jump, elem_length, element_order, gravity, size, lag_start, n_lag, lag_weight,
               lag_decay, inverse_semichord, three_quarter_arm, strip_coefficients, pair_i, pair_j, mass_inverse,
               has_mass_inverse, forward, strip_element, strip_parent, strip_tangent, strip_normal, direct, nodal,
-              mass_blocks, end_rotations, elem_parent, strip_pitch_axis, strip_load_vectors, gust, gust_lagged,
+              mass_blocks, end_rotations, elem_parent, strip_pitch_axis, strip_load_vectors, resultants,
+              resultant_node_map, resultant_transfer, parent_element, gust, gust_lagged,
               gust_mode):  # pragma: no cover - compiled
     """dy/dt (size,) of :meth:`FusedRhs.__call__ <vfapipe.aero.fused.FusedRhs.__call__>` (same arguments as its
     attributes; ``flaps`` (N_flap,) the flap deflections, ``strip_flap`` (Ns,) the flap of each strip (−1 none),
     ``element_order`` (Ne,) the elements with
     every parent before its children (the node frames composed root-ward in one pass), ``pair_*`` (10,) the strip
     products, ``nodal`` the nodal form (``mass_blocks``, ``end_rotations``, ``elem_parent``, ``strip_pitch_axis``,
-    ``strip_load_vectors``; placeholders in the dense form); ``gust``, ``gust_lagged`` (Ns, 3) inertial,
+    ``strip_load_vectors``; placeholders in the dense form), ``resultants`` the force modes as resultants of the
+    momenta (``resultant_node_map``, ``resultant_transfer``, ``parent_element``; ``q2_in`` = ψ2 alone); ``gust``, ``gust_lagged`` (Ns, 3) inertial,
     ``gust_mode`` 0 still air, 1 motion-lag route, 2 Küssner route, the terms of
     :meth:`FusedRhs.gust_terms <vfapipe.aero.fused.FusedRhs.gust_terms>`)."""
     n_modes = q1_in.shape[0]
     n_el = q2_in.shape[0]
-    n_points = q2_in.shape[1] // 12
+    n_points = elem_child.shape[0] + 1  # the nodes; element rows padded to as many
     n_elements = elem_child.shape[0]
     ns = inverse_semichord.shape[0]
     q1 = y[:n_modes].copy()
     q2 = y[n_modes:n_modes + n_el].copy()
     quat_start = n_modes + n_el
-    x = np.dot(q1, q1_in)
-    z = np.dot(q2, q2_in)
+    x2 = np.zeros((n_points, 6))
+    eps = np.zeros((n_points, 6))
+    if resultants:  # x1 and x̂1 = q̂ · φ1 (q̂ = −Ω q2) in one pass over q1_in; x2 = resultants of M_n x̂1
+        q_hat = np.zeros(n_modes)
+        for i in range(n_el):
+            q_hat[n_rigid + i] = -omega_elastic[i] * q2[i]
+        x, x_hat = _two_row_product(q1, q_hat, q1_in)
+        z = np.dot(q2, q2_in)
+        for p in range(n_points):
+            for k in range(6):
+                eps[p, k] = z[6 * p + k]
+        for e in range(n_elements):  # the child node's share, then each element's resultant to its parent element
+            c_ = elem_child[e]
+            for i in range(6):
+                acc = 0.0
+                for j in range(6):
+                    acc += resultant_node_map[e, i, j] * x_hat[6 * c_ + j]
+                x2[e, i] = acc
+        for k_ in range(n_elements):
+            e = element_order[n_elements - 1 - k_]  # tips first
+            pe = parent_element[e]
+            if pe >= 0:
+                for i in range(6):
+                    acc = 0.0
+                    for j in range(6):
+                        acc += resultant_transfer[e, i, j] * x2[e, j]
+                    x2[pe, i] += acc
+    else:
+        x = np.dot(q1, q1_in)
+        z = np.dot(q2, q2_in)
+        for p in range(n_points):
+            for k in range(6):
+                x2[p, k] = z[12 * p + k]
+                eps[p, k] = z[12 * p + 6 + k]
     # per point: x1 = (v; w), h = (P; H), x̄1 at the element, x2 = (f; m), ε = (γ; κ) (element rows padded)
     x1 = np.empty((n_points, 6))
     h = np.empty((n_points, 6))
@@ -82,8 +116,8 @@ def fused_rhs(y, flaps, thrust, load_factor, strip_flap, q1_in, q2_in, q1_out, q
             i2 = (i + 2) % 3
             v1, v2, w1, w2 = x1[p, i1], x1[p, i2], x1[p, 3 + i1], x1[p, 3 + i2]
             P1, P2, H1, H2 = h[p, i1], h[p, i2], h[p, 3 + i1], h[p, 3 + i2]
-            f1, f2, m1, m2 = z[12 * p + i1], z[12 * p + i2], z[12 * p + 3 + i1], z[12 * p + 3 + i2]
-            g1, g2, k1, k2 = z[12 * p + 6 + i1], z[12 * p + 6 + i2], z[12 * p + 9 + i1], z[12 * p + 9 + i2]
+            f1, f2, m1, m2 = x2[p, i1], x2[p, i2], x2[p, 3 + i1], x2[p, 3 + i2]
+            g1, g2, k1, k2 = eps[p, i1], eps[p, i2], eps[p, 3 + i1], eps[p, 3 + i2]
             vm1, vm2, wm1, wm2 = xm[p, i1], xm[p, i2], xm[p, 3 + i1], xm[p, 3 + i2]
             quadratic[p, i] = w1 * P2 - w2 * P1
             quadratic[p, 3 + i] = (v1 * P2 - v2 * P1) + (w1 * H2 - w2 * H1)
@@ -113,9 +147,9 @@ def fused_rhs(y, flaps, thrust, load_factor, strip_flap, q1_in, q2_in, q1_out, q
     rot = np.empty((3, 3))
     jump = np.empty((3, 3))
     for e in element_order:
-        t0 = elem_length[e] * z[12 * e + 9]
-        t1 = elem_length[e] * z[12 * e + 10]
-        t2 = elem_length[e] * z[12 * e + 11]
+        t0 = elem_length[e] * eps[e, 3]
+        t1 = elem_length[e] * eps[e, 4]
+        t2 = elem_length[e] * eps[e, 5]
         angle = max(np.sqrt(t0 * t0 + t1 * t1 + t2 * t2), 1e-150)
         a = np.sin(angle) / angle
         s = np.sin(0.5 * angle) / angle
@@ -164,7 +198,7 @@ def fused_rhs(y, flaps, thrust, load_factor, strip_flap, q1_in, q2_in, q1_out, q
             acc += y[lag_start + s_ * n_lag + k] * lag_weight[k]
         X[3, s_] = reduced[s_] * acc
     if gust_mode > 0:  # gust: T_sᵀ g = exp(½Δs κ_e)ᵀ J_eᵀ F_pᵀ T0ᵀ g, u = v − g, Küssner shifts of ℓ and w
-        shift = _gust_terms(T0, relative, z, frame_jump, elem_length, strip_element, strip_parent, strip_tangent,
+        shift = _gust_terms(T0, relative, eps, frame_jump, elem_length, strip_element, strip_parent, strip_tangent,
                             strip_normal, direct, gust, gust_lagged, gust_mode)
         for s_ in range(ns):
             X[0, s_] -= shift[0, s_]
@@ -232,20 +266,48 @@ def fused_rhs(y, flaps, thrust, load_factor, strip_flap, q1_in, q2_in, q1_out, q
         offset += 4 * ns
     for k in range(n_thrust):
         loads[offset + k] = thrust[k]
-    dq1 = np.dot(q1_out, loads)
+    if resultants:  # Δs φ2 · w = −Ω φ1 · a, a = Gᵀ (Δs w): the adjoint of the resultants, root first
+        adjoint = np.empty((n_elements, 6))
+        for e in range(n_elements):
+            for k in range(6):
+                adjoint[e, k] = elem_length[e] * quadratic[e, 12 + k]
+        for e in element_order:
+            pe = parent_element[e]
+            if pe >= 0:
+                for j in range(6):
+                    acc = 0.0
+                    for i in range(6):
+                        acc += resultant_transfer[e, i, j] * adjoint[pe, i]
+                    adjoint[e, j] += acc
+        nodal_adjoint = np.zeros(loads.shape[0])
+        for e in range(n_elements):
+            c_ = elem_child[e]
+            for j in range(6):
+                acc = 0.0
+                for i in range(6):
+                    acc += resultant_node_map[e, i, j] * adjoint[e, i]
+                nodal_adjoint[6 * c_ + j] += acc
+        dq1, projected = _two_column_product(q1_out, loads, nodal_adjoint)
+    else:
+        dq1 = np.dot(q1_out, loads)
+        projected = np.zeros(1)
     for i in range(n_el):
         dq1[n_rigid + i] += omega_elastic[i] * q2[i]
     if has_mass_inverse:
         dq1 = np.dot(mass_inverse, dq1)
     out = np.empty(size)
     out[:n_modes] = dq1
-    eps_terms = np.empty(6 * n_points)
-    for p in range(n_points):
-        for k in range(6):
-            eps_terms[6 * p + k] = quadratic[p, 12 + k]
-    dq2 = np.dot(q2_out, eps_terms)
-    for i in range(n_el):
-        out[n_modes + i] = dq2[i] - omega_elastic[i] * q1[n_rigid + i]
+    if resultants:
+        for i in range(n_el):
+            out[n_modes + i] = -omega_elastic[i] * (projected[n_rigid + i] + q1[n_rigid + i])
+    else:
+        eps_terms = np.empty(6 * n_points)
+        for p in range(n_points):
+            for k in range(6):
+                eps_terms[6 * p + k] = quadratic[p, 12 + k]
+        dq2 = np.dot(q2_out, eps_terms)
+        for i in range(n_el):
+            out[n_modes + i] = dq2[i] - omega_elastic[i] * q1[n_rigid + i]
     w1, w2, w3 = x1[0, 3], x1[0, 4], x1[0, 5]
     out[quat_start] = -0.5 * (w1 * z1 + w2 * z2 + w3 * z3)
     out[quat_start + 1] = 0.5 * (z0 * w1 + z2 * w3 - z3 * w2)
@@ -264,10 +326,10 @@ def fused_rhs(y, flaps, thrust, load_factor, strip_flap, q1_in, q2_in, q1_out, q
 
 
 @kernel
-def _gust_terms(T0, relative, z, frame_jump, elem_length, strip_element, strip_parent, strip_tangent, strip_normal,
+def _gust_terms(T0, relative, eps, frame_jump, elem_length, strip_element, strip_parent, strip_tangent, strip_normal,
                 direct, gust, gust_lagged, gust_mode):  # pragma: no cover - compiled
     """G (4, Ns) of :meth:`FusedRhs.gust_terms <vfapipe.aero.fused.FusedRhs.gust_terms>` from the composed node
-    rotations ``relative`` (Nn, 3, 3) and the curvatures in ``z`` = q2 · q2_in (entries 12 e + 9 : 12 e + 12)."""
+    rotations ``relative`` (Nn, 3, 3) and the strains ``eps`` (P, 6) (curvatures in columns 3:6)."""
     ns = strip_element.shape[0]
     shift = np.zeros((4, ns))
     g0 = np.empty(3)
@@ -277,9 +339,9 @@ def _gust_terms(T0, relative, z, frame_jump, elem_length, strip_element, strip_p
     for s_ in range(ns):
         e = strip_element[s_]
         p = strip_parent[s_]
-        t0 = 0.5 * elem_length[e] * z[12 * e + 9]
-        t1 = 0.5 * elem_length[e] * z[12 * e + 10]
-        t2 = 0.5 * elem_length[e] * z[12 * e + 11]
+        t0 = 0.5 * elem_length[e] * eps[e, 3]
+        t1 = 0.5 * elem_length[e] * eps[e, 4]
+        t2 = 0.5 * elem_length[e] * eps[e, 5]
         angle = max(np.sqrt(t0 * t0 + t1 * t1 + t2 * t2), 1e-150)
         a = np.sin(angle) / angle
         h = np.sin(0.5 * angle) / angle
@@ -307,3 +369,62 @@ def _gust_terms(T0, relative, z, frame_jump, elem_length, strip_element, strip_p
             else:
                 shift[2, s_] = along_n - direct * shift[1, s_]
     return shift
+
+
+@kernel
+def _two_row_product(a, b, matrix):  # pragma: no cover - compiled
+    """(a · matrix, b · matrix) (K,) each of a, b (N,) and matrix (N, K) in one pass over the matrix (rows four at a
+    time: the matrix is read once, the products are bound by that read)."""
+    n, k = matrix.shape
+    out_a = np.zeros(k)
+    out_b = np.zeros(k)
+    n4 = n - n % 4
+    for i in range(0, n4, 4):
+        a0, a1, a2, a3 = a[i], a[i + 1], a[i + 2], a[i + 3]
+        b0, b1, b2, b3 = b[i], b[i + 1], b[i + 2], b[i + 3]
+        r0, r1, r2, r3 = matrix[i], matrix[i + 1], matrix[i + 2], matrix[i + 3]
+        for j in range(k):
+            v0, v1, v2, v3 = r0[j], r1[j], r2[j], r3[j]
+            out_a[j] += a0 * v0 + a1 * v1 + a2 * v2 + a3 * v3
+            out_b[j] += b0 * v0 + b1 * v1 + b2 * v2 + b3 * v3
+    for i in range(n4, n):
+        r0 = matrix[i]
+        for j in range(k):
+            out_a[j] += a[i] * r0[j]
+            out_b[j] += b[i] * r0[j]
+    return out_a, out_b
+
+
+@kernel
+def _two_column_product(matrix, a, b):  # pragma: no cover - compiled
+    """(matrix · a, matrix · b) (N,) each of matrix (N, K) and a, b (K,) in one pass over the matrix (rows four at a
+    time)."""
+    n, k = matrix.shape
+    out_a = np.empty(n)
+    out_b = np.empty(n)
+    n4 = n - n % 4
+    for i in range(0, n4, 4):
+        r0, r1, r2, r3 = matrix[i], matrix[i + 1], matrix[i + 2], matrix[i + 3]
+        s0 = s1 = s2 = s3 = t0 = t1 = t2 = t3 = 0.0
+        for j in range(k):
+            u = a[j]
+            v = b[j]
+            s0 += r0[j] * u
+            s1 += r1[j] * u
+            s2 += r2[j] * u
+            s3 += r3[j] * u
+            t0 += r0[j] * v
+            t1 += r1[j] * v
+            t2 += r2[j] * v
+            t3 += r3[j] * v
+        out_a[i], out_a[i + 1], out_a[i + 2], out_a[i + 3] = s0, s1, s2, s3
+        out_b[i], out_b[i + 1], out_b[i + 2], out_b[i + 3] = t0, t1, t2, t3
+    for i in range(n4, n):
+        s0 = 0.0
+        t0 = 0.0
+        for j in range(k):
+            s0 += matrix[i, j] * a[j]
+            t0 += matrix[i, j] * b[j]
+        out_a[i] = s0
+        out_b[i] = t0
+    return out_a, out_b
