@@ -14,7 +14,13 @@ import pytest
 from tests.aero.test_fused_rhs import RNG_SEED, _states
 from tests.campaigns.free_wing import write_free_wing
 from tests.helpers import shipped
-from vfapipe.aero.fused import FusedRhs, midpoint_rotations, nodal_mass_blocks, strips_at_midpoints
+from vfapipe.aero.fused import (
+    FusedRhs,
+    midpoint_rotations,
+    nodal_mass_blocks,
+    resultant_maps,
+    strips_at_midpoints,
+)
 from vfapipe.aero.model import build_aeroelastic_system
 from vfapipe.config.loader import load_config
 from vfapipe.structure.fe import nodal_mass_blocks as fe_nodal_mass_blocks
@@ -60,17 +66,24 @@ def _assert_equal_forms(system, nodal: FusedRhs, dense: FusedRhs, count: int = 3
 @pytest.mark.parametrize("case", ["flying_wing", "free_wing"])
 @pytest.mark.parametrize("added_mass", [False, True])
 def test_nodal_form_equals_the_dense_form(case, added_mass, tmp_path_factory) -> None:
+    """The three forms (nodal with the force modes as resultants, the default; nodal with the φ2 products; dense)
+    agree with each other and with the term-by-term RHS."""
     cfg, model = _model(case, tmp_path_factory)
     system = build_aeroelastic_system(cfg, model, added_mass=added_mass)
     nodal, dense = FusedRhs.from_system(system), FusedRhs.from_system(system, nodal=False)
-    assert nodal.nodal and not dense.nodal
-    n_modes, n_nodes = system.structure.basis.n_modes, system.structure.topology.n_nodes
-    assert nodal.q1_in.shape == (n_modes, 6 * n_nodes + system.engines.n_engines) and nodal.q1_out is nodal.q1_in
-    assert dense.q1_in.shape == (n_modes, 18 * n_nodes + 3 * system.strips.n_strips)
+    products = FusedRhs.from_system(system, resultants=False)
+    assert nodal.nodal and products.nodal and not dense.nodal
+    assert nodal.resultant_matrix is not None and products.resultant_matrix is None and dense.resultant_matrix is None
+    basis, n_nodes = system.structure.basis, system.structure.topology.n_nodes
+    assert nodal.q1_in.shape == (basis.n_modes, 6 * n_nodes + system.engines.n_engines) and nodal.q1_out is nodal.q1_in
+    assert nodal.q2_in.shape == (basis.n_elastic, 6 * n_nodes) and nodal.q2_out.size == 0  # ψ2 alone
+    assert products.q2_in.shape == (basis.n_elastic, 12 * n_nodes)
+    assert dense.q1_in.shape == (basis.n_modes, 18 * n_nodes + 3 * system.strips.n_strips)
     _assert_equal_forms(system, nodal, dense)
+    _assert_equal_forms(system, products, dense, count=1)
     if system.fusable:  # the system's own fused RHS is the nodal form
         system.rhs(system.initial_state(), np.zeros(len(system.flap_names)), np.zeros(system.engines.n_engines))
-        assert system.fused.nodal
+        assert system.fused.nodal and system.fused.resultant_matrix is not None
 
 
 @pytest.mark.parametrize("case", ["flying_wing", "free_wing"])
@@ -130,3 +143,25 @@ def test_strips_off_the_midpoints_and_a_non_midpoint_average_fall_back(tmp_path_
     assert midpoint_rotations(velocity, mid, *args) is not None
     weighted = mid + 0.1 * (velocity[:, topology.elem_child] - velocity[:, topology.elem_parent])  # not the average
     assert midpoint_rotations(velocity, weighted, *args) is None
+
+
+def test_force_modes_off_equilibrium_keep_the_force_products(tmp_path_factory) -> None:
+    """Force modes that are not the resultants of the modal momenta (here the first mode's force on one element
+    scaled: no linear map of the outboard momenta reproduces all modes) keep the φ2 products (the nodal form without
+    resultants), equal to the term-by-term RHS of that basis."""
+    cfg, model = _model("free_wing", tmp_path_factory)
+    system = build_aeroelastic_system(cfg, model)
+    structure, basis, topology = system.structure, system.structure.basis, system.structure.topology
+    r, n_elements = basis.n_rigid, topology.n_elements
+    velocity = basis.velocity.reshape(basis.n_modes, topology.n_nodes, 6)[r:]
+    force = basis.force.reshape(basis.n_elastic, n_elements, 6)
+    args = (basis.omega[r:], topology.elem_parent, topology.elem_child)
+    assert resultant_maps(velocity, force, *args) is not None
+    off = force.copy()
+    off[0, 2] *= 1.05
+    assert resultant_maps(velocity, off, *args) is None
+    system = dataclasses.replace(system, structure=dataclasses.replace(structure, basis=dataclasses.replace(
+        basis, force=np.ascontiguousarray(off.reshape(basis.n_elastic, -1)))))
+    fused = FusedRhs.from_system(system)
+    assert fused.nodal and fused.resultant_matrix is None
+    _assert_equal_forms(system, fused, FusedRhs.from_system(system, nodal=False), count=2)

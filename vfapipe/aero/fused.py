@@ -7,27 +7,33 @@ seed eqs. (2), (4), (5), (9), (10)).
 quantity the RHS needs is linear in q1 or q2, and every generalised force is a modal projection of nodal or
 strip loads. With a lumped mass the momentum is nodal, h_n = M_n x1_n (ψ1 = M_n φ1 node by node), the element
 midpoint velocity is the average of its end nodes' rotated into the element frame, x̄1_e = ½ (R_p x1_p + R_c x1_c),
-and each strip sits at its element's midpoint, so that q1 enters through the nodal velocities alone (nodal form,
-P = Nn points):
+each strip sits at its element's midpoint, and the force modes are the equilibrium resultants of the modal momenta
+outboard of each element (φ2 = −Ω · resultants of ψ1, THEORY §2.3), so that q1 and q2 enter through nodal vectors of
+the one operand φ1 (nodal form, P = Nn points, q̂ = −Ω q2):
 
-    x1 = q1 · φ1                                        one product (N,) × (N, 6 Nn + Nk), [φ1 | H_p]
+    (x1, x̂1) = (q1, q̂) · [φ1 | H_p]                    one pass over (N, 6 Nn + Nk)
     h_n = M_n x1_n,  x̄1_e = ½ (R_p x1_p + R_c x1_c),  (v_t, v_n, ω_a)_s = (t·v̄, n·v̄, a·ω̄) of the strip's element
-    z = q2 · [φ2 | ψ2]                                 one product (N_el,) × (N_el, 12 P): x2, ε per element
-    dq1 = Ω q2 + [φ1 | H_p] · (nodal loads; thrusts)     the same (N, 6 Nn + Nk) array
-    dq2 = −Ω q1 + Δs φ2 · L1ᵀ(x̄1) ε
+    x2_e = A_e M_c x̂1_c + Σ_{e' leaving c} B_e' x2_e'     tips first (c the child node of e)
+    ε = q2 · ψ2                                        one product (N_el,) × (N_el, 6 P)
+    (dq1, d̂) = [φ1 | H_p] · ((nodal loads; thrusts), (a; 0))   one pass
+    dq1 += Ω q2,   dq2 = −Ω (d̂ + q1),   a = the adjoint of the resultants of Δs L1ᵀ(x̄1) ε (root first)
 
 with the nodal load −L1(x1) h + M_nᵀ (T_nᵀ g; 0) plus the shares ½ R_pᵀ L_e, ½ R_cᵀ L_e of the element loads
 L_e = −Δs L2(x2) ε + span (f_t t + f_n n; m_a a + m_⊥ t × n) of its strips (the transpose of the midpoint map),
-all built from elementwise operations on (points, 6) arrays. The blocks M_n, R_p, R_c are derived at setup from the
-basis (least squares per node and element, :func:`nodal_mass_blocks`, :func:`midpoint_rotations`) and the form is
-taken only where they reproduce ψ1 and φ̄1 of every mode to round-off; otherwise (a consistent mass, strips off the
-midpoints) the dense form multiplies the modal quantities out:
+all built from elementwise operations on (points, 6) arrays (in numpy the resultants are one matrix G, x2 = G x̂1,
+:func:`resultant_matrix`). The blocks M_n, R_p, R_c, A, B are derived at setup from the basis (least squares per node
+and element, :func:`nodal_mass_blocks`, :func:`midpoint_rotations`, :func:`resultant_maps`) and each identity is used
+only where it reproduces ψ1, φ̄1, φ2 of every mode to round-off; otherwise the products it replaces are kept (force
+modes off equilibrium: z = q2 · [φ2 | ψ2], dq2 = −Ω q1 + Δs φ2 · L1ᵀ(x̄1) ε; a consistent mass or strips off the
+midpoints: the dense form, which multiplies all modal quantities out):
 
     x = q1 · [φ1 | ψ1 | φ̄1 | φ̄1·t | φ̄1·n | φ̄1·a]        one product (N,) × (N, 18 P + 3 Ns)
+    z = q2 · [φ2 | ψ2]                                 one product (N_el,) × (N_el, 12 P)
     dq1 = Ω q2 + [−φ1 | −Δs φ̄1 | ψ1,trans | span φ̄1·t | span φ̄1·n | span φ̄1·a | span φ̄1·(t×n) | H_p] · loads
+    dq2 = −Ω q1 + Δs φ2 · L1ᵀ(x̄1) ε
 
-with the load vector (L1(x1) p, L2(x2) ε, T_nᵀ g, the strip load coefficients, the thrusts). The two forms give the
-same results to round-off (tests/aero/test_fused_nodal.py); the nodal one reads a third of the operand bytes. The
+with the load vector (L1(x1) p, L2(x2) ε, T_nᵀ g, the strip load coefficients, the thrusts). The forms give the
+same results to round-off (tests/aero/test_fused_nodal.py); the nodal one reads a fifth of the dense operand bytes. The
 strip loads are exact in both: the circulatory and non-circulatory forces lie in the (t, n) plane of the strip and
 the moments along a and t × n (:func:`~vfapipe.aero.strips.strip_loads`), so their projections on φ̄1 are those of
 their coefficients on the projected mode shapes. The node frames enter only through gravity, T_nᵀ g = F_nᵀ (T0ᵀ g),
@@ -211,7 +217,8 @@ def resultant_maps(velocity: FloatArray, force: FloatArray, omega_elastic: Float
                    child: IntArray) -> tuple[FloatArray, FloatArray, IntArray] | None:
     """(A, B, parent element) with φ̂2_e = A_e φ1_c + Σ_{e' leaving c} B_e' φ̂2_e' for every elastic mode, φ̂2 = φ2 / (−ω)
     (Ne, 6) the resultant at the midpoint of element e of the modal momenta outboard of it (the equilibrium force
-    modes, THEORY §2.3), c the child node of e: A (Ne, 6, 6) carries the child node's momentum to the element, B
+    modes, THEORY §2.3), c the child node of e: A (Ne, 6, 6) carries the child node's velocity to the resultant of its
+    momentum at the element (the transfer times M_c), B
     (Ne, 6, 6) an element's resultant to its parent element (zero where that is none), parent element (Ne,) (−1 at
     the root). From φ1 (N_el, Nn, 6), φ2 (N_el, Ne, 6) of the elastic modes by least squares per element; None where
     the residual exceeds :data:`NODAL_IDENTITY_TOL` of max |φ̂2| (or without elastic modes)."""
@@ -286,11 +293,14 @@ class FusedRhs:
     ``q1_in`` (N, 6 Nn + Nk) = [φ1 at the nodes | H_p], and ``q1_out`` is the same array (dq1 = q1_in · loads);
     ``mass_blocks`` (Nn, 6, 6) the nodal mass M_n in the node frames (h = M_n x1); ``end_rotations`` (Ne, 2, 3, 3)
     = (½ R_p, ½ R_c) (x̄1 = ½ (R_p x1_p + R_c x1_c) for (v; ω) alike); ``strip_load_vectors`` (Ns, 4, 6) = span
-    (t; 0), (n; 0), (0; a), (0; t × n) of each strip.
+    (t; 0), (n; 0), (0; a), (0; t × n) of each strip. With the force modes as resultants (``resultant_matrix``
+    not None): ``resultant_node_map`` A M (Ne, 6, 6), ``resultant_transfer`` B (Ne, 6, 6), ``parent_element`` (Ne,)
+    of :func:`resultant_maps`, ``resultant_matrix`` G (6 Ne, 6 Nn), ``q2_in`` (N_el, 6 P) = ψ2 per element and
+    ``q2_out`` empty.
     Dense form (``mass_blocks`` None): ``q1_in`` (N, 18 P + 3 Ns) = [φ1 | ψ1 at the nodes | φ̄1 at the elements,
     per point | φ̄1·t, φ̄1·n, φ̄1·a at the strips], ``q1_out`` (N, 15 P + 4 Ns + Nk) the projections of the load
     vector (module docstring).
-    Both: ``q2_in`` (N_el, 12 P) = [φ2 | ψ2] per element; ``q2_out`` (N_el, 6 P) = Δs φ2. The nodal and element
+    Otherwise: ``q2_in`` (N_el, 12 P) = [φ2 | ψ2] per element; ``q2_out`` (N_el, 6 P) = Δs φ2. The nodal and element
     blocks are interleaved point by point (P = Nn points, element rows padded with one zero row) so that the three
     quadratic terms come from one gather on (P, 30) rows. Strip loads: :attr:`strip_coefficients` of the products
     of _PAIRS; the pointer-jumping ancestors of the strain integration ``jumps`` (one (Nn,) index array per step).
@@ -344,8 +354,10 @@ class FusedRhs:
     @classmethod
     def from_system(cls, system: AeroelasticSystem, nodal: bool = True, resultants: bool = True) -> FusedRhs:
         """The fused RHS of ``system``: the nodal form where the momentum modes are nodal (lumped mass,
-        :func:`nodal_mass_blocks`) and the strips sit at their elements' midpoints (:func:`strips_at_midpoints`)
-        and ``nodal``, else the dense form (same results to round-off)."""
+        :func:`nodal_mass_blocks`), the midpoints averages of their end nodes (:func:`midpoint_rotations`) and the
+        strips at their elements' midpoints (:func:`strips_at_midpoints`) and ``nodal``, with the force modes as
+        resultants of the momenta where they are (:func:`resultant_maps`) and ``resultants``; else the dense form
+        (all of them the same results to round-off)."""
         structure, strips = system.structure, system.strips
         basis, topology = structure.basis, structure.topology
         n_modes, n_nodes, n_elements = basis.n_modes, topology.n_nodes, topology.n_elements

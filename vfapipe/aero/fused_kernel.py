@@ -2,7 +2,8 @@
 
 :class:`~vfapipe.aero.fused.FusedRhs` evaluates the plant's RHS as ~60 numpy operations on arrays of a few
 thousand entries: at 120 modes most of its time is call overhead. :func:`fused_rhs` does the same arithmetic in
-one call — the four modal products by BLAS (``np.dot``), the nodal masses and midpoint rotations of the nodal form,
+one call — the modal products (the nodal form: one pass over [φ1 | H_p] for x1 and x̂1, one for dq1 and dq2, and
+q2 · ψ2; the dense form: four BLAS products), the nodal masses, midpoint rotations and resultants of the nodal form,
 the pointwise quadratic terms, the Rodrigues rotations, the root-ward composition of the node frames (one pass over
 the elements, parents first: the product the numpy path forms by pointer jumping) and the strip loads in loops — so
 that the products, bound by reading their operands, dominate. The numpy path stays the reference
