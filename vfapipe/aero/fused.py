@@ -168,8 +168,9 @@ def strip_load_coefficients(system: AeroelasticSystem) -> FloatArray:
 
 
 NODAL_IDENTITY_TOL = 1e-14
-"""Largest residual max |ψ1 − M_n φ1| over max |ψ1| (all modes and nodes) for which the nodal form is taken: the
-lumped mass of :mod:`vfapipe.structure.fe` gives ~3e-15 (round-off of the modal products)."""
+"""Largest residual of a nodal identity over the scale of what it reproduces (max |ψ1 − M_n φ1| / max |ψ1| over all
+modes and nodes, likewise φ̄1 and φ2) for which it is used: the flying wing and the tests' free wing give ≤ 3e-16
+(the blocks are those of the FE model to a few ulp, tests/aero/test_fused_nodal.py)."""
 
 
 def least_squares_blocks(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -215,13 +216,15 @@ def midpoint_rotations(velocity: FloatArray, velocity_mid: FloatArray, parent: I
 
 def resultant_maps(velocity: FloatArray, force: FloatArray, omega_elastic: FloatArray, parent: IntArray,
                    child: IntArray) -> tuple[FloatArray, FloatArray, IntArray] | None:
-    """(A, B, parent element) with φ̂2_e = A_e φ1_c + Σ_{e' leaving c} B_e' φ̂2_e' for every elastic mode, φ̂2 = φ2 / (−ω)
-    (Ne, 6) the resultant at the midpoint of element e of the modal momenta outboard of it (the equilibrium force
-    modes, THEORY §2.3), c the child node of e: A (Ne, 6, 6) carries the child node's velocity to the resultant of its
-    momentum at the element (the transfer times M_c), B
-    (Ne, 6, 6) an element's resultant to its parent element (zero where that is none), parent element (Ne,) (−1 at
-    the root). From φ1 (N_el, Nn, 6), φ2 (N_el, Ne, 6) of the elastic modes by least squares per element; None where
-    the residual exceeds :data:`NODAL_IDENTITY_TOL` of max |φ̂2| (or without elastic modes)."""
+    """(A, B, parent element) with φ̂2_e = A_e φ1_c + Σ_{e' leaving c} B_e' φ̂2_e' for every elastic mode.
+
+    φ̂2 = φ2 / (−ω) (Ne, 6) is the resultant at the midpoint of element e of the modal momenta outboard of it (the
+    equilibrium force modes, THEORY §2.3), c the child node of e: A (Ne, 6, 6) carries the child node's velocity to
+    the resultant of its momentum at the element (the transfer times M_c), B (Ne, 6, 6) an element's resultant to its
+    parent element (zero where there is none), parent element (Ne,) (−1 at the root). From φ1 (N_el, Nn, 6) and φ2
+    (N_el, Ne, 6) of the elastic modes, ω (N_el,), by least squares per element; None where the residual exceeds
+    :data:`NODAL_IDENTITY_TOL` of max |φ̂2| (or without elastic modes).
+    """
     n_elastic, n_elements = force.shape[0], force.shape[1]
     if n_elastic == 0:
         return None
