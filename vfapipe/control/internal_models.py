@@ -20,6 +20,7 @@ plus the affine term c = Φ1 (f(x_T) − J x_T); both are exact for the first st
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -303,6 +304,49 @@ def euler_rate_matrix_derivative(psi: FloatArray) -> FloatArray:
     return d
 
 
+def attitude_quat(psi: FloatArray, quat_trim: FloatArray) -> FloatArray:
+    """ζ_r(ψ) ⊗ ζ_e (4,) (:func:`euler_quat`, :func:`quat_product`) in scalar arithmetic (one state's attitude
+    quaternion in the lean RHS)."""
+    c1, c2, c3 = math.cos(0.5 * psi[0]), math.cos(0.5 * psi[1]), math.cos(0.5 * psi[2])
+    s1, s2, s3 = math.sin(0.5 * psi[0]), math.sin(0.5 * psi[1]), math.sin(0.5 * psi[2])
+    p0, p1 = c3 * c2 * c1 + s3 * s2 * s1, c3 * c2 * s1 - s3 * s2 * c1
+    p2, p3 = c3 * s2 * c1 + s3 * c2 * s1, s3 * c2 * c1 - c3 * s2 * s1
+    q0, q1, q2, q3 = quat_trim.tolist()
+    return np.array([p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3, p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
+                     p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1, p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0])
+
+
+def euler_rates(psi: FloatArray, omega: FloatArray) -> FloatArray:
+    """ψ̇ = B(ψ)⁻¹ Ω (3,) (eq. (11), :func:`~vfapipe.structure.rotations.euler_rate_matrix`) in scalar
+    arithmetic: B⁻¹ = [[1, s1 t2, c1 t2], [0, c1, −s1], [0, s1/c2, c1/c2]]."""
+    c1, s1, c2, s2 = math.cos(psi[0]), math.sin(psi[0]), math.cos(psi[1]), math.sin(psi[1])
+    w0, w1, w2 = omega.tolist()
+    lateral = s1 * w1 + c1 * w2
+    return np.array([w0 + s2 * lateral / c2, c1 * w1 - s1 * w2, lateral / c2])
+
+
+def euler_pieces(psi: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """(T_r (3, 3), ∂T_r/∂ψ_i (3, 3, 3), B(ψ)⁻¹ (3, 3), ∂B⁻¹/∂ψ_i (3, 3, 3)) in scalar arithmetic (as
+    :func:`~vfapipe.structure.rotations.matrix_from_euler_zyx`, :func:`euler_matrix_derivative`,
+    :func:`~vfapipe.structure.rotations.euler_rate_matrix`, :func:`euler_rate_matrix_derivative`)."""
+    c1, s1, c2, s2 = math.cos(psi[0]), math.sin(psi[0]), math.cos(psi[1]), math.sin(psi[1])
+    c3, s3 = math.cos(psi[2]), math.sin(psi[2])
+    R1 = np.array([[1.0, 0.0, 0.0], [0.0, c1, -s1], [0.0, s1, c1]])
+    R2 = np.array([[c2, 0.0, s2], [0.0, 1.0, 0.0], [-s2, 0.0, c2]])
+    R3 = np.array([[c3, -s3, 0.0], [s3, c3, 0.0], [0.0, 0.0, 1.0]])
+    dR1 = np.array([[0.0, 0.0, 0.0], [0.0, -s1, -c1], [0.0, c1, -s1]])
+    dR2 = np.array([[-s2, 0.0, c2], [0.0, 0.0, 0.0], [-c2, 0.0, -s2]])
+    dR3 = np.array([[-s3, -c3, 0.0], [c3, -s3, 0.0], [0.0, 0.0, 0.0]])
+    R32 = R3 @ R2
+    T_r = R32 @ R1
+    d_T = np.stack([R32 @ dR1, R3 @ dR2 @ R1, dR3 @ R2 @ R1])
+    E = np.array([[1.0, s1 * s2 / c2, c1 * s2 / c2], [0.0, c1, -s1], [0.0, s1 / c2, c1 / c2]])
+    d_E = np.array([[[0.0, c1 * s2 / c2, -s1 * s2 / c2], [0.0, -s1, -c1], [0.0, c1 / c2, -s1 / c2]],
+                    [[0.0, s1 / c2**2, c1 / c2**2], [0.0, 0.0, 0.0], [0.0, s1 * s2 / c2**2, c1 * s2 / c2**2]],
+                    np.zeros((3, 3))])
+    return T_r, d_T, E, d_E
+
+
 def euler_quat(psi: FloatArray) -> FloatArray:
     """ζ_r (4,) of T_r(ψ) (the first output of :func:`euler_quat_and_derivative`, without the derivative)."""
     c1, c2, c3 = np.cos(0.5 * np.asarray(psi, dtype=float))
@@ -386,12 +430,19 @@ class FusedPerturbation:
                    matrix_to_quat(perturbation.attitude_trim), np.ascontiguousarray(omega_rows), paths)
 
     # ------------------------------------------------------------------ right-hand side
+    @functools.cached_property
+    def _blocks(self) -> tuple[int, int, int, int]:
+        """(N + N_el, start of ζ in y, start of λ in y, 2 Ns): the contiguous blocks of q in y."""
+        layout, system = self.perturbation.system.structure.layout, self.perturbation.system
+        return layout.n_modes + layout.n_elastic, layout.quat.start, system.lag.start, self.perturbation.n_lag
+
     def full_state(self, q: FloatArray) -> FloatArray:
         """y (size,) of q (N_q,) (:meth:`PerturbationModel.to_full` up to the sign of the quaternion)."""
+        structural, quat, lag, n_lag = self._blocks
         y = self.trim_state.copy()
-        y[self.state_index] += q[:-3]
-        quat = self.perturbation.system.structure.layout.quat
-        y[quat] = quat_product(euler_quat(q[-3:]), self.quat_trim)
+        y[:structural] += q[:structural]
+        y[lag:lag + n_lag] += q[structural:structural + n_lag]
+        y[quat:quat + 4] = attitude_quat(q[-3:], self.quat_trim)
         return y
 
     def _kernel(self, u: FloatArray) -> Callable[[FloatArray], FloatArray]:
@@ -410,9 +461,11 @@ class FusedPerturbation:
         u = np.zeros(self.perturbation.n_inputs) if u is None else np.asarray(u, dtype=float)
         y = self.full_state(q)
         rate = self._kernel(u)(y)
+        structural, _, lag, n_lag = self._blocks
         out = np.empty(q.size)
-        out[:-3] = rate[self.state_index]
-        out[-3:] = euler_rate_matrix(q[-3:]) @ (self.omega_rows @ y[: self.omega_rows.shape[1]])
+        out[:structural] = rate[:structural]
+        out[structural:structural + n_lag] = rate[lag:lag + n_lag]
+        out[-3:] = euler_rates(q[-3:], self.omega_rows @ y[: self.omega_rows.shape[1]])
         return out
 
     # ------------------------------------------------------------------ tangent
@@ -593,14 +646,13 @@ class ProjectedJacobian:
         F, pert = model.fused, model.perturbation
         y = model.full_state(q)
         q1 = y[: pert.n_q1]
-        psi = q[-3:]
-        flaps, _ = pert.inputs_to_full(u)
-        T0 = matrix_from_euler_zyx(psi) @ pert.attitude_trim
+        structural, _, lag, n_lag = model._blocks
+        T_r, d_T, E, d_E = euler_pieces(q[-3:])
+        flaps = pert.trim.flaps + pert.G_delta @ u
         M = projected_tangent_kernel(
-            q1 @ F.q1_in, y[pert.q2] @ F.q2_in, y[F.lag_start:F.lag_start + F.n_strips * F.n_lag].reshape(F.n_strips, F.n_lag),
-            np.append(flaps, 0.0)[F.flap], model.omega_rows @ q1, T0,
-            euler_matrix_derivative(psi) @ pert.attitude_trim, euler_rate_matrix(psi),
-            euler_rate_matrix_derivative(psi), *self._kernel_directions, *self._kernel_constants)
+            q1 @ F.q1_in, y[pert.n_q1:structural] @ F.q2_in, y[lag:lag + n_lag].reshape(F.n_strips, F.n_lag),
+            np.append(flaps, 0.0)[F.flap], model.omega_rows @ q1, T_r @ pert.attitude_trim, d_T @ pert.attitude_trim,
+            E, d_E, *self._kernel_directions, *self._kernel_constants)
         n_r = self.quadratic_out.shape[0]
         return M[:, :n_r], M[:, n_r:]
 

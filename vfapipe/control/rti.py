@@ -21,7 +21,12 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from vfapipe.control.horizon import affine_zoh_pade, condensed_tv_solve
-from vfapipe.control.internal_models import FullOrderModel, affine_zoh, perturbation_jacobian
+from vfapipe.control.internal_models import (
+    FullOrderModel,
+    FusedPerturbation,
+    affine_zoh,
+    perturbation_jacobian,
+)
 from vfapipe.control.mpc import CondensedSolver, MPCWeights, riccati_factor
 from vfapipe.rom.quadratic import QuadraticROM
 from vfapipe.trim.perturbation import PerturbationModel
@@ -182,16 +187,21 @@ class StageModel:
     c: FloatArray | None
 
 
-def stage_reusable(stage: StageModel, x: FloatArray, u: FloatArray, f: FloatArray, tolerance: float) -> bool:
+def stage_reusable(stage: StageModel, x: FloatArray, u: FloatArray, f: FloatArray, tolerance: float,
+                   change: FloatArray | None = None) -> bool:
     """True if the linearisation of ``stage`` predicts the vector field f(x, u) (n_x,) at a new nominal point to
-    ``tolerance`` relative (2-norms): ‖f − f_s − J_s (x − x_s) − G_s (u − u_s)‖ ≤ tol ‖f‖. The exact ZOH step of
+    ``tolerance`` relative (2-norms): ‖f − f_s − J_s (x − x_s) − G_s (u − u_s)‖ ≤ tol ‖f‖ (``change``: the
+    product J_s (x − x_s) + G_s (u − u_s) if known, e.g. a directional derivative). The exact ZOH step of
     either linearisation from x then differs by about Δt times that defect (first order in it). A non-finite f is
     never reusable: the overflow of a nominal must reach the nominal backtracking
     (:meth:`RealTimeIterationMPC.finite_linearisation`) as with fresh stages."""
     scale = float(np.linalg.norm(f))
     if not np.isfinite(scale):  # a nominal that overflows is linearised afresh (and then backtracked)
         return False
-    defect = f - stage.f - stage.J @ (x - stage.x) - stage.G @ (u - stage.u)
+    if change is None:
+        defect = f - stage.f - stage.J @ (x - stage.x) - stage.G @ (u - stage.u)
+    else:
+        defect = f - stage.f - change
     return bool(np.linalg.norm(defect) <= tolerance * scale)
 
 
@@ -204,6 +214,23 @@ def zoh_with_integral(J: FloatArray, G: FloatArray, dt: float) -> tuple[FloatArr
     augmented[:n, :n], augmented[:n, n : n + m], augmented[:n, n + m :] = J, G, np.eye(n)
     transition = sla.expm(dt * augmented)
     return transition[:n, :n], transition[:n, n : n + m], transition[:n, n + m :]
+
+
+def reduced_zoh(J: FloatArray, G: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
+    """(A = e^{J dt} (n, n), B = Φ1 G (n, m)) of :func:`zoh_with_integral` from the scaled Taylor pair
+    (e^X, φ1(X)) of X = J dt (:func:`~vfapipe.rom.discrete.exp_and_phi1`, compiled when numba is enabled),
+    Φ1 = dt φ1(J dt): the same step to rounding without the (2n + m) augmented ``expm`` (small n)."""
+    from vfapipe import jit
+    from vfapipe.rom import discrete
+
+    X = np.ascontiguousarray(dt * J)
+    if jit.ENABLED:
+        from vfapipe.rom.discrete_kernels import exp_and_phi1_kernel
+
+        A, phi1 = exp_and_phi1_kernel(X, discrete._CHUNKS, discrete.PHI_THETA)
+    else:
+        A, phi1 = discrete.exp_and_phi1(X)
+    return A, dt * (phi1 @ G)
 
 
 class ProjectedRTIMPC:
@@ -248,8 +275,12 @@ class ProjectedRTIMPC:
     input–output map the basis reproduces it is the linear MPC of the reduced model.
 
     ``rhs(x, u) -> (N,)``, ``jacobian(x, u) -> (J (N, N), G (N, n_u))`` of the full-order model, ``C``
-    (n_y, N), ``linear_part`` L (N, N) (default ``jacobian(0, 0)``). Interface of :class:`RealTimeIterationMPC`
-    with the full state as the feedback (``step(q_T)``); ``last_prediction`` (H, N) the lifted predicted states.
+    (n_y, N), ``linear_part`` L (N, N) (default ``jacobian(0, 0)``). ``projected_jacobian(x, u) -> (R J R⁺,
+    R G)`` (optional) gives the stage's projected Jacobians without J (e.g. the directional derivatives of
+    :class:`~vfapipe.control.internal_models.ProjectedJacobian`), with ``directional(x, u, δx, δu) -> J δx + G δu``
+    (N,) for the stage-reuse test; ``jacobian`` then serves only the default L. Interface of
+    :class:`RealTimeIterationMPC` with the full state as the feedback (``step(q_T)``); ``last_prediction`` (H, N)
+    the lifted predicted states.
     """
 
     def __init__(
@@ -269,10 +300,15 @@ class ProjectedRTIMPC:
         truncated_outputs: bool = False,
         stride: int = 1,
         reuse_tolerance: float = 0.0,
+        projected_jacobian: Callable[[FloatArray, FloatArray], tuple[FloatArray, FloatArray]] | None = None,
+        directional: Callable[[FloatArray, FloatArray, FloatArray, FloatArray], FloatArray] | None = None,
     ) -> None:
         if not reuse_tolerance >= 0.0:
             raise ValueError(f"reuse_tolerance must be >= 0, got {reuse_tolerance}")
+        if projected_jacobian is not None and reuse_tolerance > 0.0 and directional is None:
+            raise ValueError("stage reuse with projected_jacobian needs directional")
         self.reuse_tolerance = float(reuse_tolerance)
+        self.projected_jacobian, self.directional = projected_jacobian, directional
         if jacobians not in JACOBIAN_SCHEDULES:
             raise ValueError(f"jacobians must be one of {JACOBIAN_SCHEDULES}, got {jacobians!r}")
         if substeps < 1:
@@ -325,11 +361,21 @@ class ProjectedRTIMPC:
 
     def stage(self, x: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(A (Ns, Ns), B (Ns, n_u)): exact ZOH of the full-order Jacobian at (x, u) projected on the basis."""
-        J, G = self.jacobian(x, u)
         self.n_jacobians += 1
-        A, B, _ = zoh_with_integral(self.R @ J @ self.R_pinv, self.R @ G, self.dt)
-        self._last_jacobian = (J, G)
-        return A, B
+        if self.projected_jacobian is not None:
+            J_r, G_r = self.projected_jacobian(x, u)
+            self._last_jacobian = (None, None)
+        else:
+            J, G = self.jacobian(x, u)
+            J_r, G_r = self.R @ J @ self.R_pinv, self.R @ G
+            self._last_jacobian = (J, G)
+        return reduced_zoh(J_r, G_r, self.dt)
+
+    def reusable(self, stage: StageModel, x: FloatArray, u: FloatArray, f: FloatArray) -> bool:
+        """:func:`stage_reusable` with ``reuse_tolerance`` (the stage's J δx + G δu from ``directional`` when
+        its Jacobians were projected directly)."""
+        change = None if stage.J is not None else self.directional(stage.x, stage.u, x - stage.x, u - stage.u)
+        return stage_reusable(stage, x, u, f, self.reuse_tolerance, change)
 
     def finite_nominal(self, q_T: FloatArray, candidate: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(nominal inputs (H, n_u), nominal states (H + 1, N)): the first finite nominal trajectory of
@@ -359,7 +405,7 @@ class ProjectedRTIMPC:
             for i, (x, u, f) in enumerate(zip(states[:H], nominal_inputs, self._nominal_rates, strict=True)):
                 j = min(i + 1, H - 1)
                 old = self._records[j]
-                if i > 0 and stage_reusable(old, x, u, f, self.reuse_tolerance):
+                if i > 0 and self.reusable(old, x, u, f):
                     stages.append(previous[j])
                     records.append(old)
                 else:
@@ -476,9 +522,15 @@ def rti_controller(
     S_C = perturbation.outputs_matrix()
     full_state = np.eye(perturbation.size)
     if kind == "projected":
-        mpc = ProjectedRTIMPC(perturbation.rhs, lambda q, u: perturbation_jacobian(perturbation, q, u), rom.R,
+        fused = FusedPerturbation.of(perturbation)
+        rhs, projected, directional = perturbation.rhs, None, None
+        if fused is not None:  # the fused RHS and the directional projected Jacobian (same model to round-off)
+            rhs, projected = fused.rhs, fused.projected(rom.R, rom.R_pinv)
+            directional = lambda q, u, dq, du: fused.tangent(q, u, dq[None], du[None])[0]  # noqa: E731
+        mpc = ProjectedRTIMPC(rhs, lambda q, u: perturbation_jacobian(perturbation, q, u), rom.R,
                               rom.R_pinv, S_C, weights, H, dt, jacobians=jacobians, stride=stride,
-                              reuse_tolerance=reuse_tolerance or 0.0)
+                              reuse_tolerance=reuse_tolerance or 0.0, projected_jacobian=projected,
+                              directional=directional)
         return mpc, full_state, S_C
     if kind == "full":
         full = FullOrderModel.of(perturbation)
