@@ -208,3 +208,98 @@ def test_held_then_trim_on_a_linear_plant_is_the_linear_mpc():
         assert np.abs(u_held - u_lin).max() <= 1e-10 * max(np.abs(u_lin).max(), 1e-3)
         x_lin, x_held = A @ x_lin + B @ u_lin, A @ x_held + B @ u_held
     assert np.abs(x_held - x_lin).max() <= 1e-10
+
+
+def _pitched_model_and_state():
+    """(perturbation model of the 30-mode flying wing about its pitched trivial trim, a state far from it with
+    elastic, lag and attitude perturbations, inputs with flaps and thrust on)."""
+    from tests.helpers import shipped
+    from tests.trim.test_perturbation import CLEAN_AERO, N_MODES, PITCH, perturbation_model
+    from vfapipe.aero.model import build_aeroelastic_system
+    from vfapipe.structure.model import build_structural_model
+    from vfapipe.structure.rotations import elementary_rotation
+
+    cfg = shipped("flying_wing", f"modes.n_modes={N_MODES}", *CLEAN_AERO)
+    model = build_structural_model(cfg)
+    pm = perturbation_model(cfg, build_aeroelastic_system(cfg, model), model, elementary_rotation("x", PITCH))
+    rng = np.random.default_rng(8)
+    q = 1e-2 * pm.state_scales() * rng.standard_normal(pm.size)
+    q[pm.psi] = [0.1, -0.2, 0.3]
+    return pm, q, np.array([0.05, -0.03, 2.0, 1.0, 0.02, -0.5])
+
+
+def _former_psi_columns(pm, q, u, h=1e-6):
+    """The ψ columns and the ψ-ψ block of the former perturbation_jacobian: ∂ζ/∂ψ through to_full and ∂B⁻¹/∂ψ
+    by central differences with step h (O(h²))."""
+    from vfapipe.structure.rotations import euler_rate_matrix
+
+    system, psi = pm.system, pm.psi
+    layout = system.structure.layout
+    y = pm.to_full(q)
+    flaps, thrust = pm.inputs_to_full(u)
+    full = system.jacobian(y, flaps, thrust)
+    rows = np.r_[layout.q1, layout.q2, system.lag]
+    steps = h * np.eye(pm.size)[psi]
+    d_quat = ((pm.to_full(q + steps)[:, layout.quat] - pm.to_full(q - steps)[:, layout.quat]) / (2.0 * h)).T
+    body_rate = pm.attitude_trim @ system.structure.basis.velocity[:, 3:6].T @ y[layout.q1]
+    d_euler = np.stack([(euler_rate_matrix(q[psi] + h * e) - euler_rate_matrix(q[psi] - h * e)) @ body_rate
+                        for e in np.eye(3)], axis=1) / (2.0 * h)
+    return full[rows, layout.quat] @ d_quat, d_euler
+
+
+def test_perturbation_jacobian_closed_form_attitude_terms_match_the_former_differences():
+    """The ψ columns (∂ζ/∂ψ of the quaternion map) and the ψ-ψ block (∂B⁻¹/∂ψ) are now closed form; the former
+    central differences (step 1e-6, O(h²) ≈ 1e-12 plus round-off ε/h ≈ 1e-10 relative) agree to 1e-9 of their
+    scale (measured 2e-11); the rest of the Jacobian is unchanged (the full-order blocks are the same calls,
+    the aerodynamics now differentiated once for both)."""
+    from vfapipe.control.internal_models import perturbation_jacobian
+
+    pm, q, u = _pitched_model_and_state()
+    J, G = perturbation_jacobian(pm, q, u)
+    columns, block = _former_psi_columns(pm, q, u)
+    np.testing.assert_allclose(J[:-3, pm.psi], columns, rtol=0, atol=1e-9 * np.abs(columns).max())
+    np.testing.assert_allclose(J[pm.psi, pm.psi], block, rtol=0, atol=1e-9 * np.abs(block).max())
+    y = pm.to_full(q)
+    flaps, thrust = pm.inputs_to_full(u)
+    full, d_flaps, d_thrust = pm.system.jacobians(y, flaps, thrust)
+    np.testing.assert_array_equal(full, pm.system.jacobian(y, flaps, thrust))
+    separate = pm.system.input_jacobian(y, flaps, thrust)
+    np.testing.assert_array_equal(d_flaps, separate[0])
+    np.testing.assert_array_equal(d_thrust, separate[1])
+    assert np.abs(G).max() > 0.0
+
+
+def test_fused_perturbation_rhs_and_tangent_are_the_perturbation_model():
+    """The lean RHS (fused kernel, quaternion ζ_r(ψ) ⊗ ζ_e, no per-call conversions) equals
+    PerturbationModel.rhs to 1e-13 of its scale; the forward-mode tangent J v + G w along random directions equals
+    the closed-form Jacobian's products to 1e-11 (round-off; measured 1e-15), and its ψ columns central
+    differences of the RHS (step 1e-6 rad: O(h²) + ε/h, 1e-8); the projected Jacobian along the columns of a
+    random basis R⁺ (R R⁺ = I) is R J R⁺, R G to 1e-11, compiled and numpy alike."""
+    from vfapipe.control.internal_models import FusedPerturbation, perturbation_jacobian
+
+    pm, q, u = _pitched_model_and_state()
+    fused = FusedPerturbation.of(pm)
+    assert fused is not None
+    reference = pm.rhs(q, u)
+    scale = np.abs(reference).max()
+    np.testing.assert_allclose(fused.rhs(q, u), reference, rtol=0, atol=1e-13 * scale)
+    np.testing.assert_allclose(fused.rhs(q, np.zeros(6)), pm.rhs(q, np.zeros(6)), rtol=0, atol=1e-13 * scale)
+    J, G = perturbation_jacobian(pm, q, u)
+    rng = np.random.default_rng(9)
+    V = pm.state_scales() * rng.standard_normal((5, pm.size))
+    W = rng.standard_normal((5, 6))
+    expected = V @ J.T + W @ G.T
+    np.testing.assert_allclose(fused.tangent(q, u, V, W), expected, rtol=0, atol=1e-11 * np.abs(expected).max())
+    h = 1e-6
+    steps = h * np.eye(pm.size)[pm.psi]
+    differences = np.array([(pm.rhs(q + e, u) - pm.rhs(q - e, u)) / (2.0 * h) for e in steps])
+    psi_columns = fused.tangent(q, u, np.eye(pm.size)[pm.psi], np.zeros((3, 6)))
+    np.testing.assert_allclose(psi_columns, differences, rtol=0, atol=1e-8 * np.abs(differences).max())
+    basis, _ = np.linalg.qr(pm.state_scales()[:, None] * rng.standard_normal((pm.size, 7)))
+    R_pinv = basis * 2.0
+    R = np.linalg.pinv(R_pinv)
+    projected = fused.projected(R, R_pinv)
+    J_r, G_r = R @ J @ R_pinv, R @ G
+    for jacobians in (projected(q, u), projected.numpy_call(q, u)):
+        np.testing.assert_allclose(jacobians[0], J_r, rtol=0, atol=1e-11 * np.abs(J_r).max())
+        np.testing.assert_allclose(jacobians[1], G_r, rtol=0, atol=1e-11 * np.abs(G_r).max())

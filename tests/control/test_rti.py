@@ -185,3 +185,37 @@ def test_rti_backtracks_a_nominal_that_overflows():
     assert fresh.nominal_scale == 1.0
     controller.step(np.array([0.1]))  # its own (finite) plan shifted: no backtracking
     assert controller.nominal_scale == 1.0
+
+
+def test_projected_rti_with_directional_jacobians_is_the_dense_projection():
+    """On the 30-mode flying wing about its pitched trim with a random 7-state basis: the projected RTI with the
+    lean fused RHS and the directional projected Jacobians (no full J; the stage-reuse defect from the tangent)
+    gives the plans of the dense path (PerturbationModel.rhs, R J R⁺ of perturbation_jacobian) to 1e-9 of their
+    peak over 4 steps, without and with stage reuse (tolerance 1e-2: 3 of 60 stages reused, the same ones)."""
+    from tests.control.test_internal_models import _pitched_model_and_state
+    from vfapipe.control.internal_models import FusedPerturbation, perturbation_jacobian
+
+    pm, q, _ = _pitched_model_and_state()
+    fused = FusedPerturbation.of(pm)
+    rng = np.random.default_rng(12)
+    R_pinv, _ = np.linalg.qr(pm.state_scales()[:, None] * rng.standard_normal((pm.size, 7)))
+    R = R_pinv.T
+    C = pm.outputs_matrix()
+    L = perturbation_jacobian(pm, np.zeros(pm.size))[0]
+    dense_jacobian = lambda x, u: perturbation_jacobian(pm, x, u)  # noqa: E731
+    weights = MPCWeights(W1=np.eye(C.shape[0]), W2=np.eye(6), W3=np.eye(6), W4=np.eye(C.shape[0]))
+    for tolerance in (0.0, 1e-2):
+        dense = ProjectedRTIMPC(pm.rhs, dense_jacobian, R, R_pinv, C, weights, 15, DT, linear_part=L,
+                                first_iterations=1, reuse_tolerance=tolerance)
+        lean = ProjectedRTIMPC(fused.rhs, dense_jacobian, R, R_pinv, C, weights, 15, DT, linear_part=L,
+                               first_iterations=1, reuse_tolerance=tolerance,
+                               projected_jacobian=fused.projected(R, R_pinv),
+                               directional=lambda x, u, dx, du: fused.tangent(x, u, dx[None], du[None])[0])
+        state = 0.1 * q
+        for _ in range(4):  # the next state: the predicted one (the nominal then follows the shifted plan)
+            dense.step(state), lean.step(state)
+            peak = np.abs(dense.last_plan).max()
+            assert peak > 0.0
+            np.testing.assert_allclose(lean.last_plan, dense.last_plan, rtol=0, atol=1e-9 * peak)
+            state = dense.last_prediction[0]
+        assert lean.n_jacobians == dense.n_jacobians and (tolerance == 0.0) == (lean.n_jacobians == 60)

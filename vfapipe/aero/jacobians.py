@@ -261,12 +261,16 @@ def aeroelastic_jacobian(
 ) -> FloatArray:
     """∂rhs/∂y (n, n) of :meth:`AeroelasticSystem.rhs` at fixed inputs, no gust (thrust is constant, H_p)."""
     y = np.asarray(y, dtype=float)
+    return _state_jacobian(system, y, aero_jacobian(system, y, np.asarray(flaps, dtype=float)), load_factor)
+
+
+def _state_jacobian(system: AeroelasticSystem, y: FloatArray, aero: AeroJacobian, load_factor: float) -> FloatArray:
+    """∂rhs/∂y (n, n) from the aerodynamic blocks ``aero`` (:func:`aero_jacobian` at y) and the structure's."""
     structure = system.structure
     lay = structure.layout
     jac = np.zeros((system.size, system.size))
     ns = system.n_structural
     jac[:ns, :ns] = structure.jacobian(y[:ns], load_factor)
-    aero = aero_jacobian(system, y, np.asarray(flaps, dtype=float))
     n = lay.n_modes
     rows = {"eta": lay.q1, "lag": system.lag}
     for name, row_slice in rows.items():
@@ -284,8 +288,12 @@ def aeroelastic_input_jacobian(
 ) -> tuple[FloatArray, FloatArray]:
     """(∂rhs/∂flaps (n, N_flap), ∂rhs/∂thrust (n, Nk)) of :meth:`AeroelasticSystem.rhs`, no gust."""
     y = np.asarray(y, dtype=float)
+    return _input_jacobian(system, aero_jacobian(system, y, np.asarray(flaps, dtype=float)))
+
+
+def _input_jacobian(system: AeroelasticSystem, aero: AeroJacobian) -> tuple[FloatArray, FloatArray]:
+    """(∂rhs/∂flaps, ∂rhs/∂thrust) from the aerodynamic blocks ``aero`` (:func:`aero_jacobian`)."""
     lay = system.structure.layout
-    aero = aero_jacobian(system, y, np.asarray(flaps, dtype=float))
     n = lay.n_modes
     d_flaps = np.zeros((system.size, aero.flaps.shape[1]))
     d_flaps[lay.q1] = aero.flaps[:n]
@@ -296,3 +304,13 @@ def aeroelastic_input_jacobian(
         d_flaps[lay.q1] = system.q1_mass_inverse @ d_flaps[lay.q1]
         d_thrust[lay.q1] = system.q1_mass_inverse @ d_thrust[lay.q1]
     return d_flaps, d_thrust
+
+
+def aeroelastic_jacobians(
+    system: AeroelasticSystem, y: FloatArray, flaps: FloatArray, load_factor: float = 1.0
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(∂rhs/∂y (n, n), ∂rhs/∂flaps (n, N_flap), ∂rhs/∂thrust (n, Nk)): :func:`aeroelastic_jacobian` and
+    :func:`aeroelastic_input_jacobian` with the strip aerodynamics differentiated once."""
+    y = np.asarray(y, dtype=float)
+    aero = aero_jacobian(system, y, np.asarray(flaps, dtype=float))
+    return (_state_jacobian(system, y, aero, load_factor), *_input_jacobian(system, aero))

@@ -390,6 +390,13 @@ class AeroelasticSystem:
 
         return aeroelastic_input_jacobian(self, np.asarray(y, dtype=float), np.asarray(flaps, dtype=float))
 
+    def jacobians(self, y: ArrayLike, flaps: ArrayLike, thrust: ArrayLike,
+                  load_factor: float = 1.0) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(:meth:`jacobian`, *:meth:`input_jacobian`) in one call (the strip aerodynamics differentiated once)."""
+        from vfapipe.aero.jacobians import aeroelastic_jacobians
+
+        return aeroelastic_jacobians(self, np.asarray(y, dtype=float), np.asarray(flaps, dtype=float), load_factor)
+
 
 def build_aeroelastic_system(
     cfg: ModelConfig,

@@ -34,7 +34,13 @@ from vfapipe.jit import ENABLED as JIT_ENABLED
 from vfapipe.jit import kernel
 from vfapipe.rom.discrete import exponential_integral, relinearised_discrete_model
 from vfapipe.rom.quadratic import QuadraticROM
-from vfapipe.structure.rotations import elementary_rotation, euler_rate_matrix, matrix_from_euler_zyx, skew
+from vfapipe.structure.rotations import (
+    elementary_rotation,
+    euler_rate_matrix,
+    matrix_from_euler_zyx,
+    matrix_to_quat,
+    skew,
+)
 from vfapipe.trim.perturbation import PerturbationModel
 
 FloatArray = NDArray[np.float64]
@@ -147,38 +153,44 @@ def quadratic_eq19_model(
 
 
 def perturbation_jacobian(
-    perturbation: PerturbationModel, q: FloatArray, u: FloatArray | None = None, h: float = 1e-6
+    perturbation: PerturbationModel, q: FloatArray, u: FloatArray | None = None, h: float | None = None
 ) -> tuple[FloatArray, FloatArray]:
     """(∂f/∂q (N_q, N_q), ∂f/∂u (N_q, 6)) of the exact perturbation model q̇ = f(q, u)
     (:meth:`~vfapipe.trim.perturbation.PerturbationModel.rhs`) at any (q, u), for (d) and the full-order RTI.
 
     The (Δq1, Δq2, Δλ) block and the input columns are the closed-form Jacobians of the full-order model
-    (:mod:`vfapipe.aero.jacobians`) at y = to_full(q); the ψ columns chain them with ∂ζ/∂ψ of the quaternion
-    map of ``to_full`` and the ψ rows ψ̇ = E(ψ) T0e ω0(q1) are linear in q1 (E(ψ) T0e φ1ω,0); the two 3-column
-    derivatives in ψ (∂ζ/∂ψ and ∂E/∂ψ) are central differences with step h (O(h²), 12 cheap evaluations)."""
+    (:meth:`~vfapipe.aero.model.AeroelasticSystem.jacobians`, the strip aerodynamics differentiated once) at
+    y = to_full(q); the ψ columns chain them with ∂ζ/∂ψ of the attitude quaternion ζ = ζ_r(ψ) ⊗ ζ_e
+    (:func:`euler_quat_and_derivative`) and the ψ rows ψ̇ = B(ψ)⁻¹ T0e ω0(q1) are linear in q1 with the ψ
+    derivative ∂B⁻¹/∂ψ (:func:`euler_rate_matrix_derivative`), all closed form. ``h`` is ignored (kept for the
+    former central-difference signature)."""
     q = np.asarray(q, dtype=float)
     u = np.zeros(perturbation.n_inputs) if u is None else np.asarray(u, dtype=float)
     system, psi = perturbation.system, perturbation.psi
     layout = system.structure.layout
     y = perturbation.to_full(q)
     flaps, thrust = perturbation.inputs_to_full(u)
-    full = system.jacobian(y, flaps, thrust)
-    d_flaps, d_thrust = system.input_jacobian(y, flaps, thrust)
-    rows = np.r_[layout.q1, layout.q2, system.lag]
-    steps = h * np.eye(perturbation.size)[psi]  # (3, N_q)
-    d_quat_d_psi = ((perturbation.to_full(q + steps)[:, layout.quat] - perturbation.to_full(q - steps)[:, layout.quat])
-                    / (2.0 * h)).T  # (4, 3)
+    full, d_flaps, d_thrust = system.jacobians(y, flaps, thrust)
+    n_rows = perturbation.size - 3  # (Δq1, Δq2, Δλ): the full state's q1, q2 and λ rows, in this order
+    quat_trim = np.asarray(perturbation.trim.state, dtype=float)[layout.quat]
+    quat_trim = quat_trim / np.sqrt(quat_trim @ quat_trim)  # ζ_e (its sign is fixed below)
+    quat_r, d_quat_r = euler_quat_and_derivative(q[psi])
+    sign = 1.0 if quat_product(quat_r, quat_trim) @ y[layout.quat] >= 0.0 else -1.0  # to_full's ζ0 ≥ 0 branch
+    d_quat_d_psi = sign * quat_product(d_quat_r.T, quat_trim).T  # (4, 3)
     omega_rows = perturbation.attitude_trim @ system.structure.basis.velocity[:, 3:6].T  # (3, N)
-    body_rate = omega_rows @ y[layout.q1]
-    d_euler = np.stack([(euler_rate_matrix(q[psi] + h * e) - euler_rate_matrix(q[psi] - h * e)) @ body_rate
-                        for e in np.eye(3)], axis=1) / (2.0 * h)  # (3, 3)
     J = np.zeros((perturbation.size, perturbation.size))
-    J[: rows.size, : rows.size] = full[np.ix_(rows, rows)]
-    J[: rows.size, psi] = full[rows, layout.quat] @ d_quat_d_psi
+    structural = slice(0, layout.n_modes + layout.n_elastic)
+    J[:structural.stop, :structural.stop] = full[structural, structural]
+    J[:structural.stop, structural.stop:n_rows] = full[structural, system.lag]
+    J[structural.stop:n_rows, :structural.stop] = full[system.lag, structural]
+    J[structural.stop:n_rows, structural.stop:n_rows] = full[system.lag, system.lag]
+    J[:structural.stop, psi] = full[structural, layout.quat] @ d_quat_d_psi
+    J[structural.stop:n_rows, psi] = full[system.lag, layout.quat] @ d_quat_d_psi
     J[psi, perturbation.q1] = euler_rate_matrix(q[psi]) @ omega_rows
-    J[psi, psi] = d_euler
+    J[psi, psi] = np.einsum("iab,b->ai", euler_rate_matrix_derivative(q[psi]), omega_rows @ y[layout.q1])
     G = np.zeros((perturbation.size, perturbation.n_inputs))
-    G[: rows.size] = d_flaps[rows] @ perturbation.G_delta + d_thrust[rows] @ perturbation.G_thrust
+    inputs = d_flaps @ perturbation.G_delta + d_thrust @ perturbation.G_thrust
+    G[:structural.stop], G[structural.stop:n_rows] = inputs[structural], inputs[system.lag]
     return J, G
 
 
@@ -410,7 +422,6 @@ class FusedPerturbation:
     @classmethod
     def of(cls, perturbation: PerturbationModel) -> FusedPerturbation | None:
         from vfapipe.aero.fused import FusedRhs
-        from vfapipe.structure.rotations import matrix_to_quat
 
         system = perturbation.system
         if not system.fusable:
