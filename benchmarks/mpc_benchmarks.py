@@ -232,11 +232,13 @@ def measure_rti_transient(perturbation, rom, S_A, steps: int = 126, q11: float =
     ``steps`` control steps from t = 0, default the whole 25-s run): CPU ms per step (median; max, which includes
     the first step from the zero plan) of the fast exact path ("fast": Padé ZOH + condensed QP, every stage
     fresh), the fast path with stage reuse (:data:`~vfapipe.control.rti.RTI_REUSE_TOLERANCE`, the default) and the
-    projected RTI without and with stage reuse, all stepped in turn through the same states, and of the former
-    path ("reference": scipy expm + Riccati) through the first ``reference_steps`` of them (its plans equal the
-    fast path's to round-off; ``ratio_fast_to_reference`` compares the two over those steps). Also the mean stages
-    linearised (Jacobians for the projected RTI) per step and the largest plan difference from the fast path (the
-    projected RTI without reuse for the projected ones) relative to its peak."""
+    projected RTI without and with stage reuse (lean fused RHS, directional projected Jacobians) and its former path
+    (``projected*_former``: PerturbationModel.rhs and the dense Jacobian projected, :func:`former_projected_rti`),
+    all stepped in turn through the same states, and of the former exact path ("reference": scipy expm + Riccati)
+    through the first ``reference_steps`` of them (its plans equal the fast path's to round-off;
+    ``ratio_fast_to_reference`` compares the two over those steps). Also the mean stages linearised (Jacobians for
+    the projected RTI) per step and the largest plan difference relative to its peak from the fast path (for the
+    projected ones: from the former projected path with the same reuse tolerance)."""
     from vfapipe.campaigns.closed_loop import phugoid_initial_condition
     from vfapipe.control.rti import rti_controller
 
@@ -249,13 +251,18 @@ def measure_rti_transient(perturbation, rom, S_A, steps: int = 126, q11: float =
                 "projected_reuse": ("projected", dict(reuse_tolerance=RTI_REUSE_TOLERANCE))}
     controllers = {name: rti_controller(kind, perturbation, rom, weights, H, DT, **options)[0]
                    for name, (kind, options) in variants.items()}
+    for tolerance, name in ((0.0, "projected_former"), (RTI_REUSE_TOLERANCE, "projected_reuse_former")):
+        controllers[name] = former_projected_rti(perturbation, rom, weights, tolerance)
     first = min(reference_steps, len(states))
     replayed = replay_ms(controllers, states, {"reference": first})
     result: dict = {"q11": q11, "steps": int(len(states)), "reference_steps": first,
                     "reuse_tolerance": RTI_REUSE_TOLERANCE}
     for name, (times, plans) in replayed.items():
         prefix = name if name.startswith("projected") else f"full_{name}"
-        base = replayed["projected" if name.startswith("projected") else "fast"][1][: len(plans)]
+        base_name = "fast"
+        if name.startswith("projected"):
+            base_name = "projected_reuse_former" if "reuse" in name else "projected_former"
+        base = replayed[base_name][1][: len(plans)]
         result[f"{prefix}_step_ms"] = float(np.median(times))
         result[f"{prefix}_step_max_ms"] = float(times.max())
         mpc = controllers[name]
@@ -268,7 +275,24 @@ def measure_rti_transient(perturbation, rom, S_A, steps: int = 126, q11: float =
     result["ratio_reuse_to_fast"] = result["full_reuse_step_ms"] / result["full_fast_step_ms"]
     result["ratio_reuse_to_reference"] = result["ratio_reuse_to_fast"] * result["ratio_fast_to_reference"]
     result["ratio_projected_reuse_to_projected"] = result["projected_reuse_step_ms"] / result["projected_step_ms"]
+    result["ratio_projected_to_former"] = result["projected_step_ms"] / result["projected_former_step_ms"]
+    result["ratio_projected_reuse_to_former"] = (result["projected_reuse_step_ms"]
+                                                 / result["projected_reuse_former_step_ms"])
     return result
+
+
+def former_projected_rti(perturbation, rom, weights, reuse_tolerance: float):
+    """The projected RTI as it was before its directional Jacobians: the nominal on PerturbationModel.rhs and every
+    stage's R J R⁺, R G from the dense full-order Jacobian (:func:`~vfapipe.control.internal_models.perturbation_jacobian`),
+    the same linear part L; the reference of the ``projected*`` entries of :func:`measure_rti_transient`."""
+    from vfapipe.control.internal_models import perturbation_jacobian
+    from vfapipe.control.rti import ProjectedRTIMPC
+
+    def jacobian(q, u):
+        return perturbation_jacobian(perturbation, q, u)
+
+    return ProjectedRTIMPC(perturbation.rhs, jacobian, rom.R, rom.R_pinv, perturbation.outputs_matrix(), weights, H,
+                           DT, reuse_tolerance=reuse_tolerance)
 
 
 def main() -> None:

@@ -579,25 +579,72 @@ class FusedPerturbation:
             "ki,iab,b->ka", d.psi, euler_rate_matrix_derivative(psi), self.omega_rows @ q1)
         return TangentTerms(out, strip, relative, moved, d_lag, d_psi)
 
-    def tangent(self, q: FloatArray, u: FloatArray, V: FloatArray, W: FloatArray) -> FloatArray:
+    def kernel_base(self, q: FloatArray, u: FloatArray) -> tuple:
+        """The base-state arguments of :func:`tangent_terms_kernel` at (q, u)."""
+        q, u = np.asarray(q, dtype=float), np.asarray(u, dtype=float)
+        F, pert = self.fused, self.perturbation
+        y = self.full_state(q)
+        q1 = y[: pert.n_q1]
+        structural, _, lag, n_lag = self._blocks
+        T_r, d_T, E, d_E = euler_pieces(q[-3:])
+        flaps = pert.trim.flaps + pert.G_delta @ u
+        return (q1 @ F.q1_in, y[pert.n_q1:structural] @ F.q2_in, y[lag:lag + n_lag].reshape(F.n_strips, F.n_lag),
+                np.append(flaps, 0.0)[F.flap], self.omega_rows @ q1, T_r @ pert.attitude_trim,
+                d_T @ pert.attitude_trim, E, d_E)
+
+    def kernel_directions(self, d: TangentDirections) -> tuple:
+        """The direction arguments of :func:`tangent_terms_kernel` (C-contiguous) of ``d``."""
+        from vfapipe.aero import fused as fused_module
+
+        F = self.fused
+        k = d.dq1.shape[0]
+        return (np.ascontiguousarray(d.gathered.reshape(4, k, -1)), *(np.ascontiguousarray(index, dtype=np.intp) for
+                index in (fused_module._A, fused_module._B, fused_module._C, fused_module._D)),
+                np.ascontiguousarray(d.strip), np.ascontiguousarray(d.lag), np.ascontiguousarray(d.psi),
+                np.ascontiguousarray(d.delta), np.ascontiguousarray(d.rows[:, 0, 1]),
+                np.ascontiguousarray(d.rows[:, : F.n_elements, 27:30] * F.elem_length[:, None]),
+                np.ascontiguousarray(d.dq1 @ self.omega_rows.T))
+
+    @functools.cached_property
+    def kernel_constants(self) -> tuple:
+        """The constant arguments of :func:`tangent_terms_kernel` after the directions."""
+        from vfapipe.aero import fused as fused_module
+
+        F = self.fused
+        topology = self.perturbation.system.structure.topology
+        return (fused_module._PAIR_I.astype(np.intp), fused_module._PAIR_J.astype(np.intp), F.inverse_semichord,
+                F.lag_weight, F.lag_decay, F.three_quarter_arm, F.elem_length,
+                topology.elem_parent.astype(np.intp), topology.elem_child.astype(np.intp),
+                np.ascontiguousarray(F.frame_jump), F.gravity)
+
+    def tangent(self, q: FloatArray, u: FloatArray, V: FloatArray, W: FloatArray,
+                compiled: bool = True) -> FloatArray:
         """J V_jᵀ + G W_jᵀ for every direction j, as rows (k, N_q), at (q, u) (J = ∂f/∂q, G = ∂f/∂u of
-        :meth:`rhs`); V (k, N_q), W (k, 6)."""
+        :meth:`rhs`); V (k, N_q), W (k, 6). The terms by :func:`tangent_terms_kernel` when numba is enabled and
+        ``compiled``, else :meth:`tangent_terms`."""
         from vfapipe.aero import fused as fused_module
 
         F, pert = self.fused, self.perturbation
         d = self.directions(V, W)
-        terms = self.tangent_terms(q, u, d)
         k = d.dq1.shape[0]
-        quadratic = terms.products @ fused_module._COMBINE  # (k, P, 18)
-        gravity = np.einsum("nji,knj->kni", terms.relative, terms.gravity).reshape(k, -1)
-        strip = np.einsum("kps,bps->bks", F.strip_coefficients, terms.strip).reshape(k, -1)
+        if compiled and JIT_ENABLED:
+            products, gravity, strip_products, lag_rate, psi_rate = tangent_terms_kernel(
+                *self.kernel_base(q, u), *self.kernel_directions(d), *self.kernel_constants)
+            products = products.reshape(k, F.n_nodes, -1)
+        else:
+            terms = self.tangent_terms(q, u, d)
+            products, strip_products, lag_rate, psi_rate = terms.products, terms.strip, terms.lag, terms.psi
+            gravity = np.einsum("nji,knj->kni", terms.relative, terms.gravity).reshape(k, -1)
+        quadratic = products @ fused_module._COMBINE  # (k, P, 18)
+        strip = np.einsum("kps,bps->bks", F.strip_coefficients,
+                          strip_products.reshape(k, -1, F.n_strips)).reshape(k, -1)
         loads = np.concatenate([quadratic[:, :, :12].reshape(k, -1), gravity, strip, d.thrust], axis=1)
         out = np.empty((k, pert.size))
         dq1 = loads @ F.q1_out.T
         dq1[:, F.n_rigid:] += F.omega_elastic * d.dq2
         out[:, pert.q1] = dq1 if F.mass_inverse is None else dq1 @ F.mass_inverse.T
         out[:, pert.q2] = quadratic[:, :, 12:].reshape(k, -1) @ F.q2_out.T - F.omega_elastic * d.dq1[:, F.n_rigid:]
-        out[:, pert.lag], out[:, pert.psi] = terms.lag, terms.psi
+        out[:, pert.lag], out[:, pert.psi] = lag_rate, psi_rate
         return out
 
     def projected(self, R: FloatArray, R_pinv: FloatArray) -> ProjectedJacobian:
@@ -648,52 +695,21 @@ class ProjectedJacobian:
                    R[:, pert.psi])
 
     def __call__(self, q: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """(R J R⁺ (Ns, Ns), R G (Ns, 6)) at (q (N_q,), u (6,)): :func:`projected_tangent_kernel` when numba is
-        enabled, else :meth:`numpy_call`."""
+        """(R J R⁺ (Ns, Ns), R G (Ns, 6)) at (q (N_q,), u (6,)): the terms by :func:`tangent_terms_kernel` when
+        numba is enabled, else :meth:`numpy_call`."""
         if not (self.compiled and JIT_ENABLED):
             return self.numpy_call(q, u)
-        q, u = np.asarray(q, dtype=float), np.asarray(u, dtype=float)
         model = self.model
-        F, pert = model.fused, model.perturbation
-        y = model.full_state(q)
-        q1 = y[: pert.n_q1]
-        structural, _, lag, n_lag = model._blocks
-        T_r, d_T, E, d_E = euler_pieces(q[-3:])
-        flaps = pert.trim.flaps + pert.G_delta @ u
-        M = projected_tangent_kernel(
-            q1 @ F.q1_in, y[pert.n_q1:structural] @ F.q2_in, y[lag:lag + n_lag].reshape(F.n_strips, F.n_lag),
-            np.append(flaps, 0.0)[F.flap], model.omega_rows @ q1, T_r @ pert.attitude_trim, d_T @ pert.attitude_trim,
-            E, d_E, *self._kernel_directions, *self._kernel_constants)
+        directions = self.__dict__.get("_kernel_directions")
+        if directions is None:
+            directions = model.kernel_directions(self.directions)
+            object.__setattr__(self, "_kernel_directions", directions)
+        products, gravity, strip, lag, psi = tangent_terms_kernel(*model.kernel_base(q, u), *directions,
+                                                                   *model.kernel_constants)
+        M = (self.constant + self.quadratic_out @ products.T + self.gravity_out.reshape(self.gravity_out.shape[0], -1)
+             @ gravity.T + self.strip_out @ strip.T + self.lag_out @ lag.T + self.psi_out @ psi.T)
         n_r = self.quadratic_out.shape[0]
         return M[:, :n_r], M[:, n_r:]
-
-    @functools.cached_property
-    def _kernel_directions(self) -> tuple:
-        from vfapipe.aero import fused as fused_module
-
-        d, F, model = self.directions, self.model.fused, self.model
-        k = d.dq1.shape[0]
-        return (np.ascontiguousarray(d.gathered.reshape(4, k, -1)), *(np.ascontiguousarray(index, dtype=np.intp) for
-                index in (fused_module._A, fused_module._B, fused_module._C, fused_module._D)),
-                np.ascontiguousarray(d.strip), np.ascontiguousarray(d.lag), np.ascontiguousarray(d.psi),
-                np.ascontiguousarray(d.delta), np.ascontiguousarray(d.rows[:, 0, 1]),
-                np.ascontiguousarray(d.rows[:, : F.n_elements, 27:30] * F.elem_length[:, None]),
-                np.ascontiguousarray(d.dq1 @ model.omega_rows.T))
-
-    @functools.cached_property
-    def _kernel_constants(self) -> tuple:
-        from vfapipe.aero import fused as fused_module
-
-        F = self.model.fused
-        topology = self.model.perturbation.system.structure.topology
-        return (fused_module._PAIR_I.astype(np.intp), fused_module._PAIR_J.astype(np.intp), F.inverse_semichord,
-                F.lag_weight, F.lag_decay, F.three_quarter_arm, F.elem_length,
-                topology.elem_parent.astype(np.intp), topology.elem_child.astype(np.intp),
-                np.ascontiguousarray(F.frame_jump), F.gravity, self.quadratic_out,
-                np.ascontiguousarray(self.gravity_out.reshape(self.gravity_out.shape[0], -1)),
-                np.ascontiguousarray(self.strip_out),
-                np.ascontiguousarray(self.lag_out), np.ascontiguousarray(self.psi_out),
-                np.ascontiguousarray(self.constant))
 
     def numpy_call(self, q: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:
         """:meth:`__call__` in numpy (the reference of the compiled kernel)."""
@@ -712,16 +728,17 @@ class ProjectedJacobian:
 
 
 @kernel
-def projected_tangent_kernel(  # pragma: no cover - compiled
+def tangent_terms_kernel(  # pragma: no cover - compiled
     x, z, lam, delta, omega_base, T0, dT0, E, dE, gathered, A, B, C, D, strip_dir, lag_dir, psi_dir, delta_dir,
     speed_dir, theta_dir, omega_dir, pair_i, pair_j, inverse_semichord, lag_weight, lag_decay, arm, elem_length,
-    elem_parent, elem_child, frame_jump, gravity, quadratic_out, gravity_out, strip_out, lag_out, psi_out, constant,
+    elem_parent, elem_child, frame_jump, gravity,
 ):
-    """M = [R J R⁺ | R G] (Ns, Ns + 6) of :meth:`ProjectedJacobian.__call__` in one compiled call: the same
-    terms (:meth:`FusedPerturbation.tangent_terms`, its gravity tangent with the node rotations and the path sums
-    Ξ accumulated parents-first along the elements instead of by pointer jumping). Base x = q1 q1_in, z = q2 q2_in,
-    λ (Ns, K), strip flaps δ (Ns,), T0e ω0, T0, ∂T0/∂ψ (3, 3, 3), B(ψ)⁻¹ and its ψ derivatives (3, 3, 3); the
-    direction maps and output projections of :class:`ProjectedJacobian`."""
+    """(products (k, P·27), ∂(T_nᵀ g) (k, Nn·3), strip products (k, 10·Ns), ∂λ̇ (k, Ns K), ∂ψ̇ (k, 3)): the terms
+    of :meth:`FusedPerturbation.tangent_terms` along k directions in one compiled call (the gravity tangent with
+    the node rotations and the path sums Ξ accumulated parents-first along the elements instead of by pointer
+    jumping, and already rotated: F_nᵀ m_n). Base x = q1 q1_in, z = q2 q2_in, λ (Ns, K), strip flaps δ (Ns,),
+    T0e ω0, T0, ∂T0/∂ψ (3, 3, 3), B(ψ)⁻¹ and its ψ derivatives (3, 3, 3); the directions
+    (:meth:`FusedPerturbation.kernel_directions`) and the constants (:meth:`FusedPerturbation.kernel_constants`)."""
     k = gathered.shape[1]
     n_points = z.size // 12
     n_elements, ns, n_lag = elem_length.size, lam.shape[0], lam.shape[1]
@@ -739,8 +756,6 @@ def projected_tangent_kernel(  # pragma: no cover - compiled
             for m in range(k):
                 products[m, j] = (gathered[0, m, j] * b + gathered[1, m, j] * a - gathered[2, m, j] * d
                                   - gathered[3, m, j] * c)
-    out = constant.copy()
-    out += quadratic_out @ products.T
     # gravity: node rotations F_n and the path sums Ξ_n, parents-first (3 × 3 products written out)
     frames = np.zeros((n_points, 3, 3))
     frames[0, 0, 0] = frames[0, 1, 1] = frames[0, 2, 2] = 1.0
@@ -800,7 +815,6 @@ def projected_tangent_kernel(  # pragma: no cover - compiled
             for i in range(3):
                 gravity_rows[m, 3 * n + i] = (frames[n, 0, i] * moved[0] + frames[n, 1, i] * moved[1]
                                               + frames[n, 2, i] * moved[2])
-    out += gravity_out @ gravity_rows.T
     # strips and lag rates
     reduced = rows[0, 1] * inverse_semichord
     ell = lam @ lag_weight
@@ -833,12 +847,9 @@ def projected_tangent_kernel(  # pragma: no cover - compiled
             for q in range(n_lag):
                 lag_rows[m, s * n_lag + q] = (upwash - d_reduced[s] * lag_decay[q] * lam[s, q]
                                               - reduced[s] * lag_decay[q] * lag_dir[m, s, q])
-    out += strip_out @ strip_rows.T
-    out += lag_out @ lag_rows.T
     psi_rows = omega_dir @ E.T
     for i in range(3):
         column = dE[i] @ omega_base
         for m in range(k):
             psi_rows[m] += psi_dir[m, i] * column
-    out += psi_out @ psi_rows.T
-    return out
+    return products, gravity_rows, strip_rows, lag_rows, psi_rows

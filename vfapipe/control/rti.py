@@ -533,8 +533,9 @@ def rti_controller(
                               directional=directional)
         return mpc, full_state, S_C
     if kind == "full":
-        full = FullOrderModel.of(perturbation)
-        return RealTimeIterationMPC(full.rhs, lambda q, u: perturbation_jacobian(perturbation, q, u), S_C, weights,
+        fused = FusedPerturbation.of(perturbation)
+        rhs = FullOrderModel.of(perturbation).rhs if fused is None else fused.rhs
+        return RealTimeIterationMPC(rhs, lambda q, u: perturbation_jacobian(perturbation, q, u), S_C, weights,
                                     H, dt, method, RTI_REUSE_TOLERANCE if reuse_tolerance is None else reuse_tolerance,
                                     max_linearisations), full_state, S_C
     if kind == "rom":
