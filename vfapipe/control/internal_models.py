@@ -628,8 +628,10 @@ class FusedPerturbation:
         d = self.directions(V, W)
         k = d.dq1.shape[0]
         if compiled and JIT_ENABLED:
-            products, gravity, strip_products, lag_rate, psi_rate = tangent_terms_kernel(
-                *self.kernel_base(q, u), *self.kernel_directions(d), *self.kernel_constants)
+            terms = tangent_terms_kernel(*self.kernel_base(q, u), *self.kernel_directions(d), *self.kernel_constants)
+            bounds = np.cumsum([27 * F.n_nodes, 3 * F.n_nodes, len(fused_module._PAIR_I) * F.n_strips,
+                                F.n_strips * F.n_lag])
+            products, gravity, strip_products, lag_rate, psi_rate = np.split(terms, bounds, axis=1)
             products = products.reshape(k, F.n_nodes, -1)
         else:
             terms = self.tangent_terms(q, u, d)
@@ -704,12 +706,17 @@ class ProjectedJacobian:
         if directions is None:
             directions = model.kernel_directions(self.directions)
             object.__setattr__(self, "_kernel_directions", directions)
-        products, gravity, strip, lag, psi = tangent_terms_kernel(*model.kernel_base(q, u), *directions,
-                                                                   *model.kernel_constants)
-        M = (self.constant + self.quadratic_out @ products.T + self.gravity_out.reshape(self.gravity_out.shape[0], -1)
-             @ gravity.T + self.strip_out @ strip.T + self.lag_out @ lag.T + self.psi_out @ psi.T)
+        terms = tangent_terms_kernel(*model.kernel_base(q, u), *directions, *model.kernel_constants)
+        M = self.stacked_out @ terms.T
+        M += self.constant
         n_r = self.quadratic_out.shape[0]
         return M[:, :n_r], M[:, n_r:]
+
+    @functools.cached_property
+    def stacked_out(self) -> FloatArray:
+        """[quadratic | gravity | strip | lag | ψ] output maps side by side (Ns, width of the kernel's terms)."""
+        return np.ascontiguousarray(np.hstack([self.quadratic_out, self.gravity_out.reshape(self.gravity_out.shape[0], -1),
+                                               self.strip_out, self.lag_out, self.psi_out]))
 
     def numpy_call(self, q: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:
         """:meth:`__call__` in numpy (the reference of the compiled kernel)."""
@@ -733,7 +740,7 @@ def tangent_terms_kernel(  # pragma: no cover - compiled
     speed_dir, theta_dir, omega_dir, pair_i, pair_j, inverse_semichord, lag_weight, lag_decay, arm, elem_length,
     elem_parent, elem_child, frame_jump, gravity,
 ):
-    """(products (k, P·27), ∂(T_nᵀ g) (k, Nn·3), strip products (k, 10·Ns), ∂λ̇ (k, Ns K), ∂ψ̇ (k, 3)): the terms
+    """Terms (k, P·27 + Nn·3 + 10·Ns + Ns K + 3) = [products | ∂(T_nᵀ g) | strip products | ∂λ̇ | ∂ψ̇]: the terms
     of :meth:`FusedPerturbation.tangent_terms` along k directions in one compiled call (the gravity tangent with
     the node rotations and the path sums Ξ accumulated parents-first along the elements instead of by pointer
     jumping, and already rotated: F_nᵀ m_n). Base x = q1 q1_in, z = q2 q2_in, λ (Ns, K), strip flaps δ (Ns,),
@@ -748,14 +755,21 @@ def tangent_terms_kernel(  # pragma: no cover - compiled
         rows[p, :18] = x[18 * p: 18 * p + 18]
         rows[p, 18:] = z[12 * p: 12 * p + 12]
     # quadratic products
-    products = np.empty((k, n_points * width))
+    n_pairs = pair_i.size
+    n_gravity, n_strip = n_points * width, n_points * width + 3 * n_points
+    n_lag_rows = n_strip + n_pairs * ns
+    n_psi = n_lag_rows + ns * n_lag
+    terms = np.empty((k, n_psi + 3))
+    products = terms[:, :n_gravity]
+    pairs = np.empty((4, n_points * width))  # the base factors a, b, c, d of every product
     for p in range(n_points):
         for t in range(width):
-            a, b, c, d = rows[p, A[t]], rows[p, B[t]], rows[p, C[t]], rows[p, D[t]]
             j = p * width + t
-            for m in range(k):
-                products[m, j] = (gathered[0, m, j] * b + gathered[1, m, j] * a - gathered[2, m, j] * d
-                                  - gathered[3, m, j] * c)
+            pairs[0, j], pairs[1, j], pairs[2, j], pairs[3, j] = rows[p, A[t]], rows[p, B[t]], rows[p, C[t]], rows[p, D[t]]
+    for m in range(k):
+        for j in range(n_points * width):
+            products[m, j] = (gathered[0, m, j] * pairs[1, j] + gathered[1, m, j] * pairs[0, j]
+                              - gathered[2, m, j] * pairs[3, j] - gathered[3, m, j] * pairs[2, j])
     # gravity: node rotations F_n and the path sums Ξ_n, parents-first (3 × 3 products written out)
     frames = np.zeros((n_points, 3, 3))
     frames[0, 0, 0] = frames[0, 1, 1] = frames[0, 2, 2] = 1.0
@@ -804,7 +818,7 @@ def tangent_terms_kernel(  # pragma: no cover - compiled
         column = dT0[i].T @ gravity
         for m in range(k):
             d_a[m] += psi_dir[m, i] * column
-    gravity_rows = np.empty((k, n_points * 3))
+    gravity_rows = terms[:, n_gravity:n_strip]
     moved = np.empty(3)
     for m in range(k):
         for n in range(n_points):
@@ -823,9 +837,8 @@ def tangent_terms_kernel(  # pragma: no cover - compiled
     X[3] = reduced * ell
     X[4] = delta * X[0]
     X[5] = delta * X[1]
-    n_pairs = pair_i.size
-    strip_rows = np.empty((k, n_pairs * ns))
-    lag_rows = np.empty((k, ns * n_lag))
+    strip_rows = terms[:, n_strip:n_lag_rows]
+    lag_rows = terms[:, n_lag_rows:n_psi]
     dX = np.empty((6, ns))
     for m in range(k):
         d_reduced = speed_dir[m] * inverse_semichord
@@ -847,9 +860,10 @@ def tangent_terms_kernel(  # pragma: no cover - compiled
             for q in range(n_lag):
                 lag_rows[m, s * n_lag + q] = (upwash - d_reduced[s] * lag_decay[q] * lam[s, q]
                                               - reduced[s] * lag_decay[q] * lag_dir[m, s, q])
-    psi_rows = omega_dir @ E.T
+    terms[:, n_psi:] = omega_dir @ E.T
     for i in range(3):
         column = dE[i] @ omega_base
         for m in range(k):
-            psi_rows[m] += psi_dir[m, i] * column
-    return products, gravity_rows, strip_rows, lag_rows, psi_rows
+            for j in range(3):
+                terms[m, n_psi + j] += psi_dir[m, i] * column[j]
+    return terms
