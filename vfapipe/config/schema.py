@@ -801,7 +801,7 @@ class ControlConfig:
         "0.07-0.7 s per step, a 25-s run 0.5-2 min on one core): stable on the speed-loss ladder to "
         "q11(0) = 10 (linear MPC: >= 12) and at the Fig. 11 points where 'projected' fails. 'projected': the "
         "full-order nominal trajectory with its Jacobians projected on the basis of the `rti_basis_size` ROM "
-        "(~0.2 s per step): stable on the ladder to 6, but on the Fig. 11 grid no better than the seed's scheme "
+        "(~20 ms per step): stable on the ladder to 6, but on the Fig. 11 grid no better than the seed's scheme "
         "(the 15-state projection of the sensitivities far from trim is its weak point). 'rom': the quadratic ROM "
         "(fails far from trim, where its Jacobian is 20-30 % off; kept for the record). The seed's scheme is the "
         "'nonlinear' controller.",

@@ -15,6 +15,11 @@ full perturbation state q (N_q,). The variants separate the error sources of the
 
 The eq. (19) form applies Ā(s_T) to ξ_i = the *absolute* state, the Jacobian form the linearisation about x_T
 plus the affine term c = Φ1 (f(x_T) − J x_T); both are exact for the first step of a linear model.
+
+For the model-updating MPC (:mod:`vfapipe.control.rti`), :class:`FusedPerturbation` evaluates the exact
+perturbation model through the fused full-order RHS without per-call conversions and differentiates it along given
+directions in closed form (forward mode through the same products); :class:`ProjectedJacobian` gives R J R⁺ and
+R G along the columns of a basis without forming J.
 """
 
 from __future__ import annotations

@@ -499,7 +499,8 @@ from the previous step) or one per horizon stage."""
 
 RTI_MODELS = ("projected", "full", "rom")
 """Internal models of the "rti" controller (``control.rti_model``): the full-order model along the predicted
-trajectory with its Jacobians projected on the ROM's basis (:class:`ProjectedRTIMPC`, fast); the exact
+trajectory with its Jacobians projected on the ROM's basis (:class:`ProjectedRTIMPC`, fast: median ~20 ms per
+step on the flying wing); the exact
 full-order model (:class:`RealTimeIterationMPC` on
 :class:`~vfapipe.control.internal_models.FullOrderModel`, with stage reuse: median 0.07–0.7 s per step on the
 flying wing); the quadratic ROM (known to fail far
@@ -518,7 +519,12 @@ def rti_controller(
     "shifted" (2 per step) and stride 3 (5 per step), fail at the Fig. 11 point v2(0) = 2 m/s, M2(0) = 0).
     ``method``, ``reuse_tolerance`` and ``max_linearisations``: those of :class:`RealTimeIterationMPC` ("full");
     ``reuse_tolerance`` None means :data:`RTI_REUSE_TOLERANCE` for "full" and 0 (no reuse) for "projected",
-    whose closed loops were not re-run with it."""
+    whose closed loops were not re-run with it. For a fusable system (:meth:`FusedPerturbation.of
+    <vfapipe.control.internal_models.FusedPerturbation.of>`) both full-order models evaluate the right-hand side
+    through the fused kernel without the per-call conversions, and "projected" takes its stage Jacobians
+    R J R⁺, R G as directional derivatives (:class:`~vfapipe.control.internal_models.ProjectedJacobian`) instead
+    of projecting the dense J: the same plans to round-off (measured along the 126-step transient of the flying
+    wing at q11(0) = 2: 7.5e-14 of their peak; median step 152 → 23 ms)."""
     S_C = perturbation.outputs_matrix()
     full_state = np.eye(perturbation.size)
     if kind == "projected":
