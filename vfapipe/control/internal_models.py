@@ -322,7 +322,7 @@ def euler_rate_matrix_derivative(psi: FloatArray) -> FloatArray:
 
 
 def attitude_quat(psi: FloatArray, quat_trim: FloatArray) -> FloatArray:
-    """ζ_r(ψ) ⊗ ζ_e (4,) (:func:`euler_quat`, :func:`quat_product`) in scalar arithmetic (one state's attitude
+    """ζ_r(ψ) ⊗ ζ_e (4,) (:func:`euler_quat_and_derivative`, :func:`quat_product`) in scalar arithmetic (one state's attitude
     quaternion in the lean RHS)."""
     c1, c2, c3 = math.cos(0.5 * psi[0]), math.cos(0.5 * psi[1]), math.cos(0.5 * psi[2])
     s1, s2, s3 = math.sin(0.5 * psi[0]), math.sin(0.5 * psi[1]), math.sin(0.5 * psi[2])
@@ -364,14 +364,6 @@ def euler_pieces(psi: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, F
     return T_r, d_T, E, d_E
 
 
-def euler_quat(psi: FloatArray) -> FloatArray:
-    """ζ_r (4,) of T_r(ψ) (the first output of :func:`euler_quat_and_derivative`, without the derivative)."""
-    c1, c2, c3 = np.cos(0.5 * np.asarray(psi, dtype=float))
-    s1, s2, s3 = np.sin(0.5 * np.asarray(psi, dtype=float))
-    return np.array([c3 * c2 * c1 + s3 * s2 * s1, c3 * c2 * s1 - s3 * s2 * c1, c3 * s2 * c1 + s3 * c2 * s1,
-                     s3 * c2 * c1 - c3 * s2 * s1])
-
-
 @dataclass(frozen=True)
 class TangentDirections:
     """Directions (k of them) of :meth:`FusedPerturbation.tangent` in the fused variables: ``dq1`` (k, N),
@@ -411,7 +403,7 @@ class FusedPerturbation:
     derivatives J V + G W in closed form (forward mode through the same products), for repeated calls by the MPC.
 
     The full state is y = y_e + (Δq1, Δq2, Δλ) with the attitude quaternion ζ_r(ψ) ⊗ ζ_e
-    (:func:`euler_quat`; the RHS depends on ±ζ alike, so its sign is free), ψ̇ = B(ψ)⁻¹ T0e ω0 (eq. (11)).
+    (:func:`attitude_quat`; the RHS depends on ±ζ alike, so its sign is free), ψ̇ = B(ψ)⁻¹ T0e ω0 (eq. (11)).
     The tangent differentiates every product of the fused RHS in closed form (the loads are polynomials of the
     modal projections; the gravity loads T_nᵀ g through the right Jacobian of the element rotations). Only for a fusable system (:attr:`AeroelasticSystem.fusable
     <vfapipe.aero.model.AeroelasticSystem.fusable>`); :meth:`of` returns None otherwise."""
@@ -419,7 +411,6 @@ class FusedPerturbation:
     perturbation: PerturbationModel
     fused: object
     trim_state: FloatArray  # y_e (size,)
-    state_index: NDArray[np.intp]  # (N_q − 3,) positions of (Δq1, Δq2, Δλ) in y
     quat_trim: FloatArray  # ζ_e (4,)
     omega_rows: FloatArray  # (3, N) T0e φ1ω,0: T0e ω0 = omega_rows q1
     element_paths: FloatArray  # (Nn, Ne) 1 where element e lies on the path from the reference node to node n
@@ -433,16 +424,13 @@ class FusedPerturbation:
             return None
         if system.fused is None:
             object.__setattr__(system, "fused", FusedRhs.from_system(system))
-        layout = system.structure.layout
-        index = np.r_[np.arange(layout.size)[layout.q1], np.arange(layout.size)[layout.q2],
-                      np.arange(system.size)[system.lag]].astype(np.intp)
         omega_rows = perturbation.attitude_trim @ system.structure.basis.velocity[:, 3:6].T
         topology = system.structure.topology
         paths = np.zeros((topology.n_nodes, topology.n_elements))
         for e in np.argsort(topology.node_depth[topology.elem_child], kind="stable"):  # setup only: root-ward order
             paths[topology.elem_child[e]] = paths[topology.elem_parent[e]]
             paths[topology.elem_child[e], e] = 1.0
-        return cls(perturbation, system.fused, np.array(perturbation.trim.state, dtype=float), index,
+        return cls(perturbation, system.fused, np.array(perturbation.trim.state, dtype=float),
                    matrix_to_quat(perturbation.attitude_trim), np.ascontiguousarray(omega_rows), paths)
 
     # ------------------------------------------------------------------ right-hand side
