@@ -14,8 +14,10 @@ shared: CPU time excludes descheduled time, and the ratios within one run are re
   *_consecutive_us   the nonlinear step alone in a tight loop (warm caches), compiled and numpy
   rti                the "rti" controller's step on the full plant state (fast projected RTI and exact
                      full-order RTI, ms) and the exact RTI's pieces (:func:`measure_rti`); ``transient``: the
-                     exact RTI's former path, fast path and fast path with stage reuse stepped in turn through
-                     the states of one 25-s closed loop, with their ratios (:func:`measure_rti_transient`)
+                     exact RTI's former path, fast path and fast path with stage reuse, and the projected RTI
+                     (directional Jacobians) and its former path (dense J projected), without and with reuse,
+                     stepped in turn through the states of one 25-s closed loop, with their ratios
+                     (:func:`measure_rti_transient`)
 With numba installed the default pieces run the compiled kernels (vfapipe.jit); the ``*_numpy_us`` entries are
 the numpy reference implementations of the same pieces (``compiled=False``), measured in the same rounds.
 
