@@ -409,7 +409,8 @@ class FusedPerturbation:
     <vfapipe.aero.model.AeroelasticSystem.fusable>`); :meth:`of` returns None otherwise."""
 
     perturbation: PerturbationModel
-    fused: object
+    fused: object  # the dense form of the fused RHS (its matrices and products are differentiated)
+    plant: object  # the system's own fused RHS (any form), which evaluates :meth:`rhs`
     trim_state: FloatArray  # y_e (size,)
     quat_trim: FloatArray  # ζ_e (4,)
     omega_rows: FloatArray  # (3, N) T0e φ1ω,0: T0e ω0 = omega_rows q1
@@ -424,13 +425,16 @@ class FusedPerturbation:
             return None
         if system.fused is None:
             object.__setattr__(system, "fused", FusedRhs.from_system(system))
+        dense = system.fused
+        if getattr(dense, "nodal", False):  # the tangent differentiates the dense form's products
+            dense = FusedRhs.from_system(system, nodal=False)  # type: ignore[call-arg]
         omega_rows = perturbation.attitude_trim @ system.structure.basis.velocity[:, 3:6].T
         topology = system.structure.topology
         paths = np.zeros((topology.n_nodes, topology.n_elements))
         for e in np.argsort(topology.node_depth[topology.elem_child], kind="stable"):  # setup only: root-ward order
             paths[topology.elem_child[e]] = paths[topology.elem_parent[e]]
             paths[topology.elem_child[e], e] = 1.0
-        return cls(perturbation, system.fused, np.array(perturbation.trim.state, dtype=float),
+        return cls(perturbation, dense, system.fused, np.array(perturbation.trim.state, dtype=float),
                    matrix_to_quat(perturbation.attitude_trim), np.ascontiguousarray(omega_rows), paths)
 
     # ------------------------------------------------------------------ right-hand side
@@ -455,7 +459,7 @@ class FusedPerturbation:
         if last is not None and np.array_equal(last[0], u):
             return last[1]
         flaps, thrust = self.perturbation.inputs_to_full(u)
-        kernel = self.fused.bound(flaps, thrust)
+        kernel = self.plant.bound(flaps, thrust)
         object.__setattr__(self, "_bound", (np.array(u, dtype=float), kernel))
         return kernel
 
