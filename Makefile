@@ -46,16 +46,17 @@ test-blas: $(STAMP)
 	  OPENBLAS_CORETYPE=$$core OPENBLAS_NUM_THREADS=$$n OMP_NUM_THREADS=$$n $(BIN)/python -m pytest -q -p no:cacheprovider $(BLAS_TESTS); \
 	done; done
 
+# one process (`vfa batch`): imports, compiled kernels and code versions are paid once, not per command
+COUPLED := --config $(CONFIG) --out $(OUT)_coupled --set reduction.control_coupling=true
 paper: $(STAMP)
-	@echo '== vfa paper: every stage of $(CONFIG) in order through the cache, then REPORT.md (about 5 min on 2 cores, resumable)'
-	$(BIN)/vfa paper --config $(CONFIG) --out $(OUT) $(PAPER_OPTS)
-	@echo '== seed Fig. 8 with the state-input coupling kept (reduction.control_coupling, docs/studies/rom_error_budget.md)'
-	$(BIN)/vfa reduce --config $(CONFIG) --out $(OUT)_coupled --set reduction.control_coupling=true
-	$(BIN)/vfa simulate --config $(CONFIG) --out $(OUT)_coupled --set reduction.control_coupling=true \
-	  --model rom --rom-size 15 --input da --amplitude-deg 10 --compare
-	$(BIN)/vfa report --config $(CONFIG) --out $(OUT)_coupled --set reduction.control_coupling=true
-	@echo '== the clamped HALE wing: modes, flutter and divergence sweep (paper.stability_sweep), its own REPORT.md'
-	$(BIN)/vfa paper --config configs/hale_wing.yaml --out results/hale_wing
+	@echo '== vfa paper: every stage of $(CONFIG) in order through the cache, then REPORT.md (about 5 min on 2 cores, resumable);'
+	@echo '   then seed Fig. 8 with the state-input coupling kept (reduction.control_coupling, docs/studies/rom_error_budget.md)'
+	@echo '   in $(OUT)_coupled, and the clamped HALE wing: modes, flutter and divergence sweep, its own REPORT.md'
+	$(BIN)/vfa batch 'paper --config $(CONFIG) --out $(OUT) $(PAPER_OPTS)' \
+	  'reduce $(COUPLED)' \
+	  'simulate $(COUPLED) --model rom --rom-size 15 --input da --amplitude-deg 10 --compare' \
+	  'report $(COUPLED)' \
+	  'paper --config configs/hale_wing.yaml --out results/hale_wing'
 
 paper-quick: $(STAMP)
 	$(BIN)/vfa paper --config configs/flying_wing_quick.yaml --out results/flying_wing_quick $(PAPER_OPTS)

@@ -986,7 +986,8 @@ def paper_cmd(
     except (OSError, ValueError, KeyError, TypeError):
         previous = None
     start = time.perf_counter()
-    results = run_paper(steps, lambda argv: app(argv, standalone_mode=False, prog_name="vfa"), common, previous)
+    cli = get_command(app)  # built once: every step runs in this process
+    results = run_paper(steps, lambda argv: cli.main(argv, standalone_mode=False, prog_name="vfa"), common, previous)
     payload = {
         "steps": [r.as_dict() for r in results],
         "recomputed": recomputed_stages(results),
@@ -998,6 +999,36 @@ def paper_cmd(
     failed = [r for r in results if r.exit_code]
     if failed:
         raise typer.Exit(failed[0].exit_code)
+
+
+@app.command("batch", epilog=_example("vfa batch 'build-model --config configs/cantilever.yaml' "
+                                      "'static --config configs/cantilever.yaml'"))
+def batch_cmd(
+    command_lines: Annotated[list[str], typer.Argument(
+        help="vfa command lines without the leading `vfa`, one per (quoted) argument.", show_default=False)],
+) -> None:
+    """Run several vfa commands in order in one process, stopping at the first that fails (with its exit code):
+    what `make paper` does, paying the imports, compiled kernels and code versions once instead of per command.
+    Each command reads and writes exactly what it would on its own."""
+    import shlex
+
+    from typer.main import get_command
+
+    cli = get_command(app)
+    for line in command_lines:
+        argv = shlex.split(line)
+        if argv[:1] == ["vfa"]:
+            argv = argv[1:]
+        if not argv or argv[0] == "batch":
+            sys.stderr.write(f"error: COMMAND_LINES: '{line}' is not a vfa command (give e.g. 'report --config ...')\n")
+            raise typer.Exit(2)
+        err_console.print(f"[bold]== vfa {escape(shlex.join(argv))}[/bold]")
+        try:
+            code = cli.main(argv, prog_name="vfa", standalone_mode=True)
+        except SystemExit as done:  # standalone mode: usage errors printed by the parser, exit codes as usual
+            code = done.code
+        if code:
+            raise typer.Exit(code if isinstance(code, int) else 1)
 
 
 def main() -> None:
