@@ -379,26 +379,72 @@ def _finite_or_none(values: np.ndarray) -> list[float | None]:
 
 
 def _clamped_stability(cfg, out_dir: Path, sweep: str | None, about: str, json_: bool, force: bool) -> None:
-    from vfapipe.aero.model import build_aeroelastic_system
-    from vfapipe.aero.stability import eigen_analysis
-    from vfapipe.campaigns.flutter import flutter_sweep, state_matrix_about
-    from vfapipe.io.artefacts import save_json_sidecar
+    from vfapipe.io.artefacts import StageEvent, record_stage_event, save_json_sidecar
+    from vfapipe.io.hashing import code_version, stable_hash, to_plain_data
     from vfapipe.pipeline import stage_modes
-    from vfapipe.structure.convergence import solution_warnings
 
-    model, _ = stage_modes(cfg, out_dir, force=force, log=_log)
-    system = build_aeroelastic_system(cfg, model)
-    start = time.perf_counter()
-    if sweep is None:
-        a_at, _, _ = state_matrix_about(system, about)  # type: ignore[arg-type]
-        eig = eigen_analysis(a_at(cfg.flight.speed))
-        payload = {"eigenvalues": [[float(z.real), float(z.imag)] for z in eig], "speed_m_s": cfg.flight.speed}
-        console.print(_table(f"{cfg.name}: eigenvalues at {cfg.flight.speed:g} m/s",
-                             [("largest real part [1/s]", f"{eig.real.max():.4g}"), ("states", str(eig.size))]))
-    else:
+    values = None
+    if sweep is not None:
         name, values = _parse_sweep(sweep)
         if name != "speed":
             raise ConfigError("--sweep", f"a clamped wing sweeps 'speed', not '{name}'", "use --sweep speed=...")
+    model, modes_result = stage_modes(cfg, out_dir, force=force, log=_log)
+    path = out_dir / stability_file(sweep)
+    key = stable_hash({"config": to_plain_data(cfg), "modes.h5": modes_result.artefact.digest, "sweep": sweep,
+                       "about": about, "code": code_version("vfapipe.cli:_clamped_stability")})
+    payload = None if force else _read_json_file(path)
+    stage = "stability" if sweep is None else f"stability_{name}"
+    if payload is not None and payload.get("input_key") == key:  # same config, modes and code: nothing to solve
+        _log(f"{stage}: up to date, reusing {path}")
+        record_stage_event(StageEvent(stage, path, False, "up to date"))
+        _warn(payload.get("warnings", []))
+    else:
+        record_stage_event(StageEvent(stage, path, True, "forced" if force else "missing or inputs changed"))
+        payload = _clamped_stability_payload(cfg, model, values, about) | {"input_key": key}
+        save_json_sidecar(path, payload)
+    if sweep is None:
+        real = [re for re, _ in payload["eigenvalues"]]
+        console.print(_table(f"{cfg.name}: eigenvalues at {cfg.flight.speed:g} m/s",
+                             [("largest real part [1/s]", f"{max(real):.4g}"), ("states", str(len(real)))]))
+    else:
+        nan = lambda v: float("nan") if v is None else v  # noqa: E731 -- JSON null of a non-finite value
+        damping = payload["least_damping_ratio"]
+        rows = [
+            ("flutter speed [m/s]", _bracketed(nan(payload["flutter_speed_m_s"]), payload["flutter_bracket"], values)),
+            ("flutter frequency [rad/s]",
+             _bracketed(nan(payload["flutter_frequency_rad_s"]), payload["flutter_bracket"], values)),
+            ("divergence speed [m/s]",
+             _bracketed(nan(payload["divergence_speed_m_s"]), payload["divergence_bracket"], values)),
+            ("least damping ratio, first/last", f"{nan(damping[0]):.4g} / {nan(damping[-1]):.4g}"),
+            ("linearised about", about),
+        ]
+        console.print(_table(f"{cfg.name}: flutter sweep", rows))
+    _emit_json(payload, json_)
+
+
+def _read_json_file(path: Path) -> dict | None:
+    try:
+        payload = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return payload if isinstance(payload, dict) else None
+
+
+def _clamped_stability_payload(cfg, model, values: np.ndarray | None, about: str) -> dict:
+    """The eigenvalues at flight.speed (``values`` None) or the flutter/divergence sweep over the speeds
+    ``values`` of a clamped wing, as `vfa stability` writes them."""
+    from vfapipe.aero.model import build_aeroelastic_system
+    from vfapipe.aero.stability import eigen_analysis
+    from vfapipe.campaigns.flutter import flutter_sweep, state_matrix_about
+    from vfapipe.structure.convergence import solution_warnings
+
+    system = build_aeroelastic_system(cfg, model)
+    start = time.perf_counter()
+    if values is None:
+        a_at, _, _ = state_matrix_about(system, about)  # type: ignore[arg-type]
+        eig = eigen_analysis(a_at(cfg.flight.speed))
+        payload = {"eigenvalues": [[float(z.real), float(z.imag)] for z in eig], "speed_m_s": cfg.flight.speed}
+    else:
         result = flutter_sweep(system, values, about=about).result  # type: ignore[arg-type]
         payload = {
             "flutter_speed_m_s": result.flutter_speed,
@@ -411,21 +457,11 @@ def _clamped_stability(cfg, out_dir: Path, sweep: str | None, about: str, json_:
             "least_damping_ratio": _finite_or_none(result.damping_ratio),
             "least_damped_frequency_rad_s": _finite_or_none(result.damping_frequency),
         }
-        rows = [
-            ("flutter speed [m/s]", _bracketed(result.flutter_speed, result.flutter_bracket, values)),
-            ("flutter frequency [rad/s]", _bracketed(result.flutter_frequency, result.flutter_bracket, values)),
-            ("divergence speed [m/s]", _bracketed(result.divergence_speed, result.divergence_bracket, values)),
-            ("least damping ratio, first/last",
-             f"{result.damping_ratio[0]:.4g} / {result.damping_ratio[-1]:.4g}"),
-            ("linearised about", about),
-        ]
-        console.print(_table(f"{cfg.name}: flutter sweep", rows))
     payload = {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in payload.items()}
     payload["n_modes"] = int(model.modes.n_modes)
     payload["warnings"] = _warn(solution_warnings(cfg.modes.n_modes, model, None))
     payload["wall_time_s"] = time.perf_counter() - start
-    save_json_sidecar(out_dir / stability_file(sweep), payload)
-    _emit_json(payload, json_)
+    return payload
 
 
 def stability_file(sweep: str | None) -> str:
@@ -968,7 +1004,7 @@ def paper_cmd(
     from typer.main import get_command
 
     from vfapipe.campaigns.paper import check_paper, paper_steps, recomputed_stages, run_paper
-    from vfapipe.io.artefacts import save_json_sidecar
+    from vfapipe.io.artefacts import reusing_verified_artefacts, save_json_sidecar
     from vfapipe.pipeline import case_directory
 
     cfg = _load(config, set_)
@@ -987,7 +1023,9 @@ def paper_cmd(
         previous = None
     start = time.perf_counter()
     cli = get_command(app)  # built once: every step runs in this process
-    results = run_paper(steps, lambda argv: cli.main(argv, standalone_mode=False, prog_name="vfa"), common, previous)
+    with reusing_verified_artefacts():  # each upstream artefact read and verified once, not once per step
+        results = run_paper(steps, lambda argv: cli.main(argv, standalone_mode=False, prog_name="vfa"), common,
+                            previous)
     payload = {
         "steps": [r.as_dict() for r in results],
         "recomputed": recomputed_stages(results),
@@ -1010,11 +1048,18 @@ def batch_cmd(
     """Run several vfa commands in order in one process, stopping at the first that fails (with its exit code):
     what `make paper` does, paying the imports, compiled kernels and code versions once instead of per command.
     Each command reads and writes exactly what it would on its own."""
-    import shlex
-
     from typer.main import get_command
 
+    from vfapipe.io.artefacts import reusing_verified_artefacts
+
     cli = get_command(app)
+    with reusing_verified_artefacts():
+        _run_batch(cli, command_lines)
+
+
+def _run_batch(cli, command_lines: list[str]) -> None:
+    import shlex
+
     for line in command_lines:
         argv = shlex.split(line)
         if argv[:1] == ["vfa"]:

@@ -96,7 +96,15 @@ _StrictYamlLoader.add_implicit_resolver(
 
 
 def parse_yaml(text: str) -> Any:
-    """Parse YAML text with the strict loader (true/false only as booleans, ``1e9`` as float)."""
+    """Parse YAML text with the strict loader (true/false only as booleans, ``1e9`` as float).
+
+    The same text is parsed once per process (a `vfa paper` run loads its config once per step and sweep point);
+    every call gets its own copy."""
+    return copy.deepcopy(_parse_yaml_once(text))
+
+
+@functools.lru_cache(maxsize=64)
+def _parse_yaml_once(text: str) -> Any:
     return yaml.load(text, Loader=_StrictYamlLoader)  # noqa: S506 -- a SafeLoader subclass
 
 

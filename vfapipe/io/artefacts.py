@@ -22,6 +22,7 @@ content (e.g. a re-run with a new timestamp) does not invalidate its dependants.
 from __future__ import annotations
 
 import contextlib
+import copy
 import datetime
 import hashlib
 import json
@@ -324,6 +325,10 @@ def write_artefact(
     digest = content_digest(arrays, units, docs, plain_attrs)
     json_names = sorted(name for name, value in plain_attrs.items() if not _is_native_attr(value))
 
+    if _VERIFIED:  # what this process read of the previous file at this path is no longer it
+        resolved = str(Path(path).resolve())
+        for identity in [key for key in _VERIFIED if key[0] == resolved]:
+            del _VERIFIED[identity]
     with _atomic_target(path) as staging_path, h5py.File(staging_path, "x") as handle:
         for name in sorted(arrays):
             dataset = handle.create_dataset(name, data=arrays[name])
@@ -381,9 +386,52 @@ def read_provenance(path: PathLike) -> Provenance:
             raise ArtefactInvalid(path, f"bad provenance ({type(error).__name__}: {error})") from error
 
 
+_VERIFIED: dict[tuple, Artefact] | None = None  # file identity -> artefact, inside reusing_verified_artefacts()
+
+
+@contextlib.contextmanager
+def reusing_verified_artefacts() -> Iterator[None]:
+    """Inside the block, :func:`read_artefact` reads and verifies a file once and afterwards hands out copies of
+    what it read, while the file is the same (path, inode, size, modification and change times); a file this
+    process writes is read again. For one run of several stages (`vfa paper`, `vfa batch`) that read the same
+    upstream artefacts many times; nested blocks share the outer one's memory."""
+    global _VERIFIED
+    if _VERIFIED is not None:
+        yield
+        return
+    _VERIFIED = {}
+    try:
+        yield
+    finally:
+        _VERIFIED = None
+
+
+def _file_identity(path: Path) -> tuple | None:
+    try:
+        stat = path.stat()
+        return (str(path.resolve()), stat.st_ino, stat.st_size, stat.st_mtime_ns, stat.st_ctime_ns)
+    except OSError:
+        return None
+
+
+def _artefact_copy(artefact: Artefact, path: Path) -> Artefact:
+    return Artefact({name: array.copy() for name, array in artefact.datasets.items()}, dict(artefact.units),
+                    copy.deepcopy(artefact.attrs), artefact.provenance, artefact.digest, path, dict(artefact.docs))
+
+
 def read_artefact(path: PathLike) -> Artefact:
     """Read and verify an artefact (recomputes the content digest); raises :class:`ArtefactInvalid`."""
     artefact_path = Path(path)
+    identity = _file_identity(artefact_path) if _VERIFIED is not None else None
+    if identity is not None and identity in _VERIFIED:  # type: ignore[operator]
+        return _artefact_copy(_VERIFIED[identity], artefact_path)  # type: ignore[index]
+    artefact = _read_and_verify(artefact_path)
+    if identity is not None and _VERIFIED is not None:
+        _VERIFIED[identity] = _artefact_copy(artefact, artefact_path)
+    return artefact
+
+
+def _read_and_verify(artefact_path: Path) -> Artefact:
     with _open_complete(artefact_path) as handle:
         try:
             datasets: dict[str, np.ndarray] = {}

@@ -245,15 +245,72 @@ def dependency_closure(*roots: str) -> tuple[str, ...]:
 def code_version(*roots: str) -> str:
     """``"<vfapipe.__version__>+<16 hex>"`` (cached): the hash of every ``vfapipe`` source (:func:`source_digest`)
     without ``roots``, else of the sources of :func:`dependency_closure` of ``roots`` only (a stage's code
-    version: an edit to a module the stage cannot import keeps its artefacts valid)."""
+    version: an edit to a module the stage cannot import keeps its artefacts valid).
+
+    A stage's code version is a function of the package's sources alone (their paths and bytes), so it is also
+    kept on disk (:data:`CODE_VERSIONS_FILE`) under the digest of all of them: a new process skips parsing the
+    import graph until any source changes."""
     if not roots:
-        return f"{vfapipe.__version__}+{source_digest(package_directory())[:16]}"
+        return f"{vfapipe.__version__}+{_package_digest()[:16]}"
+    key = " ".join(roots)
+    stored = _stored_code_versions()
+    if key in stored:
+        return stored[key]
     directory = package_directory()
     files = module_files()
     digest = hashlib.sha256()
     _hash_sources(digest, [(files[name].relative_to(directory).as_posix(), files[name])
                            for name in dependency_closure(*roots)])
-    return f"{vfapipe.__version__}+{digest.hexdigest()[:16]}"
+    version = f"{vfapipe.__version__}+{digest.hexdigest()[:16]}"
+    stored[key] = version
+    _save_code_versions(stored)
+    return version
+
+
+CODE_VERSIONS_FILE = "vfapipe_code_versions.json"
+"""Stage code versions by the digest of all sources, in the package's ``__pycache__`` (skipped if not writable)."""
+
+
+@functools.cache
+def _package_digest() -> str:
+    return source_digest(package_directory())
+
+
+def _code_versions_path() -> Path:
+    return package_directory() / "__pycache__" / CODE_VERSIONS_FILE
+
+
+@functools.cache
+def _stored_code_versions() -> dict[str, str]:
+    """{roots: code version} stored for the current sources ({} if none or unreadable)."""
+    try:
+        stored = json.loads(_code_versions_path().read_text(encoding="utf-8"))
+        versions = stored.get(f"{vfapipe.__version__}+{_package_digest()}", {})
+        return {str(k): str(v) for k, v in versions.items()} if isinstance(versions, dict) else {}
+    except (OSError, ValueError, AttributeError):
+        return {}
+
+
+def _save_code_versions(versions: dict[str, str]) -> None:
+    """Write ``versions`` for the current sources atomically (keeping the entries of up to 3 other source
+    digests); silently nothing where the directory is not writable."""
+    path = _code_versions_path()
+    try:
+        try:
+            stored = json.loads(path.read_text(encoding="utf-8"))
+            stored = stored if isinstance(stored, dict) else {}
+        except (OSError, ValueError):
+            stored = {}
+        current = f"{vfapipe.__version__}+{_package_digest()}"
+        stored.pop(current, None)
+        kept = dict(list(stored.items())[-3:])
+        kept[current] = dict(versions)
+        path.parent.mkdir(exist_ok=True)
+        staging = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        staging.write_text(json.dumps(kept, sort_keys=False), encoding="utf-8")
+        os.replace(staging, path)
+    except OSError:
+        pass
 
 
 def user_code_version(entry: str) -> str:
@@ -272,7 +329,8 @@ def user_code_version(entry: str) -> str:
 
 def clear_code_caches() -> None:
     """Forget the cached import graph and code versions (after the sources changed in this process)."""
-    for cached in (module_files, _module_tree, module_imports, function_imports, dependency_closure, code_version):
+    for cached in (module_files, _module_tree, module_imports, function_imports, dependency_closure, code_version,
+                   _package_digest, _stored_code_versions):
         cached.cache_clear()
 
 

@@ -10,17 +10,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from vfapipe.campaigns.output_feedback import output_error_envelope
+from vfapipe.io.artefacts import Artefact
+from vfapipe.reports.seed_figures import fmt
 
-from vfapipe.campaigns.output_feedback import output_error_envelope  # noqa: E402
-from vfapipe.io.artefacts import Artefact  # noqa: E402
-from vfapipe.reports.figures import FigurePath, save_figure  # noqa: E402
-from vfapipe.reports.seed_figures import fmt  # noqa: E402
+if TYPE_CHECKING:  # matplotlib is imported when a figure is drawn (a cached report draws none)
+    from vfapipe.reports.figures import FigurePath
 
 COLOURS = {"nonlinear": "tab:blue", "linear": "tab:orange", "open": "tab:gray"}
 FIGURE_OUTPUTS = ("v2", "v3", "psi1", "M2")  # the seed's Fig. 9 outputs
@@ -42,6 +41,8 @@ def plot_estimation_error(campaign: Artefact, path: FigurePath, point: int = 0,
     names = list(campaign.attrs.get("output_names") or _output_names(campaign))
     t = np.asarray(campaign["t"])
     outputs = [output for output in outputs if output in names] or names[:4]
+    from vfapipe.reports.figures import plt, save_figure
+
     fig, axes = plt.subplots(len(outputs), 1, figsize=(7.0, 1.8 * len(outputs)), sharex=True, squeeze=False)
     for name in controllers:
         errors = np.asarray(campaign[f"{name}/estimation_error"])[:, point]  # (S, T, P)
