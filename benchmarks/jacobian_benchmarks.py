@@ -2,7 +2,7 @@
 
 * ``static_newton_45deg_bend_s``: pure Newton solve of the 45-degree bend (configs/bend45.yaml: 15 elements, all
   90 modes, 10 dead-load steps) with the analytic and the finite-difference Jacobian, on the same prebuilt
-  system in the same run; the tip displacements must agree to 1e-8 relative. Targets: <= 35 ms, >= 20x.
+  system in the same run; the tip displacements must agree to 1e-8 relative. Targets: <= 20 ms, >= 20x.
 * ``trim_wall_s``: trim of the flying wing at 227 kg (shipped config, 120 modes) with both Jacobians. Target
   <= 1 s.
 * ``jacobian_cost``: one ``AeroelasticSystem.jacobian`` against one ``rhs`` at that trim (what an implicit
@@ -28,7 +28,7 @@ from vfapipe.config.loader import load_config
 REPO = Path(__file__).resolve().parents[1]
 BEND = REPO / "configs" / "bend45.yaml"
 FLYING_WING = REPO / "configs" / "flying_wing.yaml"
-BEND_TARGET_S = 0.035
+BEND_TARGET_S = 0.020
 BEND_SPEEDUP_TARGET = 20.0
 TRIM_TARGET_S = 1.0
 

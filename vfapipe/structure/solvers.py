@@ -25,6 +25,7 @@ from vfapipe.structure.exponential import (
     integrate_exponential,
     integrate_modal_exponential,
 )
+from vfapipe.structure.static import StaticOperators
 
 Log = Callable[[str], None]
 
@@ -116,31 +117,23 @@ def static_residual(system: StructuralSystem, load_factor: float) -> Callable[[n
 
 
 def static_problem(
-    system: StructuralSystem, load_factor: float
+    system: StructuralSystem, load_factor: float, operators: StaticOperators | None = None
 ) -> tuple[Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray, np.ndarray], np.ndarray]]:
     """(R(q2), ∂R/∂q2 in closed form with Newton's signature (q2, R)), R the elastic q1-rows of the right-hand
-    side at q1 = 0. The Jacobian reuses the deformed frames of the last residual call at the same q2."""
-    from vfapipe.structure.jacobians import static_stiffness
-
-    layout = system.layout
-    r = system.basis.n_rigid
-    last: dict[str, np.ndarray] = {}
-
-    def keep_frames(q2: np.ndarray) -> Callable:
-        def capture(_q1, _q2, shape) -> float:
-            last["q2"], last["frames"] = q2, shape.frames
-            return 0.0
-
-        return capture
+    side at q1 = 0 (:class:`~vfapipe.structure.static.StaticOperators`, built once per system and handed in by
+    the load steps). The Jacobian reuses the deformed frames of the last residual call at the same q2."""
+    ops = StaticOperators.of(system) if operators is None else operators
+    last: dict[str, np.ndarray | None] = {}
 
     def residual(q2: np.ndarray) -> np.ndarray:
         q2 = np.array(q2, dtype=float)
-        y = system.initial_state(q2=q2)
-        return system.rhs(y, load_factor=load_factor, external=keep_frames(q2))[layout.q1][r:]
+        value, last["frames"] = ops.residual(q2, load_factor)
+        last["q2"] = q2
+        return value
 
     def jacobian(q2: np.ndarray, _residual: np.ndarray) -> np.ndarray:
-        frames = last["frames"] if "q2" in last and np.array_equal(last["q2"], q2) else None
-        return static_stiffness(system, q2, load_factor, frames)[r:]
+        same = last.get("q2") is not None and np.array_equal(last["q2"], q2)
+        return ops.tangent(q2, load_factor, last["frames"] if same else None)
 
     return residual, jacobian
 
@@ -161,13 +154,14 @@ def solve_static(
     if system.free:
         raise NumericalFailure("a static solution needs a clamped structure (use `vfa trim` for a free aircraft)")
     q2 = np.zeros(system.layout.n_elastic) if q2_start is None else np.array(q2_start, float)
-    full = static_residual(system, 1.0)(np.zeros_like(q2))
+    operators = StaticOperators.of(system)
+    full = static_problem(system, 1.0, operators)[0](np.zeros_like(q2))
     scale = max(1.0, float(np.max(np.abs(full))))
     factor, step = 0.0, 1.0 / max(1, load_steps)
     done, history, iterations = [], [], 0
     while factor < 1.0 - 1e-12:
         target = min(1.0, factor + step)
-        residual, exact = static_problem(system, target)
+        residual, exact = static_problem(system, target, operators)
         result = newton(
             residual, q2, tol=tol, max_iterations=max_iterations, scale=scale,
             jacobian=exact if jacobian == "analytic" else None, log=log,
@@ -185,7 +179,7 @@ def solve_static(
                 log(f"load factor {target:.4f}: no convergence (|R| = {result.residual:.3e}); halving the step")
             if step < 1e-4:
                 return StaticSolution(q2, False, iterations, result.residual, done, history)
-    final = float(np.max(np.abs(static_residual(system, 1.0)(q2))))
+    final = float(np.max(np.abs(static_problem(system, 1.0, operators)[0](q2))))
     return StaticSolution(q2, True, iterations, final, done, history)
 
 
