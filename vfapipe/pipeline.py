@@ -94,17 +94,36 @@ def stage_modes(cfg: ModelConfig, out_dir: Path, force: bool = False, log: Log =
     artefact, recomputed = run_stage("build-model", path, provenance, compute, force=force, log=log)
     if built:
         return built[0], StageResult(artefact, recomputed)
-    mesh = build_mesh(cfg)
-    fe = assemble(mesh)
-    mass, cg, inertia = total_mass_properties(mesh, fe)
+    mesh, fe, mass_properties = _mesh_and_fe(cfg)
     model = StructuralModel(
         mesh=mesh,
         fe=fe,
         modes=modes_from_artefact(artefact),
-        mass_properties=MassProperties(mass, cg, inertia),
+        mass_properties=mass_properties,
         fe_omega_squared=artefact["fe_omega_squared"],
     )
     return model, StageResult(artefact, recomputed)
+
+
+MESH_SECTIONS = ("structure", "masses")  # what build_mesh reads
+
+
+def _mesh_and_fe(cfg: ModelConfig):
+    """(mesh, FE model, mass properties) of the config's structure and masses, built once per process and content
+    of those sections (every stage of a `vfa paper` run rebuilds the model from ``modes.h5``)."""
+    from vfapipe.io.hashing import stable_hash
+
+    key = stable_hash(config_section_dict(cfg, *MESH_SECTIONS))
+    if key not in _MESHES:
+        mesh = build_mesh(cfg)
+        fe = assemble(mesh)
+        if len(_MESHES) >= 8:
+            _MESHES.pop(next(iter(_MESHES)))
+        _MESHES[key] = mesh, fe, MassProperties(*total_mass_properties(mesh, fe))
+    return _MESHES[key]
+
+
+_MESHES: dict[str, tuple] = {}
 
 
 def stage_intrinsic(
@@ -250,7 +269,8 @@ def perturbation_model_at_trim(cfg: ModelConfig, out_dir: Path, force: bool = Fa
     from vfapipe.trim.outputs import resolve_outputs
     from vfapipe.trim.perturbation import PerturbationModel
 
-    output_set = resolve_outputs(cfg.outputs, build_mesh(cfg))  # config errors before any stage runs
+    check_mesh_size(cfg)
+    output_set = resolve_outputs(cfg.outputs, _mesh_and_fe(cfg)[0])  # config errors before any stage runs
     model, trim_result = stage_trim(cfg, out_dir, force=force, log=log)
     system = build_aeroelastic_system(cfg, model)
     g_delta, g_thrust, names = input_mixing(cfg, system.flap_names, list(system.engines.names))

@@ -379,6 +379,9 @@ def read_content_digest(path: PathLike) -> str:
 
 def read_provenance(path: PathLike) -> Provenance:
     """The stored provenance of a complete artefact (cheap: data is not read or verified)."""
+    identity = _file_identity(Path(path)) if _VERIFIED else None
+    if identity is not None and identity in _VERIFIED:  # type: ignore[operator]
+        return _VERIFIED[identity].provenance  # type: ignore[index]
     with _open_complete(path) as handle:
         try:
             return _provenance_from_attrs(handle.attrs)
