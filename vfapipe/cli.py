@@ -24,7 +24,6 @@ from rich.table import Table
 
 from vfapipe.config.errors import ConfigError
 from vfapipe.errors import NumericalFailure
-from vfapipe.structure.modes import ModalAnalysisError
 
 app = typer.Typer(
     add_completion=False,
@@ -110,7 +109,7 @@ def command(func: Callable) -> Callable:
         except ConfigError as error:
             sys.stderr.write(f"error: {error}\n")
             raise typer.Exit(2) from None
-        except (NumericalFailure, ModalAnalysisError) as error:
+        except NumericalFailure as error:  # ModalAnalysisError among them
             sys.stderr.write(f"numerical failure: {error}\n")
             raise typer.Exit(1) from None
 
