@@ -51,7 +51,7 @@ def test_clamped_stability_is_reused_until_its_inputs_change(tmp_path):
     assert recomputed
     again, recomputed = run()
     assert not recomputed and again == first and (out / "stability.json").read_bytes() == written
-    faster, recomputed = run("--set", "flight.speed=30")
-    assert recomputed and faster["speed_m_s"] == 30 and faster["eigenvalues"] != first["eigenvalues"]
-    assert run("--set", "flight.speed=30")[1] is False
-    assert run("--set", "flight.speed=30", "--force")[1] is True
+    faster, recomputed = run("--set", "flight.speed=25")
+    assert recomputed and faster["speed_m_s"] == 25 and faster["eigenvalues"] != first["eigenvalues"]
+    assert run("--set", "flight.speed=25")[1] is False
+    assert run("--set", "flight.speed=25", "--force")[1] is True
