@@ -275,7 +275,8 @@ def test_fused_perturbation_rhs_and_tangent_are_the_perturbation_model():
     the closed-form Jacobian's products to 1e-11 (round-off; measured 1e-15), and its ψ columns central
     differences of the RHS (step 1e-6 rad: O(h²) + ε/h, 1e-8); the projected Jacobian along the columns of a
     random basis R⁺ (R R⁺ = I) is R J R⁺, R G to 1e-11, compiled and numpy alike."""
-    from vfapipe.control.internal_models import FusedPerturbation, perturbation_jacobian
+    from vfapipe.control.fused_perturbation import FusedPerturbation
+    from vfapipe.control.internal_models import perturbation_jacobian
 
     pm, q, u = _pitched_model_and_state()
     fused = FusedPerturbation.of(pm)

@@ -193,7 +193,8 @@ def test_projected_rti_with_directional_jacobians_is_the_dense_projection():
     gives the plans of the dense path (PerturbationModel.rhs, R J R⁺ of perturbation_jacobian) to 1e-9 of their
     peak over 4 steps, without and with stage reuse (tolerance 1e-2: 3 of 60 stages reused, the same ones)."""
     from tests.control.test_internal_models import _pitched_model_and_state
-    from vfapipe.control.internal_models import FusedPerturbation, perturbation_jacobian
+    from vfapipe.control.fused_perturbation import FusedPerturbation
+    from vfapipe.control.internal_models import perturbation_jacobian
 
     pm, q, _ = _pitched_model_and_state()
     fused = FusedPerturbation.of(pm)

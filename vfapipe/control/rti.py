@@ -20,13 +20,9 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
+from vfapipe.control.fused_perturbation import FusedPerturbation
 from vfapipe.control.horizon import affine_zoh_pade, condensed_tv_solve
-from vfapipe.control.internal_models import (
-    FullOrderModel,
-    FusedPerturbation,
-    affine_zoh,
-    perturbation_jacobian,
-)
+from vfapipe.control.internal_models import FullOrderModel, affine_zoh, perturbation_jacobian
 from vfapipe.control.mpc import CondensedSolver, MPCWeights, riccati_factor
 from vfapipe.rom.quadratic import QuadraticROM
 from vfapipe.trim.perturbation import PerturbationModel
@@ -277,7 +273,7 @@ class ProjectedRTIMPC:
     ``rhs(x, u) -> (N,)``, ``jacobian(x, u) -> (J (N, N), G (N, n_u))`` of the full-order model, ``C``
     (n_y, N), ``linear_part`` L (N, N) (default ``jacobian(0, 0)``). ``projected_jacobian(x, u) -> (R J R⁺,
     R G)`` (optional) gives the stage's projected Jacobians without J (e.g. the directional derivatives of
-    :class:`~vfapipe.control.internal_models.ProjectedJacobian`), with ``directional(x, u, δx, δu) -> J δx + G δu``
+    :class:`~vfapipe.control.fused_perturbation.ProjectedJacobian`), with ``directional(x, u, δx, δu) -> J δx + G δu``
     (N,) for the stage-reuse test; ``jacobian`` then serves only the default L. Interface of
     :class:`RealTimeIterationMPC` with the full state as the feedback (``step(q_T)``); ``last_prediction`` (H, N)
     the lifted predicted states.
@@ -520,9 +516,9 @@ def rti_controller(
     ``method``, ``reuse_tolerance`` and ``max_linearisations``: those of :class:`RealTimeIterationMPC` ("full");
     ``reuse_tolerance`` None means :data:`RTI_REUSE_TOLERANCE` for "full" and 0 (no reuse) for "projected",
     whose closed loops were not re-run with it. For a fusable system (:meth:`FusedPerturbation.of
-    <vfapipe.control.internal_models.FusedPerturbation.of>`) both full-order models evaluate the right-hand side
+    <vfapipe.control.fused_perturbation.FusedPerturbation.of>`) both full-order models evaluate the right-hand side
     through the fused kernel without the per-call conversions, and "projected" takes its stage Jacobians
-    R J R⁺, R G as directional derivatives (:class:`~vfapipe.control.internal_models.ProjectedJacobian`) instead
+    R J R⁺, R G as directional derivatives (:class:`~vfapipe.control.fused_perturbation.ProjectedJacobian`) instead
     of projecting the dense J: the same plans to round-off (measured along the 126-step transient of the flying
     wing at q11(0) = 2: 7.5e-14 of their peak; median step 152 → 23 ms)."""
     S_C = perturbation.outputs_matrix()

@@ -284,3 +284,47 @@ def euler_rate_matrix(psi: ArrayLike) -> FloatArray:
         np.stack([zero, s1, c1], axis=-1),
     )
     return np.stack(rows, axis=-2) / c2[..., None, None]
+
+
+def quat_product(p: FloatArray, q: FloatArray) -> FloatArray:
+    """Hamilton product p ⊗ q (..., 4) of quaternions (..., 4), scalar first: quat_to_matrix(p ⊗ q) =
+    quat_to_matrix(p) quat_to_matrix(q) (THEORY §3.1)."""
+    p0, p1, p2, p3 = np.moveaxis(np.asarray(p, dtype=float), -1, 0)
+    q0, q1, q2, q3 = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
+    return np.stack([p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3, p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
+                     p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1, p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0], axis=-1)
+
+
+def euler_quat_and_derivative(psi: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(ζ_r (4,), ∂ζ_r/∂ψ (4, 3)) of the quaternion of T_r(ψ) = R3(ψ3) R2(ψ2) R1(ψ1) (THEORY §7.1):
+    ζ_r = ζ3 ⊗ ζ2 ⊗ ζ1 with ζ_a = (cos ψ_a/2, sin ψ_a/2 e_a), closed form."""
+    half = 0.5 * np.asarray(psi, dtype=float)
+    cos, sin = np.cos(half), np.sin(half)
+    factors, derivatives = np.zeros((3, 4)), np.zeros((3, 4))
+    factors[:, 0], derivatives[:, 0] = cos, -0.5 * sin
+    factors[[0, 1, 2], [1, 2, 3]], derivatives[[0, 1, 2], [1, 2, 3]] = sin, 0.5 * cos
+    z3, z2, z1 = factors[2], factors[1], factors[0]
+    quat = quat_product(quat_product(z3, z2), z1)
+    d = np.stack([quat_product(quat_product(z3, z2), derivatives[0]),
+                  quat_product(quat_product(z3, derivatives[1]), z1),
+                  quat_product(quat_product(derivatives[2], z2), z1)], axis=1)
+    return quat, d
+
+
+def euler_matrix_derivative(psi: FloatArray) -> FloatArray:
+    """∂T_r/∂ψ_i (3, 3, 3), index i first, of T_r = R3(ψ3) R2(ψ2) R1(ψ1)
+    (:func:`matrix_from_euler_zyx`): R_a' = R_a ẽ_a."""
+    R1, R2, R3 = (elementary_rotation(axis, angle) for axis, angle in zip("xyz", psi, strict=True))
+    e1, e2, e3 = (skew(e) for e in np.eye(3))
+    return np.stack([R3 @ R2 @ R1 @ e1, R3 @ R2 @ e2 @ R1, R3 @ e3 @ R2 @ R1])
+
+
+def euler_rate_matrix_derivative(psi: FloatArray) -> FloatArray:
+    """∂B(ψ)⁻¹/∂ψ_i (3, 3, 3), index i first, of :func:`euler_rate_matrix`
+    B⁻¹ = [[1, s1 t2, c1 t2], [0, c1, −s1], [0, s1/c2, c1/c2]] (t2 = tan ψ2); closed form (zero in ψ3)."""
+    c1, s1 = np.cos(psi[0]), np.sin(psi[0])
+    c2, s2 = np.cos(psi[1]), np.sin(psi[1])
+    d = np.zeros((3, 3, 3))
+    d[0] = [[0.0, c1 * s2 / c2, -s1 * s2 / c2], [0.0, -s1, -c1], [0.0, c1 / c2, -s1 / c2]]
+    d[1] = [[0.0, s1 / c2**2, c1 / c2**2], [0.0, 0.0, 0.0], [0.0, s1 * s2 / c2**2, c1 * s2 / c2**2]]
+    return d
