@@ -26,6 +26,7 @@ from vfapipe.structure.rotations import (
     quat_rate,
     quat_to_matrix,
     skew,
+    so3_coefficients,
 )
 
 FloatArray = NDArray[np.float64]
@@ -231,18 +232,7 @@ def shape_kernel(strain, T0, r0, elem_parent, elem_child, elem_length, frame_jum
         ds = elem_length[e]
         t0, t1, t2 = ds * strain[e, 3], ds * strain[e, 4], ds * strain[e, 5]
         angle = np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
-        a2 = angle * angle
-        if angle < small_angle:
-            sin_c = 1.0 - a2 / 6.0
-            cos_c = 0.5 - a2 / 24.0
-        else:
-            sin_c = np.sin(angle) / angle
-            half = np.sin(0.5 * angle) / angle
-            cos_c = 2.0 * (half * half)
-        if angle < series_angle:
-            cube_c = 1.0 / 6.0 - a2 * (1.0 / 120.0 - a2 * (1.0 / 5040.0 - a2 * (1.0 / 362880.0 - a2 / 39916800.0)))
-        else:
-            cube_c = (angle - np.sin(angle)) / (angle * angle * angle)
+        sin_c, cos_c, cube_c = so3_coefficients(angle, small_angle, series_angle)
         S[0, 0], S[0, 1], S[0, 2] = 0.0, -t2, t1
         S[1, 0], S[1, 1], S[1, 2] = t2, 0.0, -t0
         S[2, 0], S[2, 1], S[2, 2] = -t1, t0, 0.0

@@ -14,6 +14,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vfapipe.jit import kernel
+
 FloatArray = NDArray[np.float64]
 
 SMALL_ANGLE = 1.0e-6
@@ -21,6 +23,27 @@ SMALL_ANGLE = 1.0e-6
 
 _H2_SERIES_ANGLE = 0.1
 """Below this angle (theta - sin theta)/theta^3 uses its series (the closed form cancels catastrophically)."""
+
+
+@kernel
+def so3_coefficients(angle: float, small_angle: float, series_angle: float) -> tuple[float, float, float]:
+    """(sin t / t, (1 − cos t)/t², (t − sin t)/t³) of one angle t ≥ 0 in scalar arithmetic, with the series of
+    :func:`_sin_over_angle`, :func:`_one_minus_cos_over_angle_sq` and :func:`_angle_minus_sin_over_angle_cube`
+    below ``small_angle`` (the first two) and ``series_angle`` (the third): the coefficients of exp_so3 and of
+    the right Jacobian J_r in the compiled kernels."""
+    a2 = angle * angle
+    if angle < small_angle:
+        sin_c = 1.0 - a2 / 6.0
+        cos_c = 0.5 - a2 / 24.0
+    else:
+        sin_c = np.sin(angle) / angle
+        half = np.sin(0.5 * angle) / angle
+        cos_c = 2.0 * (half * half)
+    if angle < series_angle:
+        cube_c = 1.0 / 6.0 - a2 * (1.0 / 120.0 - a2 * (1.0 / 5040.0 - a2 * (1.0 / 362880.0 - a2 / 39916800.0)))
+    else:
+        cube_c = (angle - np.sin(angle)) / (angle * a2)
+    return sin_c, cos_c, cube_c
 
 
 # --------------------------------------------------------------------------------------------------------------

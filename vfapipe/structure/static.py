@@ -30,7 +30,7 @@ from vfapipe.jit import kernel
 from vfapipe.structure.couplings import nonlinear_terms
 from vfapipe.structure.dynamics import StructuralSystem
 from vfapipe.structure.jacobians import descendant_incidence, point_major, right_jacobian_so3
-from vfapipe.structure.rotations import _H2_SERIES_ANGLE, SMALL_ANGLE, skew
+from vfapipe.structure.rotations import _H2_SERIES_ANGLE, SMALL_ANGLE, skew, so3_coefficients
 
 FloatArray = NDArray[np.float64]
 
@@ -208,16 +208,7 @@ def curvature_rotation_kernel(frames, kappa, elem_child, elem_length, curvature_
         ds = elem_length[e]
         t0, t1, t2 = ds * kappa[e, 0], ds * kappa[e, 1], ds * kappa[e, 2]
         angle = np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
-        a2 = angle * angle
-        if angle < small_angle:
-            c1 = 0.5 - a2 / 24.0
-        else:
-            half = np.sin(0.5 * angle) / angle
-            c1 = 2.0 * (half * half)
-        if angle < series_angle:
-            c2 = 1.0 / 6.0 - a2 * (1.0 / 120.0 - a2 * (1.0 / 5040.0 - a2 * (1.0 / 362880.0 - a2 / 39916800.0)))
-        else:
-            c2 = (angle - np.sin(angle)) / (angle * angle * angle)
+        _, c1, c2 = so3_coefficients(angle, small_angle, series_angle)
         S[0, 0], S[0, 1], S[0, 2] = 0.0, -t2, t1
         S[1, 0], S[1, 1], S[1, 2] = t2, 0.0, -t0
         S[2, 0], S[2, 1], S[2, 2] = -t1, t0, 0.0
