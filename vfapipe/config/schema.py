@@ -798,10 +798,11 @@ class ControlConfig:
         "linearised along its predicted trajectory at every horizon step; docs/studies/mpc_error_budget.md). 'full' "
         "(default): the exact full-order model (analytic Jacobian and exact ZOH at the horizon stages, a stage of "
         "the previous step kept where its linearisation still reproduces the model there; condensed QP; median "
-        "0.07-0.7 s per step, a 25-s run 0.5-2 min on one core): stable on the speed-loss ladder to "
+        "0.08 s per step over a 25-s transient, but up to 0.8 s while every stage is relinearised: not real time "
+        "at the start of a strong transient): stable on the speed-loss ladder to "
         "q11(0) = 10 (linear MPC: >= 12) and at the Fig. 11 points where 'projected' fails. 'projected': the "
         "full-order nominal trajectory with its Jacobians projected on the basis of the `rti_basis_size` ROM "
-        "(~20 ms per step): stable on the ladder to 6, but on the Fig. 11 grid no better than the seed's scheme "
+        "(median 16 ms, at most 0.05 s per step: real time at a 0.2-s control interval): stable on the ladder to 6, but on the Fig. 11 grid no better than the seed's scheme "
         "(the 15-state projection of the sensitivities far from trim is its weak point). 'rom': the quadratic ROM "
         "(fails far from trim, where its Jacobian is 20-30 % off; kept for the record). The seed's scheme is the "
         "'nonlinear' controller.",

@@ -495,11 +495,11 @@ from the previous step) or one per horizon stage."""
 
 RTI_MODELS = ("projected", "full", "rom")
 """Internal models of the "rti" controller (``control.rti_model``): the full-order model along the predicted
-trajectory with its Jacobians projected on the ROM's basis (:class:`ProjectedRTIMPC`, fast: median ~20 ms per
-step on the flying wing); the exact
-full-order model (:class:`RealTimeIterationMPC` on
-:class:`~vfapipe.control.internal_models.FullOrderModel`, with stage reuse: median 0.07–0.7 s per step on the
-flying wing); the quadratic ROM (known to fail far
+trajectory with its Jacobians projected on the ROM's basis (:class:`ProjectedRTIMPC`, fast: on the flying wing a
+median of 16 ms and at most 42 ms per step along a 25-s transient); the exact full-order model
+(:class:`RealTimeIterationMPC` on :class:`~vfapipe.control.internal_models.FullOrderModel`, with stage reuse:
+median 78 ms along the same transient, but up to 0.76 s per step while all 15 stages are relinearised, each
+one exact ZOH exponential of a 370-dimensional matrix of about 42 ms); the quadratic ROM (known to fail far
 from trim: its Jacobian there is 20–30 % off; kept for the record)."""
 
 
