@@ -9,6 +9,8 @@ elastic axis and flap lift ½ρV²c c_lδ δ (strip law of THEORY §4.4); Theodo
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy.linalg import expm
@@ -308,12 +310,15 @@ def test_added_mass_of_the_heave_mode(flat_plate_wing):
 
 
 def test_apparent_mass_premultiplies_the_modal_accelerations(flat_plate_wing):
-    """With added_mass the q1 rows solve (I + M_a) dq1 = (rhs without it); the other rows are unchanged."""
+    """With added_mass the q1 rows solve (I + M_a) dq1 = (rhs without it, and, this wing being free, without the
+    velocity-level non-circulatory lift, which the apparent mass then carries); the other rows are unchanged."""
     cfg, system, _ = flat_plate_wing
     with_mass = build_aeroelastic_system(cfg, build_structural_model(cfg), added_mass=True)
+    assert system.structure.free and system.noncirculatory_lift and not with_mass.noncirculatory_lift
     y = random_state(system, np.random.default_rng(11), scale=0.5)
     flaps, thrust = np.array([0.01, 0.03]), np.array([1.0, 2.0, 3.0])
-    plain, added = system.rhs(y, flaps, thrust), with_mass.rhs(y, flaps, thrust)
+    plain = replace(system, noncirculatory_lift=False).rhs(y, flaps, thrust)
+    added = with_mass.rhs(y, flaps, thrust)
     q1 = system.structure.layout.q1
     apparent = added_mass_matrix(system.strips, system.phi1_strip, RHO)
     np.testing.assert_allclose(added[q1] + apparent @ added[q1], plain[q1], rtol=0,

@@ -136,7 +136,8 @@ def strip_load_coefficients(system: AeroelasticSystem) -> FloatArray:
     :func:`~vfapipe.aero.strips.strip_loads` expanded: with L = ½ρc c_lα w_eff + ½ρc (c_l0 + c_lδ δ) v_t, w_eff =
     (1 − Σ A_k)(d_3/4 ω_a − v_n) + ℓ, D = ½ρc c_d0 v_t: f·t = −L v_n − D v_t, f·n = L v_t − D v_n + πρb² v_t ω_a,
     m·a = ½ρc² (c_m0 + c_mδ δ)(v_t² + v_n²) − ½πρb³ v_t ω_a, m·(t × n) = (x_ea − x_ac) c (L v_t − D v_n)
-    + (x_ea − ½) c πρb² v_t ω_a (the non-circulatory terms only with ``system.noncirculatory``).
+    + (x_ea − ½) c πρb² v_t ω_a (the non-circulatory terms only with ``system.noncirculatory``, their lift only
+    with ``system.noncirculatory_lift``).
     """
     strips, rho = system.strips, system.rho
     half_rho_c = 0.5 * rho * strips.chord
@@ -145,7 +146,7 @@ def strip_load_coefficients(system: AeroelasticSystem) -> FloatArray:
     lift_0, lift_delta, drag = half_rho_c * strips.cl0, half_rho_c * strips.cl_delta, half_rho_c * strips.cd0
     couple_0, couple_delta = half_rho_c * strips.chord * strips.cm0, half_rho_c * strips.chord * strips.cm_delta
     nc = 1.0 if system.noncirculatory else 0.0
-    lift_nc = nc * np.pi * rho * strips.semichord**2
+    lift_nc = (nc if system.noncirculatory_lift else 0.0) * np.pi * rho * strips.semichord**2
     couple_nc = -0.5 * nc * np.pi * rho * strips.semichord**3
     ac_arm = (strips.elastic_axis - strips.aero_centre) * strips.chord
     midchord_arm = (strips.elastic_axis - 0.5) * strips.chord

@@ -61,6 +61,7 @@ def strip_load_derivatives(
     delta: FloatArray,
     rho: float,
     noncirculatory: bool = True,
+    noncirculatory_lift: bool = True,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """∂(f; m)/∂(v_t, v_n, ω_a, w_eff, δ), each (Ns, 6), of :func:`~vfapipe.aero.strips.strip_loads`, exact.
 
@@ -99,7 +100,7 @@ def strip_load_derivatives(
     if noncirculatory:
         b = strips.semichord
         midchord_arm = col((strips.elastic_axis - 0.5) * chord)
-        lift_nc = np.pi * rho * b**2
+        lift_nc = np.pi * rho * b**2 if noncirculatory_lift else 0.0 * b
         couple_nc = -0.5 * np.pi * rho * b**3
         for df, dm, factor in ((df_vt, dm_vt, omega_a), (df_omega, dm_omega, v_t)):  # the two bilinear factors
             force = col(lift_nc * factor) * n
@@ -123,6 +124,7 @@ def strip_derivatives(
     rho: float,
     gust_local: FloatArray | None = None,
     noncirculatory: bool = True,
+    noncirculatory_lift: bool = True,
 ) -> StripDerivatives:
     """All first derivatives of :func:`~vfapipe.aero.strips.aero_state_derivative_and_loads` per strip.
 
@@ -137,7 +139,7 @@ def strip_derivatives(
     w_eff = effective_upwash(strips, w, lam, V_inf)
     delta = flap_deflection_at_strips(strips, delta_flap)
     d_vt, d_vn, d_omega, d_weff, d_delta = strip_load_derivatives(
-        strips, v_t, v_n, omega_a, w_eff, delta, rho, noncirculatory
+        strips, v_t, v_n, omega_a, w_eff, delta, rho, noncirculatory, noncirculatory_lift
     )
     b = strips.semichord
     arm = strips.three_quarter_arm
@@ -193,7 +195,8 @@ def aero_jacobian(system: AeroelasticSystem, y: FloatArray, flaps: FloatArray) -
     shape = structure.shape(q2, t0, r0) if not structure.free else None
     air_local = system.air_velocity_local(q2, shape, None) if shape is not None else None
     deriv = strip_derivatives(strips, section[:, :3], section[:, 3:], lam, flaps, system.freestream_speed(q1),
-                              system.rho, gust_local=air_local, noncirculatory=system.noncirculatory)
+                              system.rho, gust_local=air_local, noncirculatory=system.noncirculatory,
+                              noncirculatory_lift=system.noncirculatory_lift)
     phi = system.phi1_strip.transpose(1, 0, 2)  # (Ns, N, 6): φ̄1 at each strip
     weighted = phi * strips.span[:, None, None]  # Δs φ̄1
     phi_columns = system.phi1_strip.reshape(n, -1).T  # (Ns*6, N)

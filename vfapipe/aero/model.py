@@ -207,6 +207,7 @@ class AeroelasticSystem:
     rho: float
     flight_speed: float
     noncirculatory: bool = True
+    noncirculatory_lift: bool = True  # the velocity-level lift πρb² v_t ω_a (False: carried by the apparent mass)
     q1_mass_inverse: FloatArray | None = None
     fuse: bool = True
     """Whether :meth:`rhs` may take the fused path (False: always term by term, :meth:`rhs_terms`)."""
@@ -302,7 +303,7 @@ class AeroelasticSystem:
         return aero_state_derivative_and_loads(
             self.strips, section[:, :3], section[:, 3:], lam, flaps, self.freestream_speed(q1), self.rho,
             gust_local=self.air_velocity_local(q2, shape, gust, frames), noncirculatory=self.noncirculatory,
-            gust_split=split,
+            gust_split=split, noncirculatory_lift=self.noncirculatory_lift,
         )
 
     def strip_loads(
@@ -398,6 +399,19 @@ class AeroelasticSystem:
         return aeroelastic_jacobians(self, np.asarray(y, dtype=float), np.asarray(flaps, dtype=float), load_factor)
 
 
+def noncirculatory_lift_is_velocity_level(free: bool, apparent_mass: bool) -> bool:
+    """Whether the velocity-level non-circulatory lift πρb² v_t ω_a of :func:`~vfapipe.aero.strips.strip_loads`
+    belongs in the loads (THEORY §4.4 [U5]). Theodorsen's non-circulatory lift is πρb² dw_mid/dt, w_mid the
+    normal velocity relative to the air at mid-chord in the section frame: πρb²(ḧ + Vα̇ − b a α̈). The apparent
+    mass (I + M_a) q̇1 applies πρb² times the rate of the section-frame normal velocity of the structure. On a
+    clamped wing that velocity is the structure's motion alone (ḧ − b a α̈): the air's V α̇, the section frame
+    turning in the oncoming flow, is the velocity-level lift. On a free aircraft the structure's velocity already
+    contains the flight speed, so the rate of its normal component is the whole dw_mid/dt and the velocity-level
+    lift would count V α̇ twice (measured on the flying wing: 24 spurious unstable roots at 180–440 rad/s, none
+    without it). Without apparent mass the velocity-level lift stands for V α̇ in either case."""
+    return not (free and apparent_mass)
+
+
 def build_aeroelastic_system(
     cfg: ModelConfig,
     model: StructuralModel,
@@ -428,6 +442,7 @@ def build_aeroelastic_system(
         rho=cfg.flight.air_density,
         flight_speed=cfg.flight.speed,
         noncirculatory=noncirculatory,
+        noncirculatory_lift=noncirculatory_lift_is_velocity_level(structure.free, added_mass),
     )
     if added_mass:
         apparent = added_mass_matrix(strips, system.phi1_strip, system.rho)

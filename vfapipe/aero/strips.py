@@ -291,6 +291,7 @@ def strip_loads(
     delta_strip: ArrayLike,
     rho: float,
     noncirculatory: bool = True,
+    noncirculatory_lift: bool = True,
 ) -> tuple[FloatArray, FloatArray]:
     """Force f and moment m per unit span at the elastic axis, each (Ns, 3), local frame (THEORY §4.4, eq. (9a)).
 
@@ -300,7 +301,9 @@ def strip_loads(
     Moment about the elastic axis (c_m > 0 nose up about a; AC at (x_ea − x_ac) c t from the EA):
         m = ½ρc² (c_m0 + c_mδ δ)(v_t² + v_n²) a + (x_ea − x_ac) c t × f_circ.
     Velocity-level non-circulatory (Theodorsen) terms when ``noncirculatory``: lift πρb² v_t ω_a n at mid-chord
-    plus the couple −(π/2)ρb³ v_t ω_a a, i.e. m_nc = −πρb³ v_t ω_a (½ − a_h) a with a_h = 2x_ea − 1.
+    plus the couple −(π/2)ρb³ v_t ω_a a, i.e. m_nc = −πρb³ v_t ω_a (½ − a_h) a with a_h = 2x_ea − 1;
+    ``noncirculatory_lift=False`` keeps the couple only: the lift is then carried by the apparent mass of a free
+    aircraft (THEORY §4.4 [U5], :func:`~vfapipe.aero.model.noncirculatory_lift_is_velocity_level`).
     ``v_t``, ``v_n``, ``omega_a``, ``w_eff``, ``delta_strip`` (Ns,) from :func:`strip_kinematics`,
     :func:`effective_upwash` and :func:`flap_deflection_at_strips`; ``rho`` air density [kg/m³].
     """
@@ -326,7 +329,7 @@ def strip_loads(
         return force_circ, moment
 
     semichord = strips.semichord
-    force_nc = (np.pi * rho * semichord**2 * v_t * omega_a)[:, None] * n
+    force_nc = ((np.pi * rho if noncirculatory_lift else 0.0) * semichord**2 * v_t * omega_a)[:, None] * n
     couple_nc = -0.5 * np.pi * rho * semichord**3 * v_t * omega_a
     midchord_arm = (strips.elastic_axis - 0.5) * chord
     moment_nc = couple_nc[:, None] * a + midchord_arm[:, None] * np.cross(t, force_nc)
@@ -344,6 +347,7 @@ def aero_state_derivative_and_loads(
     gust_local: ArrayLike | None = None,
     noncirculatory: bool = True,
     gust_split: tuple[ArrayLike, ArrayLike] | None = None,
+    noncirculatory_lift: bool = True,
 ) -> AeroLoads:
     """Strip loads (f, m) (Ns, 3) and lag-state rates dλ (Ns, n_lag) in one vectorised pass (THEORY §4.2–4.4).
 
@@ -360,7 +364,7 @@ def aero_state_derivative_and_loads(
     else:
         w, w_eff = gust_upwash_split(strips, w, lam, V_inf, *gust_split)
     delta = flap_deflection_at_strips(strips, delta_flap)
-    force, moment = strip_loads(strips, v_t, v_n, omega_a, w_eff, delta, rho, noncirculatory)
+    force, moment = strip_loads(strips, v_t, v_n, omega_a, w_eff, delta, rho, noncirculatory, noncirculatory_lift)
     return AeroLoads(force=force, moment=moment, lag_rate=lag_state_rates(strips, w, lam, V_inf))
 
 

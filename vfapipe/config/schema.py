@@ -568,7 +568,9 @@ class AerodynamicsConfig:
     )
     apparent_mass: bool = option(
         "Acceleration-level apparent mass, (I + M_a) dq1/dt = ... (Theodorsen's non-circulatory inertia; not in "
-        "the seed's eq. (9a), whose flying-wing case turns it off).", True
+        "the seed's eq. (9a), whose flying-wing case turns it off). On a free aircraft it carries the whole "
+        "non-circulatory lift, so the velocity-level lift of `noncirculatory` is then left out (its pitch couple "
+        "stays); on a clamped wing both apply (docs/theory.md §4.4).", True
     )
     model: Literal["jones", "rational"] = option(
         "Circulatory lag model, eq. (9b): 'jones' (R.T. Jones' 2-state Wagner approximation, the seed's) or "
