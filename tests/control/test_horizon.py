@@ -142,6 +142,21 @@ def test_stage_reuse_on_a_linear_plant_is_the_linear_mpc():
     assert rti.n_linearisations == 15 + 9
 
 
+def _replay_fresh_and_reused(rom, fresh, reused, steps):
+    """Step both controllers from the same random state far from trim through ``steps`` exact ZOH steps of the
+    quadratic model under the fresh controller's input, asserting the plans within 1e-2 of the fresh peak at
+    every step; returns the last state."""
+    x = 0.3 * np.random.default_rng(4).standard_normal(N_X)
+    for _ in range(steps):
+        u = fresh.step(x)
+        reused.step(x)
+        assert np.abs(reused.last_plan - fresh.last_plan).max() <= 1e-2 * np.abs(fresh.last_plan).max()
+        J, G = rom.jacobian(x, u), rom.input_matrix(x)
+        A, B, c = affine_zoh(J, G, rom.rhs(x, u) - J @ x - G @ u, DT)
+        x = A @ x + B @ u + c
+    return x
+
+
 def test_stage_reuse_tolerance_bounds_the_plan_change_on_a_quadratic_model():
     """Far from trim on the quadratic model a stage is kept only where its linearisation predicts the vector field
     at the new nominal point to the tolerance; at 1e-3 the plans stay within 1e-2 of the fresh ones' peak over
@@ -149,14 +164,7 @@ def test_stage_reuse_tolerance_bounds_the_plan_change_on_a_quadratic_model():
     step; reset() forgets the stages."""
     rom, fresh = _quadratic_rti("fast")
     _, reused = _quadratic_rti("fast", reuse_tolerance=1e-3)
-    x = 0.3 * np.random.default_rng(4).standard_normal(N_X)
-    for _ in range(12):
-        u = fresh.step(x)
-        reused.step(x)
-        assert np.abs(reused.last_plan - fresh.last_plan).max() <= 1e-2 * np.abs(fresh.last_plan).max()
-        J, G = rom.jacobian(x, u), rom.input_matrix(x)
-        A, B, c = affine_zoh(J, G, rom.rhs(x, u) - J @ x - G @ u, DT)
-        x = A @ x + B @ u + c
+    x = _replay_fresh_and_reused(rom, fresh, reused, 12)
     assert reused.n_linearisations < fresh.n_linearisations
     _, capped = _quadratic_rti("fast", reuse_tolerance=1e-12)  # every shifted stage fails the test ...
     capped.max_linearisations = 3  # ... but at most 3 are linearised per step after the first
@@ -197,14 +205,7 @@ def test_projected_rti_stage_reuse():
     jacobian = lambda s, u: (rom.jacobian(s, u), rom.input_matrix(s))  # noqa: E731
     fresh, reused = (ProjectedRTIMPC(rom.rhs, jacobian, np.eye(N_X), np.eye(N_X), C, MPCWeights.paper(), 15, DT,
                                      linear_part=S_A, reuse_tolerance=tol) for tol in (0.0, 1e-3))
-    x = 0.3 * np.random.default_rng(4).standard_normal(N_X)
-    for _ in range(10):
-        u = fresh.step(x)
-        reused.step(x)
-        assert np.abs(reused.last_plan - fresh.last_plan).max() <= 1e-2 * np.abs(fresh.last_plan).max()
-        J, G = rom.jacobian(x, u), rom.input_matrix(x)
-        A_x, B_x, c_x = affine_zoh(J, G, rom.rhs(x, u) - J @ x - G @ u, DT)
-        x = A_x @ x + B_x @ u + c_x
+    _replay_fresh_and_reused(rom, fresh, reused, 10)
     assert reused.n_jacobians < fresh.n_jacobians
 
 

@@ -23,6 +23,7 @@ from vfapipe.structure.rotations import (
     SMALL_ANGLE,
     exp_so3,
     h_matrix,
+    put_skew,
     quat_rate,
     quat_to_matrix,
     skew,
@@ -233,9 +234,7 @@ def shape_kernel(strain, T0, r0, elem_parent, elem_child, elem_length, frame_jum
         t0, t1, t2 = ds * strain[e, 3], ds * strain[e, 4], ds * strain[e, 5]
         angle = np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
         sin_c, cos_c, cube_c = so3_coefficients(angle, small_angle, series_angle)
-        S[0, 0], S[0, 1], S[0, 2] = 0.0, -t2, t1
-        S[1, 0], S[1, 1], S[1, 2] = t2, 0.0, -t0
-        S[2, 0], S[2, 1], S[2, 2] = -t1, t0, 0.0
+        put_skew(S, t0, t1, t2)
         for i in range(3):
             for j in range(3):
                 S2[i, j] = S[i, 0] * S[0, j] + S[i, 1] * S[1, j] + S[i, 2] * S[2, j]

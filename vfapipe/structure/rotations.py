@@ -46,6 +46,14 @@ def so3_coefficients(angle: float, small_angle: float, series_angle: float) -> t
     return sin_c, cos_c, cube_c
 
 
+@kernel
+def put_skew(out: FloatArray, t0: float, t1: float, t2: float) -> None:
+    """Write skew((t0, t1, t2)) into the 3x3 array ``out`` in place (the compiled kernels' :func:`skew`)."""
+    out[0, 0], out[0, 1], out[0, 2] = 0.0, -t2, t1
+    out[1, 0], out[1, 1], out[1, 2] = t2, 0.0, -t0
+    out[2, 0], out[2, 1], out[2, 2] = -t1, t0, 0.0
+
+
 # --------------------------------------------------------------------------------------------------------------
 # skew operator
 

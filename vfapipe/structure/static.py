@@ -30,7 +30,7 @@ from vfapipe.jit import kernel
 from vfapipe.structure.couplings import nonlinear_terms
 from vfapipe.structure.dynamics import StructuralSystem
 from vfapipe.structure.jacobians import descendant_incidence, point_major, right_jacobian_so3
-from vfapipe.structure.rotations import _H2_SERIES_ANGLE, SMALL_ANGLE, skew, so3_coefficients
+from vfapipe.structure.rotations import _H2_SERIES_ANGLE, SMALL_ANGLE, put_skew, skew, so3_coefficients
 
 FloatArray = NDArray[np.float64]
 
@@ -209,9 +209,7 @@ def curvature_rotation_kernel(frames, kappa, elem_child, elem_length, curvature_
         t0, t1, t2 = ds * kappa[e, 0], ds * kappa[e, 1], ds * kappa[e, 2]
         angle = np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
         _, c1, c2 = so3_coefficients(angle, small_angle, series_angle)
-        S[0, 0], S[0, 1], S[0, 2] = 0.0, -t2, t1
-        S[1, 0], S[1, 1], S[1, 2] = t2, 0.0, -t0
-        S[2, 0], S[2, 1], S[2, 2] = -t1, t0, 0.0
+        put_skew(S, t0, t1, t2)
         scale = load_factor * ds
         c = elem_child[e]
         for i in range(3):
